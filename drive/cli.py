@@ -1,0 +1,179 @@
+"""The ``drive-sim`` command line. It parses, calls the library once, and reports.
+
+Exit codes: 0 success, 1 a documented run failure (:class:`DriveError`), 2 bad
+input (:class:`InputError`, or a usage error caught by click).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import click
+import numpy as np
+
+from drive import __version__
+from drive.errors import DriveError, InputError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _fail(err: DriveError) -> None:
+    kind = "input error" if isinstance(err, InputError) else "error"
+    click.echo(f"drive-sim: {kind}: {err}", err=True)
+    sys.exit(err.exit_code)
+
+
+def _parse_overrides(pairs: tuple[str, ...]) -> dict[str, float]:
+    overrides: dict[str, float] = {}
+    for pair in pairs:
+        name, sep, text = pair.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise InputError("--set", pair, "NAME=VALUE, e.g. --set mass_kg=1.0e-3")
+        try:
+            value = float(text)
+        except ValueError:
+            raise InputError(name, text, "a number in SI units (no unit suffix)") from None
+        overrides[name] = value
+    return overrides
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="drive-sim")
+def main() -> None:
+    """drive-sim: can a 2-gram flyback charge a DEA at resonance?
+
+    Simulates the UTS-Robot's onboard driver and the paper's TS-DEA model.
+    """
+
+
+# dea ---------------------------------------------------------------------------
+_ROWS: tuple[tuple[str, str, float, str], ...] = (
+    # key, label, scale, format
+    ("free_length_m", "free length l_DEA [mm]", 1e3, ".4f"),
+    ("stretch_y", "stretch lambda_y [1]", 1.0, ".4f"),
+    ("k_actuator_N_per_m", "k_actuator [N/m]", 1.0, ".3f"),
+    ("k_tensioner_N_per_m", "k_tensioner [N/m]", 1.0, ".2f"),
+    ("natural_frequency_Hz", "natural frequency [Hz]", 1.0, ".2f"),
+    ("displacement_m", "static displacement [um]", 1e6, ".2f"),
+    ("blocking_force_N", "blocking force [mN]", 1e3, ".3f"),
+    ("cutoff_frequency_Hz", "RC cutoff (eq. 8) [Hz]", 1.0, ".1f"),
+    ("reference_stroke_pp_m", "stroke, ref. drive 86 Hz [um pp]", 1e6, ".1f"),
+    ("mechanical_power_W", "P_DEA (eq. 10) [mW]", 1e3, ".4f"),
+    ("efficiency", "efficiency (eq. 9) [%]", 100.0, ".3f"),
+)
+
+
+def _cell(value: float | None, scale: float, fmt: str) -> str:
+    if value is None:
+        return "-"
+    return format(value * scale, fmt)
+
+
+def _dea_table(data: dict[str, Any]) -> str:
+    lines = [f"TS-DEA model against the UTS-Robot paper, U = {data['voltage_V']:g} V", ""]
+    header = f"{'quantity':34s} {'as_printed':>12s} {'calibrated':>12s} {'paper':>12s}"
+    lines += [header, "-" * len(header)]
+    for key, label, scale, fmt in _ROWS:
+        cells = [_cell(data[m][key], scale, fmt) for m in ("as_printed", "calibrated", "paper")]
+        lines.append(f"{label:34s} {cells[0]:>12s} {cells[1]:>12s} {cells[2]:>12s}")
+    cal = data["calibration"]
+    lump = data["lumped_check"]
+    lines += [
+        "",
+        "as_printed: eq. 1-7 as written (eq. 5's SI number read as N/m, eq. 3 secant, m = 1.2 g).",
+        "calibrated: Maxwell-stress eq. 4, tangent stiffness in eq. 7, and three fitted factors:",
+        f"  force_factor               = {cal['force_factor']:.4f}  (fitted to 15 mN at 220 V)",
+        f"  tensioner_stiffness_factor = {cal['tensioner_stiffness_factor']:.4f}  "
+        "(fitted to 82 um at 220 V)",
+        f"  mass_factor                = {cal['mass_factor']:.4f}  (fitted to 86 Hz: "
+        "effective moving mass)",
+        "lumped check: 15 mN / 82 um = "
+        f"{lump['stiffness_from_statics_N_per_m']:.1f} N/m; with m = {lump['mass_kg'] * 1e3:.2f} g "
+        f"that resonates at {lump['frequency_with_full_mass_Hz']:.1f} Hz, not "
+        f"{lump['measured_frequency_Hz']:.0f} Hz;",
+        f"  the measurements agree only with an effective mass of "
+        f"{lump['effective_mass_kg'] * 1e3:.3f} g ({lump['effective_mass_kg'] / lump['mass_kg']:.0%}).",
+        f"stroke: mass-spring-damper, Q = {data['quality_factor']:g} (estimate, range 2-20); "
+        "efficiency: reference drive into R-C.",
+    ]
+    return "\n".join(lines)
+
+
+def _jsonable(data: dict[str, Any]) -> dict[str, Any]:
+    def clean(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {k: clean(v) for k, v in value.items()}
+        if isinstance(value, float) and not math.isfinite(value):
+            return None
+        return value
+
+    return clean(data)
+
+
+@main.command()
+@click.option("--voltage", "voltage", type=float, default=220.0, show_default=True,
+              help="Voltage U across each layer [V].")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (SI units) instead of a table.")
+@click.option("--sweep-voltage", is_flag=True,
+              help="Also write displacement and force against 0-220 V (Fig. 4a-b) to --out.")
+@click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
+              help="Override a TS-DEA parameter (SI units), e.g. --set mass_kg=1.0e-3.")
+@click.option("--quality-factor", type=float, default=None,
+              help="Mechanical Q of the first mode [1] (default: the documented estimate).")
+@click.option("--out", type=click.Path(path_type=Path), default=Path("reports/dea"),
+              show_default=True, help="Folder for --sweep-voltage.")
+def dea(
+    voltage: float,
+    as_json: bool,
+    sweep_voltage: bool,
+    overrides: tuple[str, ...],
+    quality_factor: float | None,
+    out: Path,
+) -> None:
+    """The TS-DEA model (paper eq. 1-11) beside the paper's measurements."""
+    from drive.dea import dynamics
+    from drive.dea.compare import compare_with_paper, voltage_sweep
+    from drive.dea.params import PAPER, PAPER_VOLTAGE_V, with_overrides
+
+    try:
+        params = with_overrides(PAPER, _parse_overrides(overrides))
+        q = dynamics.QUALITY_FACTOR if quality_factor is None else quality_factor
+        data = compare_with_paper(params, voltage, quality_factor=q)
+        written: list[Path] = []
+        if sweep_voltage:
+            from drive import io as dio
+            from drive import plots
+
+            volts = np.linspace(0.0, PAPER_VOLTAGE_V, 45)
+            sweep = voltage_sweep(params, volts)
+            png = plots.voltage_sweep_png(volts, sweep)
+            text = io.StringIO()
+            writer = csv.writer(text, lineterminator="\n")
+            writer.writerow(["voltage_V"] + [f"{m}_{q_}" for m in sweep for q_ in sweep[m]])
+            for i, u in enumerate(volts):
+                writer.writerow([f"{u:.6g}"] + [f"{sweep[m][q_][i]:.6e}" for m in sweep for q_ in sweep[m]])
+            with dio.atomic_directory(out) as tmp:
+                dio.write_bytes_atomic(tmp / "voltage-sweep.png", png)
+                dio.write_text_atomic(tmp / "voltage-sweep.csv", text.getvalue())
+            written = [out / "voltage-sweep.png", out / "voltage-sweep.csv"]
+    except DriveError as err:
+        _fail(err)
+        return
+    if as_json:
+        click.echo(json.dumps(_jsonable(data), indent=2))
+    else:
+        click.echo(_dea_table(data))
+    for path in written:
+        click.echo(f"wrote {path}", err=as_json)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
