@@ -40,7 +40,7 @@ def voltage_sweep_png(voltages_V: np.ndarray, sweep: dict[str, dict[str, np.ndar
     ax_f.set(xlabel="voltage U [V]", ylabel="blocking force [mN]", title="Blocking force (Fig. 4b)")
     for ax in (ax_d, ax_f):
         ax.grid(True, alpha=0.3)
-        ax.set_xlim(0, float(voltages_V[-1]))
+        ax.set_xlim(0, 1.04 * float(voltages_V[-1]))
         ax.set_ylim(bottom=0)
         ax.legend(loc="upper left", fontsize=8)
     fig.suptitle(

@@ -1,0 +1,35 @@
+# drive-sim: two commands do all the set-up on a fresh Debian machine.
+#   make run   installs what is missing, then runs the main job on the default scene
+#   make test  installs what is missing, then runs the test suite
+# Both are idempotent: a second call installs nothing and starts at once.
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.drive-sim-installed
+SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+.PHONY: setup ngspice run test clean
+
+setup: ngspice $(STAMP)
+
+ngspice:
+	@if command -v ngspice >/dev/null 2>&1 && dpkg -s libngspice0 >/dev/null 2>&1; then :; else \
+	  echo "make: installing ngspice and libngspice0 from Debian's packages"; \
+	  $(SUDO) apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq ngspice libngspice0 >/dev/null; \
+	fi
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test]'
+	@touch $@
+
+run: setup
+	$(BIN)/drive-sim dea --sweep-voltage
+
+test: setup
+	$(BIN)/python -m pytest
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis *.egg-info

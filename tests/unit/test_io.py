@@ -1,0 +1,40 @@
+"""Atomic writes: nothing half-written, nothing lost."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from drive import io
+
+
+def test_atomic_directory_replaces_whole(tmp_path: Path) -> None:
+    target = tmp_path / "report"
+    target.mkdir()
+    (target / "old.md").write_text("old")
+    with io.atomic_directory(target) as tmp:
+        io.write_text_atomic(tmp / "new.md", "new")
+        assert (target / "old.md").exists()  # not touched until the end
+    assert sorted(p.name for p in target.iterdir()) == ["new.md"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def test_interrupted_directory_keeps_the_old_one(tmp_path: Path) -> None:
+    target = tmp_path / "report"
+    target.mkdir()
+    (target / "old.md").write_text("old")
+    with pytest.raises(KeyboardInterrupt):
+        with io.atomic_directory(target) as tmp:
+            io.write_text_atomic(tmp / "half.md", "half")
+            raise KeyboardInterrupt
+    assert (target / "old.md").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def test_atomic_file_write_leaves_no_temporary(tmp_path: Path) -> None:
+    path = tmp_path / "a.txt"
+    io.write_text_atomic(path, "one")
+    io.write_text_atomic(path, "two")
+    assert path.read_text() == "two"
+    assert [p.name for p in tmp_path.iterdir()] == ["a.txt"]
