@@ -9,7 +9,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.drive-sim-installed
 SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: setup ngspice run test clean
+.PHONY: setup ngspice run test lint clean
 
 setup: ngspice $(STAMP)
 
@@ -30,6 +30,10 @@ run: setup
 
 test: setup
 	$(BIN)/python -m pytest
+
+lint: setup
+	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test,dev]'
+	$(BIN)/ruff check drive tests && $(BIN)/ruff format --check drive tests && $(BIN)/mypy drive
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis *.egg-info

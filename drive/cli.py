@@ -86,23 +86,28 @@ def _dea_table(data: dict[str, Any]) -> str:
         lines.append(f"{label:34s} {cells[0]:>12s} {cells[1]:>12s} {cells[2]:>12s}")
     cal = data["calibration"]
     lump = data["lumped_check"]
+    ratio = lump["effective_mass_kg"] / lump["mass_kg"]
     lines += [
         "",
         "as_printed: eq. 1-7 as written (eq. 5's SI number read as N/m, eq. 3 secant, m = 1.2 g).",
         "calibrated: Maxwell-stress eq. 4, tangent stiffness in eq. 7, and three fitted factors:",
         f"  force_factor               = {cal['force_factor']:.4f}  (fitted to 15 mN at 220 V)",
-        f"  tensioner_stiffness_factor = {cal['tensioner_stiffness_factor']:.4f}  "
-        "(fitted to 82 um at 220 V)",
-        f"  mass_factor                = {cal['mass_factor']:.4f}  (fitted to 86 Hz: "
-        "effective moving mass)",
-        "lumped check: 15 mN / 82 um = "
-        f"{lump['stiffness_from_statics_N_per_m']:.1f} N/m; with m = {lump['mass_kg'] * 1e3:.2f} g "
-        f"that resonates at {lump['frequency_with_full_mass_Hz']:.1f} Hz, not "
-        f"{lump['measured_frequency_Hz']:.0f} Hz;",
-        f"  the measurements agree only with an effective mass of "
-        f"{lump['effective_mass_kg'] * 1e3:.3f} g ({lump['effective_mass_kg'] / lump['mass_kg']:.0%}).",
-        f"stroke: mass-spring-damper, Q = {data['quality_factor']:g} (estimate, range 2-20); "
-        "efficiency: reference drive into R-C.",
+        f"  tensioner_stiffness_factor = {cal['tensioner_stiffness_factor']:.4f}  (fitted to 82 um)",
+        f"  mass_factor                = {cal['mass_factor']:.4f}  (fitted to 86 Hz)",
+        (
+            f"lumped check: 15 mN / 82 um = {lump['stiffness_from_statics_N_per_m']:.1f} N/m;"
+            f" with m = {lump['mass_kg'] * 1e3:.2f} g that resonates at"
+            f" {lump['frequency_with_full_mass_Hz']:.1f} Hz, not"
+            f" {lump['measured_frequency_Hz']:.0f} Hz;"
+        ),
+        (
+            "  the measurements agree only with an effective mass of"
+            f" {lump['effective_mass_kg'] * 1e3:.3f} g ({ratio:.0%})."
+        ),
+        (
+            f"stroke: mass-spring-damper, Q = {data['quality_factor']:g} (estimate, range 2-20);"
+            " efficiency: reference drive into R-C."
+        ),
     ]
     return "\n".join(lines)
 
@@ -119,17 +124,40 @@ def _jsonable(data: dict[str, Any]) -> dict[str, Any]:
 
 
 @main.command()
-@click.option("--voltage", "voltage", type=float, default=220.0, show_default=True,
-              help="Voltage U across each layer [V].")
+@click.option(
+    "--voltage",
+    "voltage",
+    type=float,
+    default=220.0,
+    show_default=True,
+    help="Voltage U across each layer [V].",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (SI units) instead of a table.")
-@click.option("--sweep-voltage", is_flag=True,
-              help="Also write displacement and force against 0-220 V (Fig. 4a-b) to --out.")
-@click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
-              help="Override a TS-DEA parameter (SI units), e.g. --set mass_kg=1.0e-3.")
-@click.option("--quality-factor", type=float, default=None,
-              help="Mechanical Q of the first mode [1] (default: the documented estimate).")
-@click.option("--out", type=click.Path(path_type=Path), default=Path("reports/dea"),
-              show_default=True, help="Folder for --sweep-voltage.")
+@click.option(
+    "--sweep-voltage",
+    is_flag=True,
+    help="Also write displacement and force against 0-220 V (Fig. 4a-b) to --out.",
+)
+@click.option(
+    "--set",
+    "overrides",
+    multiple=True,
+    metavar="NAME=VALUE",
+    help="Override a TS-DEA parameter (SI units), e.g. --set mass_kg=1.0e-3.",
+)
+@click.option(
+    "--quality-factor",
+    type=float,
+    default=None,
+    help="Mechanical Q of the first mode [1] (default: the documented estimate).",
+)
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path),
+    default=Path("reports/dea"),
+    show_default=True,
+    help="Folder for --sweep-voltage.",
+)
 def dea(
     voltage: float,
     as_json: bool,
@@ -159,7 +187,9 @@ def dea(
             writer = csv.writer(text, lineterminator="\n")
             writer.writerow(["voltage_V"] + [f"{m}_{q_}" for m in sweep for q_ in sweep[m]])
             for i, u in enumerate(volts):
-                writer.writerow([f"{u:.6g}"] + [f"{sweep[m][q_][i]:.6e}" for m in sweep for q_ in sweep[m]])
+                writer.writerow(
+                    [f"{u:.6g}"] + [f"{sweep[m][q_][i]:.6e}" for m in sweep for q_ in sweep[m]]
+                )
             with dio.atomic_directory(out) as tmp:
                 dio.write_bytes_atomic(tmp / "voltage-sweep.png", png)
                 dio.write_text_atomic(tmp / "voltage-sweep.csv", text.getvalue())

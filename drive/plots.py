@@ -7,10 +7,10 @@ import io
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from drive.dea.params import PAPER_MEASURED, PAPER_VOLTAGE_V  # noqa: E402
+from drive.dea.params import PAPER_MEASURED, PAPER_VOLTAGE_V
 
 
 def _png(fig: plt.Figure) -> bytes:
@@ -26,17 +26,29 @@ def voltage_sweep_png(voltages_V: np.ndarray, sweep: dict[str, dict[str, np.ndar
     styles = {"as_printed": ("tab:gray", "--"), "calibrated": ("tab:blue", "-")}
     for mode, data in sweep.items():
         colour, line = styles.get(mode, ("k", "-"))
-        ax_d.plot(voltages_V, data["displacement_m"] * 1e6, line, color=colour, label=f"model, {mode}")
-        ax_f.plot(voltages_V, data["blocking_force_N"] * 1e3, line, color=colour, label=f"model, {mode}")
+        ax_d.plot(
+            voltages_V, data["displacement_m"] * 1e6, line, color=colour, label=f"model, {mode}"
+        )
+        ax_f.plot(
+            voltages_V, data["blocking_force_N"] * 1e3, line, color=colour, label=f"model, {mode}"
+        )
     ax_d.plot(
-        [PAPER_VOLTAGE_V], [PAPER_MEASURED["displacement_m"].value * 1e6], "o", color="tab:red",
+        [PAPER_VOLTAGE_V],
+        [PAPER_MEASURED["displacement_m"].value * 1e6],
+        "o",
+        color="tab:red",
         label="paper, measured maximum",
     )
     ax_f.plot(
-        [PAPER_VOLTAGE_V], [PAPER_MEASURED["blocking_force_N"].value * 1e3], "o", color="tab:red",
+        [PAPER_VOLTAGE_V],
+        [PAPER_MEASURED["blocking_force_N"].value * 1e3],
+        "o",
+        color="tab:red",
         label="paper, measured maximum",
     )
-    ax_d.set(xlabel="voltage U [V]", ylabel="static displacement [µm]", title="Displacement (Fig. 4a)")
+    ax_d.set(
+        xlabel="voltage U [V]", ylabel="static displacement [µm]", title="Displacement (Fig. 4a)"
+    )
     ax_f.set(xlabel="voltage U [V]", ylabel="blocking force [mN]", title="Blocking force (Fig. 4b)")
     for ax in (ax_d, ax_f):
         ax.grid(True, alpha=0.3)

@@ -9,7 +9,13 @@
 
 from __future__ import annotations
 
-from drive.dea.dynamics import QUALITY_FACTOR, Oscillator, oscillator, reference_drive, reference_stroke
+from drive.dea.dynamics import (
+    QUALITY_FACTOR,
+    Oscillator,
+    oscillator,
+    reference_drive,
+    reference_stroke,
+)
 from drive.dea.params import (
     MODES,
     PAPER,

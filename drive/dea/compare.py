@@ -48,7 +48,9 @@ def _paper_figures(voltage_V: float) -> dict[str, float | None]:
         "blocking_force_N": PAPER_MEASURED["blocking_force_N"].value if at_paper_voltage else None,
         "cutoff_frequency_Hz": PAPER_MEASURED["cutoff_frequency_Hz"].value,
         "reference_stroke_pp_m": None,
-        "mechanical_power_W": PAPER_MEASURED["mechanical_power_W"].value if at_paper_voltage else None,
+        "mechanical_power_W": PAPER_MEASURED["mechanical_power_W"].value
+        if at_paper_voltage
+        else None,
         "efficiency": PAPER_MEASURED["efficiency"].value if at_paper_voltage else None,
     }
 
@@ -82,7 +84,11 @@ def compare_with_paper(
         )
         if voltage_V > 0:
             eff = actuator_efficiency(
-                t, v_term, current, PAPER_FREQUENCY_HZ, summary.blocking_force_N,
+                t,
+                v_term,
+                current,
+                PAPER_FREQUENCY_HZ,
+                summary.blocking_force_N,
                 summary.displacement_m,
             )
             figures["mechanical_power_W"] = eff.mechanical_power_W
@@ -116,7 +122,10 @@ def voltage_sweep(
     for mode in MODES:
         result[mode] = {
             "displacement_m": np.array(
-                [statics.static_displacement(params, float(u), mode, calibration) for u in voltages_V]
+                [
+                    statics.static_displacement(params, float(u), mode, calibration)
+                    for u in voltages_V
+                ]
             ),
             "blocking_force_N": np.array(
                 [statics.blocking_force(params, float(u), mode, calibration) for u in voltages_V]

@@ -92,11 +92,11 @@ class Oscillator:
         """x/x_s at each frequency: ω_n²/(ω_n² − ω² + jωω_n/Q) [1]."""
         w = 2.0 * math.pi * np.asarray(frequency_Hz, dtype=float)
         wn = 2.0 * math.pi * self.natural_frequency_Hz
-        return wn**2 / (wn**2 - w**2 + 1j * w * wn / self.quality_factor)
+        return np.asarray(wn**2 / (wn**2 - w**2 + 1j * w * wn / self.quality_factor), dtype=complex)
 
-    def respond(self, time_s: ArrayLike, voltage_V: ArrayLike, max_step_s: float | None = None) -> tuple[
-        NDArray[np.float64], NDArray[np.float64]
-    ]:
+    def respond(
+        self, time_s: ArrayLike, voltage_V: ArrayLike, max_step_s: float | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Displacement from rest (x = x' = 0 at the first sample) under V_C(t).
 
         Parameters
@@ -125,7 +125,7 @@ class Oscillator:
         if max_step_s is not None:
             step = min(step, max_step_s)
         step = min(step, float(np.median(np.diff(t))))
-        n = int(math.ceil((t[-1] - t[0]) / step)) + 1
+        n = math.ceil((t[-1] - t[0]) / step) + 1
         grid = t[0] + np.arange(n) * step
         grid[-1] = min(grid[-1], t[-1])
         u = self.static_displacement(np.interp(grid, t, v))

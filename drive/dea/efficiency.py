@@ -68,7 +68,9 @@ def actuator_efficiency(
     span = float(t[-1] - t[0])
     periods = span * frequency_Hz
     if periods < 0.99 or abs(periods - round(periods)) > 0.01:
-        raise InputError("time_s", f"span of {periods:.4g} periods", "a whole number of periods (±1 %)")
+        raise InputError(
+            "time_s", f"span of {periods:.4g} periods", "a whole number of periods (±1 %)"
+        )
     p_in = float(trapezoid(u * i, t)) / span
     if p_in <= 0:
         raise InputError("current_A", p_in, "the mean input power must be > 0 W")

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 
 from scipy.optimize import brentq
 
-from drive.dea.params import PAPER_CALIBRATION, Calibration, Mode, MODES, TSDEAParameters
+from drive.dea.params import MODES, PAPER_CALIBRATION, Calibration, Mode, TSDEAParameters
 from drive.errors import DriveError, InputError
 
 EQ5_IMPLICIT_LENGTH_M = 1.0
@@ -391,5 +391,7 @@ def summarize(
         natural_frequency_Hz=natural_frequency(params, mode, calibration),
         displacement_m=static_displacement(params, voltage_V, mode, calibration),
         blocking_force_N=blocking_force(params, voltage_V, mode, calibration),
-        cutoff_frequency_Hz=electrical_cutoff(params.electrode_resistance_ohm, params.capacitance_F),
+        cutoff_frequency_Hz=electrical_cutoff(
+            params.electrode_resistance_ohm, params.capacitance_F
+        ),
     )

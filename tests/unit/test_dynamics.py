@@ -21,7 +21,9 @@ def test_static_table_matches_force_balance(paper_oscillator: dynamics.Oscillato
     assert paper_oscillator.static_displacement(0.0) == 0.0
 
 
-def test_quasi_static_step_settles_on_static_displacement(paper_oscillator: dynamics.Oscillator) -> None:
+def test_quasi_static_step_settles_on_static_displacement(
+    paper_oscillator: dynamics.Oscillator,
+) -> None:
     # ring-down time Q/(pi f_n) = 18 ms; hold the step for 2 s (> 100 time constants)
     t = np.linspace(0.0, 2.0, 20001)
     v = np.where(t >= 0.01, 220.0, 0.0)
@@ -82,9 +84,11 @@ def test_reference_drive_is_the_rc_periodic_solution() -> None:
     tau = PAPER.electrode_resistance_ohm * PAPER.capacitance_F
     period = 1 / 86.0
     t = np.linspace(0.0, period, 100001)
-    v_term, v_c, i = dynamics.reference_drive(PAPER, t)
+    _, v_c, i = dynamics.reference_drive(PAPER, t)
     # periodic: continuous across the period boundary
-    assert v_c[0] == pytest.approx(dynamics.reference_drive(PAPER, np.array([period - 1e-12]))[1][0], rel=1e-6)
+    assert v_c[0] == pytest.approx(
+        dynamics.reference_drive(PAPER, np.array([period - 1e-12]))[1][0], rel=1e-6
+    )
     # the RC equation C dV/dt = (V_term - V_C)/R holds inside each half
     dv = np.gradient(v_c, t)
     inside = (np.abs(t - period / 2) > 1e-5) & (t > 1e-5) & (t < period - 1e-5)

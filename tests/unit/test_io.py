@@ -24,10 +24,9 @@ def test_interrupted_directory_keeps_the_old_one(tmp_path: Path) -> None:
     target = tmp_path / "report"
     target.mkdir()
     (target / "old.md").write_text("old")
-    with pytest.raises(KeyboardInterrupt):
-        with io.atomic_directory(target) as tmp:
-            io.write_text_atomic(tmp / "half.md", "half")
-            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt), io.atomic_directory(target) as tmp:
+        io.write_text_atomic(tmp / "half.md", "half")
+        raise KeyboardInterrupt
     assert (target / "old.md").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
 

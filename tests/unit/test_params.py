@@ -46,7 +46,9 @@ def test_every_parameter_is_cited_with_unit_and_range() -> None:
         ("shear_modulus_Pa", float("nan"), "Pa"),
     ],
 )
-def test_out_of_range_value_is_refused_naming_the_field(name: str, value: float, fragment: str) -> None:
+def test_out_of_range_value_is_refused_naming_the_field(
+    name: str, value: float, fragment: str
+) -> None:
     with pytest.raises(InputError) as info:
         with_overrides(PAPER, {name: value})
     assert info.value.field == name

@@ -49,7 +49,9 @@ def test_eq4_as_printed_is_maxwell_over_lambda_y_squared() -> None:
     length = statics.free_length(PAPER, "as_printed")
     lam_y = length / PAPER.layer_length_y_m
     printed = statics.voltage_force_y(PAPER, 220.0, length, "as_printed")
-    maxwell = statics.voltage_force_y(PAPER, 220.0, length, "calibrated") / PAPER_CALIBRATION.force_factor
+    maxwell = (
+        statics.voltage_force_y(PAPER, 220.0, length, "calibrated") / PAPER_CALIBRATION.force_factor
+    )
     assert maxwell / printed == pytest.approx(lam_y**2, rel=1e-9)
     # Maxwell by hand: 4 eps U^2 l_ax / l_az
     l_az = PAPER.layer_thickness_m / (2.5 * lam_y)
@@ -95,7 +97,9 @@ def test_displacement_grows_as_voltage_squared() -> None:
 def test_tangent_stiffness_matches_force_slope() -> None:
     length = statics.free_length(PAPER)
     h = 1e-6
-    slope = (statics.actuator_force_y(PAPER, length + h) - statics.actuator_force_y(PAPER, length - h)) / (2 * h)
+    slope = (
+        statics.actuator_force_y(PAPER, length + h) - statics.actuator_force_y(PAPER, length - h)
+    ) / (2 * h)
     assert statics.actuator_stiffness_tangent(PAPER, length) == pytest.approx(slope, rel=1e-5)
 
 

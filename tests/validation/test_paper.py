@@ -62,7 +62,9 @@ def test_three_measurements_disagree_with_the_full_mass() -> None:
     assert check.effective_mass_kg == pytest.approx(0.6265e-3, rel=1e-3)
     # the calibrated model's effective mass agrees with the lumped one within 1 %:
     # both springs differ only by the (small) Gent nonlinearity
-    assert PAPER_CALIBRATION.mass_factor * PAPER.mass_kg == pytest.approx(check.effective_mass_kg, rel=0.01)
+    assert PAPER_CALIBRATION.mass_factor * PAPER.mass_kg == pytest.approx(
+        check.effective_mass_kg, rel=0.01
+    )
 
 
 def test_geometric_capacitance_is_eleven_times_the_measured() -> None:
