@@ -1,0 +1,251 @@
+"""The only module that talks to ngspice.
+
+A deck is run as a batch subprocess, ``ngspice -b -r out.raw deck.cir``, in a
+private temporary folder: isolation, parallel runs in separate processes, no
+memory growth (the shared-library mode of PySpice 1.5 grows per run and cannot
+run in parallel; see the project's ngspice notes). The binary raw file is read
+into named arrays; ngspice's own statistics (accepted and rejected time points,
+analysis time) are read from ``rusage`` printed at the end of the run.
+
+Failures become typed errors: :class:`NgspiceMissing` when the binary is not on
+the PATH, :class:`ConvergenceError` for "timestep too small" and failed
+operating points, :class:`NgspiceError` for anything else.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import signal
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from drive.errors import DriveError
+
+NGSPICE = "ngspice"
+
+
+class NgspiceError(DriveError):
+    """ngspice failed; the message carries its own words."""
+
+
+class NgspiceMissing(NgspiceError):
+    """The ngspice binary is not installed or not on the PATH."""
+
+
+class ConvergenceError(NgspiceError):
+    """ngspice stopped: timestep too small, or no operating point."""
+
+
+class NgspiceTimeout(NgspiceError):
+    """The run exceeded its time budget and was ended."""
+
+
+@dataclass(frozen=True)
+class RawData:
+    """One analysis of a raw file: the scale vector and named vectors."""
+
+    title: str
+    plotname: str
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    data: dict[str, NDArray[np.float64]]
+
+    @property
+    def points(self) -> int:
+        """Number of (accepted, written) time points."""
+        first = next(iter(self.data.values()))
+        return int(first.size)
+
+
+@dataclass(frozen=True)
+class RunStats:
+    """What a run cost, as ngspice and the clock report it."""
+
+    wall_s: float
+    accepted_points: int | None = None
+    rejected_points: int | None = None
+    analysis_s: float | None = None
+    raw_bytes: int = 0
+    ngspice_version: str = ""
+
+
+@dataclass(frozen=True)
+class RunOutput:
+    """Result of :func:`run_deck`."""
+
+    raw: RawData
+    stats: RunStats
+    log: str = field(repr=False)
+
+
+def read_raw(path: Path) -> RawData:
+    """Read an ngspice raw file (binary or ASCII, real data) into arrays.
+
+    Vector names are lower-cased, as ngspice prints them (``v(out)``,
+    ``i(v.x1.vip)``, ``time``).
+    """
+    blob = Path(path).read_bytes()
+    header: dict[str, str] = {}
+    names: list[str] = []
+    units: list[str] = []
+    pos = 0
+    in_vars = False
+    n_vars = n_points = 0
+    while True:
+        end = blob.index(b"\n", pos)
+        line = blob[pos:end].decode("ascii", errors="replace")
+        pos = end + 1
+        if in_vars:
+            parts = line.split()
+            if len(parts) >= 3 and parts[0].isdigit():
+                names.append(parts[1].lower())
+                units.append(parts[2])
+                if len(names) == n_vars:
+                    in_vars = False
+                continue
+        key, _, value = line.partition(":")
+        key = key.strip()
+        if key == "Variables":
+            n_vars = int(header["No. Variables"])
+            n_points = int(header["No. Points"])
+            in_vars = True
+        elif key in ("Binary", "Values"):
+            if "complex" in header.get("Flags", ""):
+                raise NgspiceError(f"{path}: complex data is not supported here")
+            if key == "Binary":
+                values = np.frombuffer(blob, dtype="<f8", count=n_vars * n_points, offset=pos)
+            else:
+                tokens = blob[pos:].split()
+                values = np.array(
+                    [float(t) for k, t in enumerate(tokens) if k % (n_vars + 1) != 0], dtype=float
+                )
+            if values.size != n_vars * n_points:
+                raise NgspiceError(
+                    f"{path}: raw file holds {values.size} values, header says "
+                    f"{n_vars} x {n_points}"
+                )
+            table = values.reshape(n_points, n_vars)
+            data = {name: np.array(table[:, k]) for k, name in enumerate(names)}
+            return RawData(
+                title=header.get("Title", ""),
+                plotname=header.get("Plotname", ""),
+                names=tuple(names),
+                units=tuple(units),
+                data=data,
+            )
+        else:
+            header[key] = value.strip()
+
+
+_VERSION_RE = re.compile(r"ngspice-(\d+[\w.+-]*)")
+
+
+def ngspice_version() -> str:
+    """The installed ngspice version (``"39"`` on Debian 12), or raise NgspiceMissing."""
+    exe = shutil.which(NGSPICE)
+    if exe is None:
+        raise NgspiceMissing(
+            "ngspice is not installed or not on the PATH: install it with "
+            "'apt-get install -y ngspice libngspice0' (or run 'make run', which does)"
+        )
+    out = subprocess.run([exe, "-v"], capture_output=True, text=True, timeout=30, check=False)
+    match = _VERSION_RE.search(out.stdout + out.stderr)
+    return match.group(1) if match else "unknown"
+
+
+def _stat(log: str, name: str) -> float | None:
+    match = re.search(rf"^\s*{re.escape(name)}\s*=\s*([0-9.eE+-]+)", log, re.MULTILINE)
+    return float(match.group(1)) if match else None
+
+
+def _failure(log: str, returncode: int) -> NgspiceError:
+    lines = [ln.strip() for ln in log.splitlines() if ln.strip()]
+    keys = ("error", "too small", "singular", "no convergence", "failed", "aborted")
+    found = [ln for ln in lines if any(k in ln.lower() for k in keys)]
+    detail = "; ".join(dict.fromkeys(found[:6])) or (lines[-1] if lines else "no output")
+    text = log.lower()
+    if "timestep too small" in text or "gmin stepping failed" in text or (
+        "source stepping failed" in text
+    ):
+        return ConvergenceError(f"ngspice did not converge (exit {returncode}): {detail}")
+    return NgspiceError(f"ngspice failed (exit {returncode}): {detail}")
+
+
+def run_deck(deck: str, *, timeout_s: float = 600.0, keep_dir: Path | None = None) -> RunOutput:
+    """Run a deck in ``ngspice -b`` and return its transient data.
+
+    Parameters
+    ----------
+    deck : str
+        A complete netlist (ending in ``.end``), with ``.include`` paths absolute.
+    timeout_s : float
+        Wall-time budget [s]; past it the process group is killed and
+        :class:`NgspiceTimeout` raised.
+    keep_dir : Path, optional
+        When given, the deck and the log are copied there (the raw file is not).
+    """
+    exe = shutil.which(NGSPICE)
+    if exe is None:
+        ngspice_version()  # raises NgspiceMissing with the install hint
+    version = ngspice_version()
+    with tempfile.TemporaryDirectory(prefix="drive-sim-") as tmp:
+        work = Path(tmp)
+        (work / "deck.cir").write_text(deck if deck.endswith("\n") else deck + "\n")
+        start = time.perf_counter()
+        proc = subprocess.Popen(
+            [str(exe), "-b", "-r", "out.raw", "deck.cir"],
+            cwd=work,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            start_new_session=True,
+        )
+        try:
+            log, _ = proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            _kill(proc)
+            raise NgspiceTimeout(
+                f"ngspice ran past its time budget of {timeout_s:g} s and was ended"
+            ) from None
+        except BaseException:
+            _kill(proc)
+            raise
+        wall = time.perf_counter() - start
+        if keep_dir is not None:
+            keep_dir.mkdir(parents=True, exist_ok=True)
+            shutil.copy(work / "deck.cir", keep_dir / "deck.cir")
+            (keep_dir / "ngspice.log").write_text(log)
+        raw_path = work / "out.raw"
+        failed = proc.returncode != 0 or not raw_path.exists() or "run simulation(s) aborted" in log
+        if failed or re.search(r"timestep too small|doAnalyses: .*abort", log, re.IGNORECASE):
+            raise _failure(log, proc.returncode)
+        raw = read_raw(raw_path)
+        stats = RunStats(
+            wall_s=wall,
+            accepted_points=_int(_stat(log, "Transient timepoints")),
+            rejected_points=_int(_stat(log, "Transient rejected timepoints")),
+            analysis_s=_stat(log, "Total analysis time (seconds)"),
+            raw_bytes=raw_path.stat().st_size,
+            ngspice_version=version,
+        )
+    return RunOutput(raw=raw, stats=stats, log=log)
+
+
+def _int(value: float | None) -> int | None:
+    return None if value is None else int(value)
+
+
+def _kill(proc: subprocess.Popen[str]) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait()

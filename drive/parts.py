@@ -1,0 +1,147 @@
+"""Ratings and fitted curves of the Table 1 parts, as cited data.
+
+The SPICE models live in ``spice/`` (one file per part). This module holds what
+Python needs besides them: the ratings that the stress checks compare against,
+and the transformer's saturation curve, from which ``spice/atb322515.lib``'s
+flux table is generated (``python -m drive.parts`` prints it; a test checks that
+the file and this module agree).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.integrate import cumulative_trapezoid
+
+SPICE_DIR = Path(__file__).resolve().parent.parent / "spice"
+"""The folder of the device models [path]."""
+
+
+@dataclass(frozen=True)
+class Rating:
+    """A limit a part must stay within, with its source."""
+
+    name: str
+    limit: float
+    unit: str
+    source: str
+
+
+# Ratings used by the stress checks --------------------------------------------
+Q1_VDS_MAX = Rating("Q1 Vds", 60.0, "V", "2N7002K V(BR)DSS >= 60 V (Vishay doc 71333)")
+Q1_ID_PULSED = Rating("Q1 Id pulsed", 0.8, "A", "2N7002K IDM 0.8 A (Vishay doc 71333)")
+D1_VR_MAX = Rating(
+    "D1 reverse voltage", 300.0, "V", "2004 family VRRM 300 V (Comchip ACDST-2004S); VR 240 V"
+)
+T1_KNEE = Rating(
+    "T1 primary current (saturation knee)",
+    0.6,
+    "A",
+    "ATB322515 L(I): -20 % of L at 0.6 A, = 0.6 A rms rating (TDK ATB3225 catalog)",
+)
+Q2_ID_PULSED = Rating("Q2 Id pulsed", 0.16, "A", "BSS127 IDM 0.16 A (Diodes DS35476)")
+Q2_VDS_MAX = Rating("Q2 Vds", 600.0, "V", "BSS127 BVDSS >= 600 V (Diodes DS35476)")
+MCU_VDD_MAX = Rating("MCU VDD", 3.6, "V", "LPC1102 operating VDD 1.8-3.6 V (estimate, LPC11xx)")
+
+
+# Transformer saturation ---------------------------------------------------------
+@dataclass(frozen=True)
+class SaturationFit:
+    """Incremental inductance against DC bias, ``L(I) = L0[1 − a(1 − e^(−I/Ic))] / (1 + (I/Is)^n)``.
+
+    A fit (max error 0.045 µH) to the ATB322515 DC-bias curve digitised from the
+    TDK ATB3225 catalog's vector data (parts notes, section 1a).
+
+    Attributes
+    ----------
+    l0_H : float
+        L at zero bias [H].
+    a : float
+        Depth of the soft roll-off [1].
+    ic_A : float
+        Current scale of the roll-off [A].
+    is_A : float
+        Current of the hard saturation [A].
+    n : float
+        Sharpness of the hard saturation [1].
+    l_air_H : float
+        Floor of the incremental inductance deep in saturation [H]. Estimate:
+        the winding's air-core inductance, taken as 0.1 µH (1.4 % of L0, range
+        0.05-0.3 µH); it keeps the current finite past the table.
+    """
+
+    l0_H: float = 7.03e-6
+    a: float = 0.262
+    ic_A: float = 0.391
+    is_A: float = 1.031
+    n: float = 7.85
+    l_air_H: float = 0.1e-6
+
+    def inductance(self, current_A: NDArray[np.float64] | float) -> NDArray[np.float64]:
+        """Incremental inductance L(|I|) [H], floored at ``l_air_H``."""
+        i = np.abs(np.asarray(current_A, dtype=float))
+        fit = self.l0_H * (1 - self.a * (1 - np.exp(-i / self.ic_A))) / (1 + (i / self.is_A) ** self.n)
+        return np.maximum(fit, self.l_air_H)
+
+    def flux_table(
+        self, i_max_A: float = 1.8, step_A: float = 0.02, far_A: float = 20.0
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Flux linkage λ(I) = ∫ L dI, odd in I, for a PWL inverse table.
+
+        Returns
+        -------
+        (flux_Vs, current_A) : arrays
+            λ [V·s] increasing, and I [A], from −``far_A`` to +``far_A``.
+        """
+        i = np.arange(0.0, i_max_A + step_A / 2, step_A)
+        fine = np.linspace(0.0, i_max_A, 20001)
+        lam_fine = cumulative_trapezoid(self.inductance(fine), fine, initial=0.0)
+        lam = np.interp(i, fine, lam_fine)
+        # beyond the table the floor slope continues to far_A
+        i = np.append(i, far_A)
+        lam = np.append(lam, lam[-1] + float(self.inductance(i_max_A)) * (far_A - i_max_A))
+        return np.concatenate([-lam[:0:-1], lam]), np.concatenate([-i[:0:-1], i])
+
+    def energy(self, current_A: float) -> float:
+        """Stored energy ∫ I L(I) dI at a current [J]."""
+        fine = np.linspace(0.0, abs(current_A), 4001)
+        return float(np.trapezoid(fine * self.inductance(fine), fine))
+
+    def current_after(self, volt_seconds: float) -> float:
+        """Current reached after applying a volt-second product from zero [A]."""
+        lam, cur = self.flux_table()
+        return float(np.interp(volt_seconds, lam, cur))
+
+
+ATB322515 = SaturationFit()
+"""The ATB322515-0110's saturation fit (parts notes, section 1a)."""
+
+
+def atb322515_pwl_table(fit: SaturationFit = ATB322515) -> str:
+    """The flux table of ``spice/atb322515.lib``: pairs of λ [V·µs] and I [A]."""
+    lam, cur = fit.flux_table()
+    pairs = [f"{x * 1e6:.6g},{y:.6g}" for x, y in zip(lam, cur, strict=True)]
+    lines = []
+    for k in range(0, len(pairs), 6):
+        lines.append("+ " + ", ".join(pairs[k : k + 6]) + ("," if k + 6 < len(pairs) else ""))
+    return "\n".join(lines)
+
+
+def magnetizing_energy_check(fit: SaturationFit = ATB322515) -> dict[str, float]:
+    """λ and stored energy at the parts notes' tabulated currents (for tests)."""
+    out: dict[str, float] = {}
+    lam, cur = fit.flux_table()
+    for amps in (0.3, 0.5, 0.6, 0.8, 1.0):
+        out[f"lambda_Vus_{amps}"] = float(np.interp(amps, cur, lam)) * 1e6
+        out[f"energy_uJ_{amps}"] = fit.energy(amps) * 1e6
+    return out
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(atb322515_pwl_table())
+    print({k: round(v, 3) for k, v in magnetizing_energy_check().items()})
+    print("L0 check", math.isclose(float(ATB322515.inductance(0.0)), 7.03e-6))
