@@ -205,5 +205,61 @@ def dea(
         click.echo(f"wrote {path}", err=as_json)
 
 
+# run ---------------------------------------------------------------------------
+@main.command()
+@click.argument("scene", required=False)
+@click.option("--json", "as_json", is_flag=True, help="Print the figures as JSON (SI units).")
+@click.option("--out", type=click.Path(path_type=Path), default=None,
+              help="Report folder [default: reports/<scene name>].")
+@click.option("--no-report", is_flag=True, help="Print only; write no report folder.")
+@click.option("--preset", type=click.Choice(["reference", "accurate", "fast"]), default=None,
+              help="Accuracy preset (overrides the scene's).")
+@click.option("--quality-factor", type=float, default=None,
+              help="Mechanical Q of the TS-DEA for the stroke [1].")
+def run(
+    scene: str | None,
+    as_json: bool,
+    out: Path | None,
+    no_report: bool,
+    preset: str | None,
+    quality_factor: float | None,
+) -> None:
+    """Simulate a scene (default: the paper's demonstration) and report per channel.
+
+    SCENE is a built-in scene name (paper-demo, three-channel) or a path to a
+    scene TOML file.
+    """
+    import dataclasses
+
+    from drive import scene as scene_mod
+    from drive.dea import dynamics
+    from drive.pipeline import Simulation
+    from drive.report import channel_lines, header_lines
+
+    def progress(message: str) -> None:
+        click.echo(message, err=True)
+
+    try:
+        sc = scene_mod.resolve(scene)
+        if preset is not None:
+            sc = dataclasses.replace(sc, preset=preset)  # type: ignore[arg-type]
+        q = dynamics.QUALITY_FACTOR if quality_factor is None else quality_factor
+        if not (math.isfinite(q) and 0.5 < q <= 1000.0):
+            raise InputError("--quality-factor", q, "must lie in (0.5, 1000]")
+        result = Simulation(sc, quality_factor=q, progress=progress).run()
+        folder = None
+        if not no_report:
+            folder = result.report(out if out is not None else Path("reports") / sc.name)
+    except DriveError as err:
+        _fail(err)
+        return
+    if as_json:
+        click.echo(json.dumps(result.as_dict(), indent=2))
+    else:
+        click.echo("\n".join(header_lines(result) + [""] + channel_lines(result)))
+    if folder is not None:
+        click.echo(f"report: {folder}/summary.md", err=as_json)
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -230,8 +230,8 @@ def run_deck(deck: str, *, timeout_s: float = 600.0, keep_dir: Path | None = Non
         raw = read_raw(raw_path)
         stats = RunStats(
             wall_s=wall,
-            accepted_points=_int(_stat(log, "Transient timepoints")),
-            rejected_points=_int(_stat(log, "Transient rejected timepoints")),
+            accepted_points=_int(_stat(log, "Accepted timepoints")),
+            rejected_points=_int(_stat(log, "Rejected timepoints")),
             analysis_s=_stat(log, "Total analysis time (seconds)"),
             raw_bytes=raw_path.stat().st_size,
             ngspice_version=version,

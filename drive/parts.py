@@ -145,3 +145,48 @@ if __name__ == "__main__":  # pragma: no cover
     print(atb322515_pwl_table())
     print({k: round(v, 3) for k, v in magnetizing_energy_check().items()})
     print("L0 check", math.isclose(float(ATB322515.inductance(0.0)), 7.03e-6))
+
+
+def subckt_defaults(library: str, name: str) -> dict[str, float]:
+    """Default parameters of a subcircuit in ``spice/<library>``, parsed from its
+    ``.subckt ... params:`` line and continuation lines [SI units].
+
+    The ``.lib`` file is the one source of these values; Python reads them back
+    for the analysis (the energy audit) instead of keeping a second copy.
+    """
+    text = (SPICE_DIR / library).read_text()
+    lines = text.splitlines()
+    for k, line in enumerate(lines):
+        words = line.split()
+        if len(words) >= 2 and words[0].lower() == ".subckt" and words[1].lower() == name.lower():
+            chunk = [line]
+            for nxt in lines[k + 1 :]:
+                if nxt.startswith("+"):
+                    chunk.append(nxt[1:])
+                else:
+                    break
+            joined = " ".join(chunk)
+            if "params:" not in joined:
+                return {}
+            body = joined.split("params:", 1)[1]
+            out: dict[str, float] = {}
+            for token in body.split():
+                key, _, value = token.partition("=")
+                out[key.lower()] = spice_number(value)
+            return out
+    raise KeyError(f"no .subckt {name} in spice/{library}")
+
+
+_SCALE = {"t": 1e12, "g": 1e9, "meg": 1e6, "k": 1e3, "m": 1e-3, "u": 1e-6, "n": 1e-9,
+          "p": 1e-12, "f": 1e-15}
+
+
+def spice_number(text: str) -> float:
+    """A SPICE number with its scale suffix (``0.41meg``, ``10p``, ``2.5``) as a float."""
+    import re
+
+    match = re.fullmatch(r"([-+]?[0-9.]+(?:e[-+]?\d+)?)(meg|[tgkmunpf])?[a-z]*", text.strip().lower())
+    if match is None:
+        raise ValueError(f"not a SPICE number: {text!r}")
+    value = float(match.group(1))
+    return value * _SCALE[match.group(2)] if match.group(2) else value

@@ -61,3 +61,133 @@ def voltage_sweep_png(voltages_V: np.ndarray, sweep: dict[str, dict[str, np.ndar
         fontsize=9,
     )
     return _png(fig)
+
+
+# Run reports ---------------------------------------------------------------------
+def _envelope(t: np.ndarray, y: np.ndarray, bins: int = 3000) -> tuple[np.ndarray, np.ndarray]:
+    """Min-max envelope of a long signal: two points per bin, no peak lost."""
+    if t.size <= 2 * bins:
+        return t, y
+    edges = np.linspace(t[0], t[-1], bins + 1)
+    idx = np.clip(np.searchsorted(t, edges), 0, t.size)
+    ts, ys = [], []
+    for a, b in zip(idx[:-1], idx[1:], strict=True):
+        if b <= a:
+            continue
+        seg = y[a:b]
+        lo, hi = int(np.argmin(seg)), int(np.argmax(seg))
+        for k in sorted((lo, hi)):
+            ts.append(t[a + k])
+            ys.append(seg[k])
+    return np.asarray(ts), np.asarray(ys)
+
+
+def overview_png(result) -> bytes:  # type: ignore[no-untyped-def]
+    """V_C and terminal voltage per channel over the run, and the shared rail."""
+    wave = result.waveforms
+    scene = result.scene
+    n = len(result.channels)
+    fig, axes = plt.subplots(n + 1, 1, figsize=(10, 2.6 * (n + 1)), sharex=True,
+                             constrained_layout=True)
+    t = wave.time_s
+    for ax, ch in zip(axes[:-1], result.channels, strict=True):
+        k = ch.channel_id
+        tt, vo = _envelope(t, wave[f"v(out{k})"])
+        ax.plot(tt * 1e3, vo, color="tab:gray", lw=0.7, label="terminal V(out) (C1)")
+        tt, vc = _envelope(t, wave[f"v(vc{k})"])
+        ax.plot(tt * 1e3, vc, color="tab:blue", lw=1.2, label="V_C (inside 0.41 Mohm)")
+        ax.axhline(scene.target_voltage_V, color="tab:red", ls="--", lw=0.8, label="target")
+        ax.set_ylabel(f"channel {k} [V]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="lower right", fontsize=8)
+        ax.set_title(
+            f"channel {k}: V_C peak {ch.final.v_c_peak_V:.1f} V, "
+            f"residual {ch.final.discharge_residual(scene.target_voltage_V) * 100:.1f} %",
+            fontsize=9,
+        )
+    ax = axes[-1]
+    tt, vb = _envelope(t, wave["v(vbus)"])
+    ax.plot(tt * 1e3, vb, color="tab:green", lw=0.8)
+    ax.axhline(scene.cell.open_circuit_voltage_V, color="k", ls=":", lw=0.8, label="cell EMF")
+    ax.set_ylabel("rail V(vbus) [V]")
+    ax.set_xlabel("time [ms]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(f"shared cell rail: {result.vbus_min_V:.3f} to {result.vbus_max_V:.3f} V", fontsize=9)
+    fig.suptitle(f"{scene.name}: {scene.description}", fontsize=10)
+    return _png(fig)
+
+
+def switching_png(result) -> bytes:  # type: ignore[no-untyped-def]
+    """Gate, drain and primary current over the first PWM pulses of the last cycle."""
+    wave = result.waveforms
+    scene = result.scene
+    ch = result.channels[0]
+    k = ch.channel_id
+    channel = next(c for c in scene.active_channels if c.id == k)
+    period = 1.0 / channel.charge.pwm_frequency_Hz
+    start = ch.final.start_s
+    w = wave.window(start, start + 6 * period)
+    t_us = (w.time_s - start) * 1e6
+    panels = []
+    if w.has(f"v(x{k}.g1)"):
+        panels.append((f"v(x{k}.g1)", "Q1 gate [V]", "tab:purple"))
+    if w.has(f"v(x{k}.drain)"):
+        panels.append((f"v(x{k}.drain)", "Q1 drain [V]", "tab:orange"))
+    panels.append((f"i(v.x{k}.vip)", "primary current [A]", "tab:blue"))
+    panels.append((f"v(out{k})", "terminal V(out) [V]", "tab:gray"))
+    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 2.0 * len(panels)), sharex=True,
+                             constrained_layout=True)
+    for ax, (name, label, colour) in zip(axes, panels, strict=True):
+        ax.plot(t_us, w[name], color=colour, lw=0.9)
+        ax.set_ylabel(label, fontsize=8)
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel(f"time from the start of cycle {ch.final.index + 1} [us]")
+    fig.suptitle(
+        f"{scene.name}, channel {k}: first PWM pulses of the last cycle "
+        f"({channel.charge.on_time_s * 1e6:g} us on, {channel.charge.pwm_frequency_Hz / 1e3:g} kHz)",
+        fontsize=10,
+    )
+    return _png(fig)
+
+
+def stroke_png(result) -> bytes:  # type: ignore[no-untyped-def]
+    """Displacement in periodic steady state against the reference drive."""
+    from drive.dea import dynamics
+    from drive.pipeline import dea_parameters
+
+    wave = result.waveforms
+    scene = result.scene
+    params = dea_parameters(scene)
+    period = scene.period_s
+    n = 2048
+    grid = np.arange(n) * (period / n)
+    fig, (ax_v, ax_x) = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
+    vmax = max(1.5 * scene.target_voltage_V, max(ch.final.v_c_peak_V for ch in result.channels) * 1.01)
+    osc = dynamics.oscillator(params, quality_factor=result.quality_factor, max_voltage_V=vmax)
+    _, v_ref, _ = dynamics.reference_drive(params, grid, scene.target_voltage_V,
+                                           scene.actuation_frequency_Hz)
+    x_ref = osc.periodic_response(v_ref, period)
+    ax_v.plot(grid * 1e3, v_ref, "k--", lw=1, label="reference drive V_C")
+    ax_x.plot(grid * 1e3, (x_ref - x_ref.mean()) * 1e6, "k--", lw=1,
+              label=f"reference: {np.ptp(x_ref) * 1e6:.0f} um pp")
+    for ch in result.channels:
+        k = ch.channel_id
+        start = ch.final.start_s
+        v = np.interp(start + grid, wave.time_s, wave[f"v(vc{k})"])
+        x = osc.periodic_response(v, period)
+        ax_v.plot(grid * 1e3, v, lw=1.2, label=f"channel {k} V_C")
+        ax_x.plot(grid * 1e3, (x - x.mean()) * 1e6, lw=1.2,
+                  label=f"channel {k}: {np.ptp(x) * 1e6:.0f} um pp")
+    ax_v.set_ylabel("V_C [V]")
+    ax_x.set_ylabel("displacement about the mean [um]")
+    ax_x.set_xlabel("time within the cycle [ms]")
+    for ax in (ax_v, ax_x):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    fig.suptitle(
+        f"{scene.name}: TS-DEA stroke in periodic steady state at {scene.actuation_frequency_Hz:g} Hz "
+        f"(calibrated model, Q = {result.quality_factor:g})",
+        fontsize=10,
+    )
+    return _png(fig)

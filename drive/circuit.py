@@ -1,0 +1,229 @@
+"""Assemble the ngspice deck of a scene (PySpice), with only what the scene uses.
+
+The deck is self-contained: the device models of ``spice/`` that the scene
+needs are inlined at its head, so the file written beside a report runs as it
+is in plain ``ngspice -b``. PySpice builds the top level: the cell and the
+shared 10 µF capacitor, the MCU supply, the timing sources of each active
+channel, and one ``flyback_channel`` subcircuit per active channel. Idle
+channels are left out (their switches are off and their outputs at 0 V: the
+only coupling they could add is leakage from the rail, below a nA).
+
+Top-level nets: ``vbus`` (the cell rail), ``vdd`` (MCU supply), and per channel
+k: ``outk`` (C1, DEA terminal), ``vck`` (V_C), ``pwmk``, ``chgk``, ``disk``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from PySpice.Spice.Netlist import Circuit
+
+from drive.parts import SPICE_DIR
+from drive.scene import Channel, Scene
+
+EDGE_TIME_S = 10e-9
+"""Rise and fall time of the MCU's timing edges [s] (estimate: an LPC11xx pin
+into a small gate switches in a few ns; 10 ns keeps the edges resolvable)."""
+
+
+@dataclass(frozen=True)
+class AccuracyPreset:
+    """ngspice settings of an accuracy preset.
+
+    Attributes
+    ----------
+    reltol : float
+        ngspice RELTOL [1].
+    max_step_per_pwm : float
+        TMAX as a fraction of the shortest PWM period [1].
+    method : str
+        Integration method, ``gear`` or ``trap``.
+    """
+
+    name: str
+    reltol: float
+    max_step_per_pwm: float
+    method: str
+    vntol_V: float = 1e-6
+    abstol_A: float = 1e-12
+
+
+PRESETS: dict[str, AccuracyPreset] = {
+    "reference": AccuracyPreset("reference", reltol=1e-4, max_step_per_pwm=1 / 200, method="trap"),
+    "accurate": AccuracyPreset("accurate", reltol=1e-3, max_step_per_pwm=1 / 40, method="gear"),
+    "fast": AccuracyPreset("fast", reltol=3e-3, max_step_per_pwm=1 / 10, method="gear"),
+}
+"""Provisional settings; the benchmark (``drive-sim bench``) measures what each costs and errs."""
+
+LIBRARIES = {
+    "q1": "2n7002k.lib",
+    "q2": "bss127s.lib",
+    "t1": "atb322515.lib",
+    "d1": "cmsd2004s.lib",
+    "cell": "lp311013.lib",
+    "mcu": "lpc1102.lib",
+    "dea": "dea.lib",
+    "channel": "channel.lib",
+}
+
+
+@dataclass(frozen=True)
+class ChannelTiming:
+    """Absolute timing of one channel's sources [s]."""
+
+    channel: Channel
+    start_s: float
+    pwm_period_s: float
+    charge_window_s: float
+    discharge_start_s: float
+    discharge_on_s: float
+
+
+def channel_timing(scene: Scene, channel: Channel) -> ChannelTiming:
+    """When each of a channel's phases starts and how long it lasts."""
+    period = scene.period_s
+    start = channel.phase_deg / 360.0 * period
+    pwm_period = 1.0 / channel.charge.pwm_frequency_Hz
+    window = scene.charge_window_s(channel)
+    if channel.charge.mode == "burst":
+        assert channel.charge.burst_pulses is not None
+        # close the window half-way through the gap after the last pulse
+        n = channel.charge.burst_pulses
+        window = min(window, (n - 1) * pwm_period + 0.5 * (pwm_period + channel.charge.on_time_s))
+    return ChannelTiming(
+        channel=channel,
+        start_s=start,
+        pwm_period_s=pwm_period,
+        charge_window_s=window,
+        discharge_start_s=start + scene.charge_window_s(channel) + channel.discharge.delay_s,
+        discharge_on_s=scene.discharge_on_time_s(channel),
+    )
+
+
+def stop_time(scene: Scene, cycles: int) -> float:
+    """Simulated time for ``cycles`` full cycles of every channel [s]."""
+    latest = max(channel_timing(scene, c).start_s for c in scene.active_channels)
+    return latest + cycles * scene.period_s
+
+
+def saved_vectors(scene: Scene) -> list[str]:
+    """The vectors the scene's outputs need, and no others."""
+    vectors = ["v(vbus)", "i(vcs)"]
+    for ch in scene.active_channels:
+        k = ch.id
+        vectors += [f"v(vc{k})", f"v(out{k})", f"i(v.x{k}.vip)"]
+        if scene.outputs.stress:
+            vectors += [f"v(x{k}.drain)", f"v(x{k}.s2)", f"i(v.x{k}.vq2)"]
+        if scene.outputs.plots:
+            vectors += [f"v(x{k}.g1)", f"v(x{k}.g2)"]
+    if scene.outputs.stress:
+        vectors.append("v(vdd)")
+    if scene.outputs.energy_audit:
+        from drive.analysis import audit_vectors
+
+        for ch in scene.active_channels:
+            vectors += audit_vectors(ch.id)
+    return list(dict.fromkeys(vectors))
+
+
+def _pulse(circuit: Circuit, name: str, node: str, delay: float, width: float, period: float) -> None:
+    circuit.PulseVoltageSource(
+        name, node, circuit.gnd,
+        initial_value=0, pulsed_value=1,
+        delay_time=delay, rise_time=EDGE_TIME_S, fall_time=EDGE_TIME_S,
+        pulse_width=max(width - EDGE_TIME_S, EDGE_TIME_S), period=period,
+    )
+
+
+def build_circuit(scene: Scene) -> Circuit:
+    """The PySpice top level of a scene (without the inlined libraries)."""
+    c = Circuit(f"drive-sim {scene.name}")
+    cell = scene.cell
+    c.X("B", "lp311013", "cellp", c.gnd,
+        voc=cell.open_circuit_voltage_V, rint=cell.internal_resistance_ohm)
+    c.V("cs", "cellp", "vbus", 0)
+    c.C("bus", "vbus", "vbesr", cell.bus_capacitance_F)
+    c.R("besr", "vbesr", c.gnd, 0.01)  # ESR of the 10 uF ceramic [ohm], estimate
+    mcu = scene.mcu
+    if mcu.supply == "regulator":
+        c.X("sup", "mcu_supply_regulated", "vbus", "vdd", c.gnd,
+            vreg=mcu.regulator_voltage_V, imcu=mcu.supply_current_A)
+    else:
+        c.X("sup", "mcu_supply_cell", "vbus", "vdd", c.gnd, imcu=mcu.supply_current_A)
+    period = scene.period_s
+    for ch in scene.active_channels:
+        k = ch.id
+        tm = channel_timing(scene, ch)
+        _pulse(c, f"pwm{k}", f"pwm{k}", tm.start_s, ch.charge.on_time_s, tm.pwm_period_s)
+        _pulse(c, f"chg{k}", f"chg{k}", tm.start_s, tm.charge_window_s, period)
+        _pulse(c, f"dis{k}", f"dis{k}", tm.discharge_start_s, tm.discharge_on_s, period)
+        if mcu.gate_resistor_topology == "pulldown":
+            gates = {"rgser": 1e-3, "rgpd": 10e3}
+        else:
+            gates = {"rgser": 10e3, "rgpd": 1e12}
+        load = scene.load
+        c.X(
+            str(k), "flyback_channel",
+            "vbus", c.gnd, "vdd", f"pwm{k}", f"chg{k}", f"dis{k}", f"out{k}", f"vc{k}",
+            regulate=1 if ch.charge.mode == "regulate" else 0,
+            vtarget=scene.target_voltage_V,
+            tsense=ch.charge.sense_delay_s,
+            rout=mcu.output_resistance_ohm,
+            r_dea=load.resistance_ohm,
+            c_dea=load.capacitance_F,
+            rleak=load.leakage_ohm if load.leakage_ohm is not None else 1e15,
+            **gates,
+        )
+    return c
+
+
+def _libraries(scene: Scene) -> str:
+    chunks = []
+    for key in ("q1", "q2", "t1", "d1", "cell", "mcu", "dea", "channel"):
+        path = SPICE_DIR / LIBRARIES[key]
+        chunks.append(f"* ---- {LIBRARIES[key]} (inlined from spice/) ----\n{path.read_text()}")
+    return "\n".join(chunks)
+
+
+def analysis_lines(scene: Scene, cycles: int, preset: AccuracyPreset | None = None) -> list[str]:
+    """The ``.options``, ``.save`` and ``.tran`` lines."""
+    preset = preset or PRESETS[scene.preset]
+    pwm = min(1.0 / c.charge.pwm_frequency_Hz for c in scene.active_channels)
+    tmax = pwm * preset.max_step_per_pwm
+    tstop = stop_time(scene, cycles)
+    lines = [
+        f".options reltol={preset.reltol:g} abstol={preset.abstol_A:g} vntol={preset.vntol_V:g} "
+        f"method={preset.method} acct",
+        ".save " + " ".join(saved_vectors(scene)),
+        f".tran {tmax:.6g} {tstop:.9g} 0 {tmax:.6g}",
+    ]
+    return lines
+
+
+def build_deck(scene: Scene, cycles: int, preset: AccuracyPreset | None = None) -> str:
+    """The complete, self-contained deck text of a scene."""
+    circuit = build_circuit(scene)
+    body = str(circuit).splitlines()
+    title, elements = body[0], body[1:]
+    preset = preset or PRESETS[scene.preset]
+    header = [
+        title,
+        f"* scene {scene.name}: {scene.description}",
+        f"* {cycles} cycles at {scene.actuation_frequency_Hz:g} Hz, preset {preset.name}",
+        "* generated by drive-sim; runs as it is in: ngspice -b -r out.raw deck.cir",
+    ]
+    lines = header + [_libraries(scene)] + elements + analysis_lines(scene, cycles, preset)
+    lines.append(".end")
+    return "\n".join(lines) + "\n"
+
+
+def cycles_for(scene: Scene) -> int:
+    """Cycles of the first run of a scene."""
+    return scene.duration.cycles
+
+
+def pwm_pulses_per_cycle(scene: Scene, channel: Channel) -> int:
+    """How many PWM periods fit in a channel's charge window [1]."""
+    tm = channel_timing(scene, channel)
+    return math.floor(tm.charge_window_s / tm.pwm_period_s + 1e-9)

@@ -1,0 +1,377 @@
+"""The runner chain: scene → deck → ngspice → waveforms → metrics → DEA model → result.
+
+Library use, three lines::
+
+    sim = drive.Simulation(drive.scene.resolve("paper-demo"))
+    result = sim.run()
+    result.report("reports/paper-demo")
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drive import __version__, analysis, circuit, engine
+from drive.analysis import CycleMetrics, StressCheck, Waveforms
+from drive.dea import dynamics
+from drive.dea.params import PAPER, TSDEAParameters, with_overrides
+from drive.scene import Scene
+
+Progress = Callable[[str], None]
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One ngspice run of a scene."""
+
+    cycles: int
+    stats: engine.RunStats
+    max_change: float | None
+
+
+@dataclass
+class ChannelResult:
+    """Everything drive-sim reports for one channel."""
+
+    channel_id: int
+    cycles: list[CycleMetrics]
+    target_V: float
+    stroke_pp_m: float | None = None
+    reference_stroke_pp_m: float | None = None
+    stress: list[StressCheck] = field(default_factory=list)
+    audit: analysis.Audit | None = None
+
+    @property
+    def final(self) -> CycleMetrics:
+        """The last simulated cycle (the steady-state one when steady)."""
+        return self.cycles[-1]
+
+    @property
+    def steady_cycles(self) -> list[CycleMetrics]:
+        """The cycles energy figures are averaged over: the last two, once the
+        start-up cycle is left out (the last one alone for shorter runs)."""
+        return self.cycles[-2:] if len(self.cycles) >= 3 else self.cycles[-1:]
+
+    @property
+    def energy_per_cycle_J(self) -> float:
+        """Mean flyback input from the rail per cycle over :attr:`steady_cycles` [J]."""
+        return float(np.mean([c.energy_J for c in self.steady_cycles]))
+
+    @property
+    def efficiency(self) -> float | None:
+        """Energy into the DEA capacitance over the flyback's input, per cycle [1]."""
+        energy = self.energy_per_cycle_J
+        delivered = float(np.mean([c.delivered_J for c in self.steady_cycles]))
+        return delivered / energy if energy > 0 else None
+
+    @property
+    def stroke_ratio(self) -> float | None:
+        """Stroke over the reference drive's stroke [1]."""
+        if self.stroke_pp_m is None or not self.reference_stroke_pp_m:
+            return None
+        return self.stroke_pp_m / self.reference_stroke_pp_m
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON form (SI units)."""
+        f = self.final
+        return {
+            "channel": self.channel_id,
+            "v_c_peak_V": f.v_c_peak_V,
+            "charge_deficit": f.charge_deficit(self.target_V),
+            "discharge_residual": f.discharge_residual(self.target_V),
+            "v_c_start_V": f.v_c_start_V,
+            "t95_s": f.t95_s,
+            "energy_per_cycle_J": self.energy_per_cycle_J,
+            "delivered_per_cycle_J": f.delivered_J,
+            "efficiency": self.efficiency,
+            "stroke_pp_m": self.stroke_pp_m,
+            "reference_stroke_pp_m": self.reference_stroke_pp_m,
+            "stroke_ratio": self.stroke_ratio,
+            "stress": [s.as_dict() for s in self.stress],
+            "energy_audit": None if self.audit is None else {
+                "cell_J": self.audit.cell_J,
+                "terms_J": self.audit.terms_J,
+                "energy_error": self.audit.energy_error,
+                "charge_error": self.audit.charge_error,
+            },
+            "per_cycle": [
+                {
+                    "cycle": c.index,
+                    "v_c_start_V": c.v_c_start_V,
+                    "v_c_peak_V": c.v_c_peak_V,
+                    "v_c_min_V": c.v_c_min_V,
+                    "t95_s": c.t95_s,
+                    "energy_J": c.energy_J,
+                }
+                for c in self.cycles
+            ],
+        }
+
+
+@dataclass
+class Result:
+    """One run of a scene, saved whole by :meth:`report`."""
+
+    scene: Scene
+    channels: list[ChannelResult]
+    attempts: list[Attempt]
+    steady_state: bool
+    cell_energy_per_cycle_J: float
+    vbus_min_V: float
+    vbus_max_V: float
+    wall_s: float
+    deck: str
+    waveforms: Waveforms | None = field(default=None, repr=False)
+    quality_factor: float = dynamics.QUALITY_FACTOR
+
+    @property
+    def cycles_simulated(self) -> int:
+        """Cycles of the run the metrics come from."""
+        return self.attempts[-1].cycles
+
+    @property
+    def system_efficiency(self) -> float | None:
+        """Energy into all DEA capacitances over the cell's energy, per cycle [1]."""
+        delivered = sum(
+            float(np.mean([c.delivered_J for c in ch.steady_cycles])) for ch in self.channels
+        )
+        if self.cell_energy_per_cycle_J <= 0:
+            return None
+        return delivered / self.cell_energy_per_cycle_J
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON form (SI units); ``None`` where a figure does not exist."""
+        last = self.attempts[-1].stats
+        return _clean(
+            {
+                "scene": self.scene.name,
+                "tool_version": __version__,
+                "ngspice_version": last.ngspice_version,
+                "preset": self.scene.preset,
+                "wall_s": self.wall_s,
+                "cycles_simulated": self.cycles_simulated,
+                "steady_state": self.steady_state,
+                "target_V": self.scene.target_voltage_V,
+                "actuation_frequency_Hz": self.scene.actuation_frequency_Hz,
+                "quality_factor": self.quality_factor,
+                "cell_energy_per_cycle_J": self.cell_energy_per_cycle_J,
+                "system_efficiency": self.system_efficiency,
+                "vbus_min_V": self.vbus_min_V,
+                "vbus_max_V": self.vbus_max_V,
+                "channels": [ch.as_dict() for ch in self.channels],
+                "runs": [
+                    {
+                        "cycles": a.cycles,
+                        "wall_s": a.stats.wall_s,
+                        "accepted_points": a.stats.accepted_points,
+                        "rejected_points": a.stats.rejected_points,
+                        "raw_bytes": a.stats.raw_bytes,
+                        "max_cycle_change": a.max_change,
+                    }
+                    for a in self.attempts
+                ],
+            }
+        )
+
+    def report(self, folder: str | Path) -> Path:
+        """Write ``summary.md``, plots, ``result.json`` and the deck to ``folder`` (atomically)."""
+        from drive import report
+
+        return report.write_report(self, Path(folder))
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_clean(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, np.floating):
+        return _clean(float(value))
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def dea_parameters(scene: Scene) -> TSDEAParameters:
+    """The TS-DEA parameter set with the scene's electrical load."""
+    return with_overrides(
+        PAPER,
+        {"electrode_resistance_ohm": scene.load.resistance_ohm,
+         "capacitance_F": scene.load.capacitance_F},
+    )
+
+
+class Simulation:
+    """Run a scene end to end.
+
+    Parameters
+    ----------
+    scene : Scene
+        A validated scene.
+    quality_factor : float
+        Q of the TS-DEA's first mode for the stroke [1].
+    progress : callable, optional
+        Receives one-line progress messages (the CLI prints them to stderr).
+    timeout_s : float
+        Wall-time budget of each ngspice run [s].
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        *,
+        quality_factor: float = dynamics.QUALITY_FACTOR,
+        progress: Progress | None = None,
+        timeout_s: float = 1800.0,
+    ) -> None:
+        self.scene = scene
+        self.quality_factor = quality_factor
+        self.progress = progress or _quiet
+        self.timeout_s = timeout_s
+
+    def _run_once(self, cycles: int) -> tuple[str, engine.RunOutput]:
+        deck = circuit.build_deck(self.scene, cycles)
+        simulated = circuit.stop_time(self.scene, cycles)
+        self.progress(
+            f"ngspice: {len(self.scene.active_channels)} channel(s), {cycles} cycle(s), "
+            f"{simulated * 1e3:.1f} ms simulated, preset {self.scene.preset}"
+        )
+        done = threading.Event()
+        start = time.perf_counter()
+
+        def heartbeat() -> None:
+            while not done.wait(15.0):
+                self.progress(f"  ... still running, {time.perf_counter() - start:.0f} s")
+
+        beat = threading.Thread(target=heartbeat, daemon=True)
+        beat.start()
+        try:
+            out = engine.run_deck(deck, timeout_s=self.timeout_s)
+        finally:
+            done.set()
+        st = out.stats
+        self.progress(
+            f"  done in {st.wall_s:.1f} s: {st.accepted_points or 0:,} accepted and "
+            f"{st.rejected_points or 0:,} rejected time points, raw {st.raw_bytes / 1e6:.1f} MB"
+        )
+        return deck, out
+
+    def run(self) -> Result:
+        """Simulate until the scene's duration is met and analyse the waveforms."""
+        scene = self.scene
+        start = time.perf_counter()
+        cycles = scene.duration.cycles
+        attempts: list[Attempt] = []
+        while True:
+            deck, out = self._run_once(cycles)
+            wave = Waveforms(out.raw.data["time"], {k: v for k, v in out.raw.data.items() if k != "time"})
+            per_channel = {ch.id: self._cycles(wave, ch, cycles) for ch in scene.active_channels}
+            change = self._max_change(per_channel)
+            attempts.append(Attempt(cycles, out.stats, change))
+            steady = change is not None and change <= scene.duration.tolerance
+            if scene.duration.mode == "fixed" or steady or cycles >= scene.duration.max_cycles:
+                break
+            self.progress(
+                f"  not yet periodic (cycle-to-cycle change {change:.2e} > "
+                f"{scene.duration.tolerance:g}); rerunning longer"
+            )
+            cycles = min(2 * cycles, scene.duration.max_cycles)
+        channels = [self._channel_result(wave, ch, per_channel[ch.id]) for ch in scene.active_channels]
+        cell_energy = self._cell_energy(wave, cycles)
+        vbus = wave["v(vbus)"]
+        return Result(
+            scene=scene,
+            channels=channels,
+            attempts=attempts,
+            steady_state=bool(steady),
+            cell_energy_per_cycle_J=cell_energy,
+            vbus_min_V=float(vbus.min()),
+            vbus_max_V=float(vbus.max()),
+            wall_s=time.perf_counter() - start,
+            deck=deck,
+            waveforms=wave,
+            quality_factor=self.quality_factor,
+        )
+
+    # helpers -------------------------------------------------------------------
+    def _cycles(self, wave: Waveforms, ch: Any, cycles: int) -> list[CycleMetrics]:
+        scene = self.scene
+        t0 = circuit.channel_timing(scene, ch).start_s
+        return [
+            analysis.cycle_metrics(
+                wave, ch.id, t0 + j * scene.period_s, scene.period_s, j,
+                scene.target_voltage_V, scene.load.capacitance_F,
+            )
+            for j in range(cycles)
+        ]
+
+    def _max_change(self, per_channel: dict[int, list[CycleMetrics]]) -> float | None:
+        changes = []
+        for metrics in per_channel.values():
+            if len(metrics) < 2:
+                return None
+            changes.append(
+                analysis.cycle_change(metrics[-1], metrics[-2], self.scene.target_voltage_V)
+            )
+        return max(changes)
+
+    def _channel_result(self, wave: Waveforms, ch: Any, metrics: list[CycleMetrics]) -> ChannelResult:
+        scene = self.scene
+        result = ChannelResult(ch.id, metrics, scene.target_voltage_V)
+        if scene.outputs.stroke:
+            params = dea_parameters(scene)
+            vmax = max(1.5 * scene.target_voltage_V, float(wave[f"v(vc{ch.id})"].max()) * 1.01)
+            osc = dynamics.oscillator(params, quality_factor=self.quality_factor, max_voltage_V=vmax)
+            last = metrics[-1]
+            w = wave.window(last.start_s, last.start_s + scene.period_s)
+            result.stroke_pp_m = osc.steady_stroke(
+                w.time_s, w[f"v(vc{ch.id})"], scene.actuation_frequency_Hz
+            )
+            result.reference_stroke_pp_m = dynamics.reference_stroke(
+                params, osc, scene.target_voltage_V, scene.actuation_frequency_Hz
+            )
+        if scene.outputs.stress:
+            result.stress = analysis.stress_checks(wave, ch.id)
+            if scene.mcu.supply == "cell":
+                from drive import parts
+
+                vdd = float(wave["v(vdd)"].max())
+                r = parts.MCU_VDD_MAX
+                result.stress.append(StressCheck(r.name, vdd, r.limit, r.unit, r.source))
+        if scene.outputs.energy_audit:
+            last = metrics[-1]
+            result.audit = analysis.energy_audit(
+                wave, scene, ch.id, last.start_s, last.start_s + scene.period_s
+            )
+        return result
+
+    def _cell_energy(self, wave: Waveforms, cycles: int) -> float:
+        """The cell's EMF energy over the last full period [J]."""
+        scene = self.scene
+        stop = circuit.stop_time(scene, cycles)
+        w = wave.window(stop - scene.period_s, stop)
+        return scene.cell.open_circuit_voltage_V * analysis.integrate(w.time_s, w["i(vcs)"])
+
+
+def replace_scene(scene: Scene, **changes: Any) -> Scene:
+    """A copy of a scene with top-level fields replaced (re-validated)."""
+    from drive.scene import _check_timing
+
+    new = dataclasses.replace(scene, **changes)
+    _check_timing(new)
+    return new

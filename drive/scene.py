@@ -1,0 +1,316 @@
+"""Scenes: what to simulate and what to report, as TOML on disk and frozen dataclasses.
+
+A scene is validated once, at load: every field is checked for type and range,
+unknown keys are refused with the closest valid key, and timing that the driver
+cannot produce (a PWM on-time longer than its period, windows longer than the
+actuation period) is refused before ngspice starts. Every error is an
+:class:`~drive.errors.InputError` naming the field by its path, e.g.
+``channels[1].charge.on_time_s``.
+
+Units are SI and are part of every key name (``_Hz``, ``_s``, ``_V``, ``_F``,
+``_ohm``). See ``drive/scenes/paper-demo.toml`` for a commented example.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields, is_dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal, get_args, get_origin, get_type_hints
+
+from drive.errors import InputError, unknown_name_error
+
+ChargeMode = Literal["regulate", "burst"]
+McuSupply = Literal["regulator", "cell"]
+GateTopology = Literal["pulldown", "series"]
+DurationMode = Literal["fixed", "steady_state"]
+Preset = Literal["reference", "accurate", "fast"]
+
+INF = math.inf
+
+
+def _f(default: Any = None, *, low: float = -INF, high: float = INF, low_open: bool = False,
+       doc: str = "") -> Any:
+    meta = {"low": low, "high": high, "low_open": low_open, "doc": doc}
+    if default is None:
+        return field(default=None, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class Charge:
+    """Charge phase of one channel: Q1 pulses at a PWM rate inside a window."""
+
+    mode: ChargeMode = "regulate"
+    pwm_frequency_Hz: float = _f(250e3, low=1e3, high=5e6, doc="PWM carrier frequency")
+    on_time_s: float = _f(1.0e-6, low=10e-9, high=1e-3, doc="Q1 on-time per PWM pulse")
+    window_s: float | None = _f(low=0.0, high=10.0, low_open=True,
+                                doc="length of the charge window; default half the period")
+    sense_delay_s: float = _f(2e-6, low=1e-9, high=1e-2, doc="regulation sense lag (regulate)")
+    burst_pulses: int | None = _f(low=1, high=1e7, doc="pulses per cycle (burst)")
+
+
+@dataclass(frozen=True)
+class Discharge:
+    """Discharge phase of one channel: Q2 is on for ``on_time_s`` after the charge window."""
+
+    on_time_s: float | None = _f(low=0.0, high=10.0, low_open=True,
+                                 doc="Q2 on-time; default the rest of the period")
+    delay_s: float = _f(0.0, low=0.0, high=10.0,
+                        doc="gap between the end of the charge window and Q2 turning on")
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One output channel and its drive pattern."""
+
+    id: int = _f(1, low=1, high=3, doc="channel number 1-3")
+    active: bool = True
+    phase_deg: float = _f(0.0, low=0.0, high=360.0, doc="phase offset of the cycle start")
+    charge: Charge = field(default_factory=Charge)
+    discharge: Discharge = field(default_factory=Discharge)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """The LP311013 cell and the shared 10 µF capacitor."""
+
+    open_circuit_voltage_V: float = _f(3.7, low=2.5, high=4.35, doc="state of charge 3.0-4.2 V")
+    internal_resistance_ohm: float = _f(2.5, low=0.0, high=100.0, low_open=True)
+    bus_capacitance_F: float = _f(10e-6, low=0.0, high=1.0, low_open=True)
+
+
+@dataclass(frozen=True)
+class Mcu:
+    """The LPC1102 as timed gate drivers."""
+
+    supply: McuSupply = "regulator"
+    regulator_voltage_V: float = _f(3.3, low=1.8, high=5.0)
+    output_resistance_ohm: float = _f(75.0, low=0.0, high=1e4, low_open=True)
+    gate_resistor_topology: GateTopology = "pulldown"
+    supply_current_A: float = _f(2e-3, low=0.0, high=0.1, doc="MCU's own current (estimate)")
+
+
+@dataclass(frozen=True)
+class Load:
+    """The DEA load: electrode resistance in series with the capacitance."""
+
+    resistance_ohm: float = _f(0.41e6, low=0.0, high=1e9, low_open=True)
+    capacitance_F: float = _f(1.69e-9, low=0.0, high=1e-6, low_open=True)
+    leakage_ohm: float | None = _f(low=0.0, high=1e16, low_open=True,
+                                   doc="parallel leakage; absent means none")
+
+
+@dataclass(frozen=True)
+class Duration:
+    """How long to simulate: a fixed number of cycles, or until periodic steady state."""
+
+    mode: DurationMode = "steady_state"
+    cycles: int = _f(3, low=1, high=1000, doc="fixed: cycles; steady_state: first attempt")
+    max_cycles: int = _f(12, low=1, high=1000)
+    tolerance: float = _f(2e-3, low=0.0, high=1.0, low_open=True,
+                          doc="cycle-to-cycle change, relative to the target voltage")
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """What the run reports (and so which vectors ngspice saves)."""
+
+    stroke: bool = True
+    stress: bool = True
+    plots: bool = True
+    waveforms: bool = True
+    energy_audit: bool = False
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A whole scene."""
+
+    name: str = "scene"
+    description: str = ""
+    actuation_frequency_Hz: float = _f(86.0, low=0.1, high=10e3)
+    target_voltage_V: float = _f(220.0, low=0.0, high=600.0, low_open=True)
+    channels: tuple[Channel, ...] = (Channel(),)
+    cell: Cell = field(default_factory=Cell)
+    mcu: Mcu = field(default_factory=Mcu)
+    load: Load = field(default_factory=Load)
+    duration: Duration = field(default_factory=Duration)
+    outputs: Outputs = field(default_factory=Outputs)
+    preset: Preset = "accurate"
+
+    @property
+    def period_s(self) -> float:
+        """Actuation period [s]."""
+        return 1.0 / self.actuation_frequency_Hz
+
+    @property
+    def active_channels(self) -> tuple[Channel, ...]:
+        """The channels that are driven (idle ones are left out of the deck)."""
+        return tuple(c for c in self.channels if c.active)
+
+    def charge_window_s(self, channel: Channel) -> float:
+        """Charge window length of a channel [s]."""
+        w = channel.charge.window_s
+        return self.period_s / 2 if w is None else w
+
+    def discharge_on_time_s(self, channel: Channel) -> float:
+        """Q2 on-time of a channel [s]."""
+        on = channel.discharge.on_time_s
+        if on is None:
+            return self.period_s - self.charge_window_s(channel) - channel.discharge.delay_s
+        return on
+
+
+# Parsing ---------------------------------------------------------------------------
+def _convert(path: str, hint: Any, value: Any, meta: dict[str, Any]) -> Any:
+    origin = get_origin(hint)
+    args = get_args(hint)
+    if origin is Literal:
+        if value not in args:
+            raise InputError(path, value, f"one of {', '.join(repr(a) for a in args)}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, list) or not value:
+            raise InputError(path, value, "a non-empty array of tables")
+        return tuple(_build(args[0], item, f"{path}[{k}]") for k, item in enumerate(value))
+    if args and type(None) in args:  # Optional[X]
+        inner = next(a for a in args if a is not type(None))
+        return _convert(path, inner, value, meta)
+    if is_dataclass(hint):
+        return _build(hint, value, path)
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise InputError(path, value, "true or false")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise InputError(path, value, "a string")
+        return value
+    if hint in (int, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            kind = "a whole number" if hint is int else "a number"
+            raise InputError(path, value, f"{kind} in SI units, without a unit suffix")
+        if hint is int and not float(value).is_integer():
+            raise InputError(path, value, "a whole number")
+        number = int(value) if hint is int else float(value)
+        low, high = meta.get("low", -INF), meta.get("high", INF)
+        low_ok = number > low if meta.get("low_open") else number >= low
+        if not math.isfinite(number) or not low_ok or number > high:
+            left = "(" if meta.get("low_open") else "["
+            raise InputError(path, value, f"must lie in {left}{low:g}, {high:g}]")
+        return number
+    raise TypeError(f"unsupported field type {hint!r} at {path}")  # pragma: no cover
+
+
+def _build(cls: Any, data: Any, path: str) -> Any:
+    if not isinstance(data, dict):
+        raise InputError(path or "scene", data, "a table")
+    hints = get_type_hints(cls)
+    known = {f.name: f for f in fields(cls)}
+    for key in data:
+        if key not in known:
+            where = f"{path}." if path else ""
+            err = unknown_name_error(f"{where}key", key, known)
+            raise err
+    kwargs = {}
+    for name, value in data.items():
+        sub = f"{path}.{name}" if path else name
+        kwargs[name] = _convert(sub, hints[name], value, dict(known[name].metadata))
+    return cls(**kwargs)
+
+
+def _check_timing(scene: Scene) -> None:
+    period = scene.period_s
+    ids = [c.id for c in scene.channels]
+    if len(set(ids)) != len(ids):
+        raise InputError("channels[].id", ids, "each channel id 1-3 at most once")
+    if not scene.active_channels:
+        raise InputError("channels", "no active channel", "at least one channel with active = true")
+    if scene.outputs.energy_audit and len(scene.active_channels) != 1:
+        raise InputError("outputs.energy_audit", True, "only with exactly one active channel")
+    if scene.duration.max_cycles < scene.duration.cycles:
+        raise InputError("duration.max_cycles", scene.duration.max_cycles,
+                         f">= duration.cycles ({scene.duration.cycles})")
+    for k, ch in enumerate(scene.channels):
+        p = f"channels[{k}]"
+        pwm_period = 1.0 / ch.charge.pwm_frequency_Hz
+        if ch.charge.on_time_s >= pwm_period:
+            raise InputError(f"{p}.charge.on_time_s", ch.charge.on_time_s,
+                             f"must be shorter than the PWM period 1/pwm_frequency_Hz = "
+                             f"{pwm_period:.4g} s")
+        window = scene.charge_window_s(ch)
+        if window > period:
+            raise InputError(f"{p}.charge.window_s", window,
+                             f"at most the actuation period {period:.6g} s")
+        if window < pwm_period:
+            raise InputError(f"{p}.charge.window_s", window,
+                             f"at least one PWM period ({pwm_period:.4g} s)")
+        if ch.charge.mode == "burst":
+            if ch.charge.burst_pulses is None:
+                raise InputError(f"{p}.charge.burst_pulses", None,
+                                 "required when charge.mode = 'burst'")
+            if ch.charge.burst_pulses * pwm_period > window * (1 + 1e-9):
+                raise InputError(f"{p}.charge.burst_pulses", ch.charge.burst_pulses,
+                                 f"at most {int(window / pwm_period)} pulses fit in the "
+                                 f"charge window of {window:.4g} s")
+        elif ch.charge.burst_pulses is not None:
+            raise InputError(f"{p}.charge.burst_pulses", ch.charge.burst_pulses,
+                             "only with charge.mode = 'burst'")
+        discharge = scene.discharge_on_time_s(ch)
+        used = window + ch.discharge.delay_s + discharge
+        if discharge <= 0 or used > period * (1 + 1e-9):
+            raise InputError(f"{p}.discharge.on_time_s", discharge,
+                             f"charge window + delay + Q2 on-time must fit in the period "
+                             f"{period:.6g} s (they add up to {used:.6g} s)")
+
+
+def from_dict(data: dict[str, Any], name: str | None = None) -> Scene:
+    """Build and validate a scene from a parsed TOML table."""
+    scene = _build(Scene, data, "")
+    if name is not None and "name" not in data:
+        scene = _replace(scene, name=name)
+    _check_timing(scene)
+    return scene
+
+
+def _replace(scene: Scene, **changes: Any) -> Scene:
+    from dataclasses import replace
+
+    return replace(scene, **changes)
+
+
+def load(path: str | Path) -> Scene:
+    """Load and validate a scene file (TOML)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError("scene", str(path), f"no such file; built-in scenes: "
+                         f"{', '.join(builtin_names())}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise InputError("scene", str(path), f"valid TOML ({err})") from None
+    return from_dict(data, name=path.stem)
+
+
+def builtin_names() -> list[str]:
+    """Names of the scenes shipped in ``drive/scenes``."""
+    folder = resources.files("drive") / "scenes"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def resolve(name_or_path: str | None) -> Scene:
+    """A built-in scene by name (default ``paper-demo``), or a scene file by path."""
+    if name_or_path is None:
+        name_or_path = "paper-demo"
+    candidate = Path(name_or_path)
+    if candidate.suffix == ".toml" or candidate.exists():
+        return load(candidate)
+    if name_or_path in builtin_names():
+        with resources.as_file(resources.files("drive") / "scenes" / f"{name_or_path}.toml") as p:
+            return load(p)
+    raise unknown_name_error("scene", name_or_path, builtin_names())
