@@ -243,6 +243,7 @@ def energy_audit(wave: Waveforms, scene: object, channel_id: int, start_s: float
     t = w.time_s
     k = channel_id
     ch = parts.subckt_defaults("channel.lib", "flyback_channel")
+    ch.update(scene.parts.channel_params())
     cell = scene.cell
     load = scene.load
 
@@ -260,6 +261,7 @@ def energy_audit(wave: Waveforms, scene: object, channel_id: int, start_s: float
     i_dea = w[f"i(v.x{k}.vdea)"]
     i_q2 = w[f"i(v.x{k}.vq2)"]
     lam_table, cur_table = parts.ATB322515.flux_table()
+    lam_table = lam_table * ch["lp"] / parts.ATB322515.l0_H
     lam = w[f"v(x{k}.xt1.phi)"] * 1e-6  # V*us -> V*s
 
     def magnetizing(l_vs: float) -> float:

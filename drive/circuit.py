@@ -174,6 +174,7 @@ def build_circuit(scene: Scene) -> Circuit:
             c_dea=load.capacitance_F,
             rleak=load.leakage_ohm if load.leakage_ohm is not None else 1e15,
             **gates,
+            **scene.parts.channel_params(),
         )
     return c
 

@@ -104,6 +104,31 @@ class Load:
 
 
 @dataclass(frozen=True)
+class Parts:
+    """Overrides of device-model values (absent: the value in ``spice/``).
+
+    For corners and tolerances: the BSS127S-7 threshold spans 3.0-4.5 V
+    (``q2_vto_V`` 3.04-4.54 V), the 2N7002K's 1.0-2.5 V (``q1_vto_V`` about
+    1.06-2.56 V), the ATB322515's Lp ±20 %.
+    """
+
+    q1_vto_V: float | None = _f(low=0.0, high=10.0, doc="2N7002K VDMOS Vto (model 2.0 V)")
+    q2_vto_V: float | None = _f(low=0.0, high=10.0, doc="BSS127S VDMOS Vto (model 3.52 V)")
+    t1_lp_H: float | None = _f(low=0.0, high=1e-3, low_open=True, doc="T1 Lp (7.03 uH)")
+    t1_leakage_H: float | None = _f(low=0.0, high=1e-4, low_open=True, doc="T1 leakage (0.2 uH)")
+    t1_winding_capacitance_F: float | None = _f(low=0.0, high=1e-8, low_open=True,
+                                                doc="T1 secondary capacitance (10 pF)")
+    c1_F: float | None = _f(low=0.0, high=1e-6, low_open=True, doc="output capacitor (100 pF)")
+
+    def channel_params(self) -> dict[str, float]:
+        """The ``flyback_channel`` parameters these overrides set."""
+        names = {"q1_vto_V": "q1_vto", "q2_vto_V": "q2_vto", "t1_lp_H": "lp",
+                 "t1_leakage_H": "llk", "t1_winding_capacitance_F": "cw", "c1_F": "c1"}
+        return {spice: getattr(self, attr) for attr, spice in names.items()
+                if getattr(self, attr) is not None}
+
+
+@dataclass(frozen=True)
 class Duration:
     """How long to simulate: a fixed number of cycles, or until periodic steady state."""
 
@@ -137,6 +162,7 @@ class Scene:
     cell: Cell = field(default_factory=Cell)
     mcu: Mcu = field(default_factory=Mcu)
     load: Load = field(default_factory=Load)
+    parts: Parts = field(default_factory=Parts)
     duration: Duration = field(default_factory=Duration)
     outputs: Outputs = field(default_factory=Outputs)
     preset: Preset = "accurate"

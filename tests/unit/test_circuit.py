@@ -1,0 +1,93 @@
+"""Deck assembly: only what the scene uses, self-contained, options from the preset."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from drive import circuit, parts, scene
+
+
+def test_idle_channels_are_absent() -> None:
+    deck = circuit.build_deck(scene.resolve("paper-demo"), 3)
+    assert "\nX1 " in deck and "\nX2 " not in deck and "\nX3 " not in deck
+    deck3 = circuit.build_deck(scene.resolve("three-channel"), 3)
+    assert all(f"\nX{k} " in deck3 for k in (1, 2, 3))
+
+
+def test_deck_is_self_contained() -> None:
+    deck = circuit.build_deck(scene.resolve("paper-demo"), 1)
+    assert ".include" not in deck
+    for name in ("q2n7002k", "bss127s", "atb322515", "cmsd2004s", "flyback_channel"):
+        assert f".subckt {name}" in deck
+    assert deck.rstrip().endswith(".end")
+
+
+def test_only_needed_vectors_are_saved() -> None:
+    demo = scene.resolve("paper-demo")
+    lean = dataclasses.replace(
+        demo, outputs=scene.Outputs(stroke=True, stress=False, plots=False, waveforms=False)
+    )
+    saved = circuit.saved_vectors(lean)
+    assert saved == ["v(vbus)", "i(vcs)", "v(vc1)", "v(out1)", "i(v.x1.vip)"]
+    assert len(circuit.saved_vectors(demo)) > len(saved)
+
+
+def test_timing_of_phase_offsets() -> None:
+    three = scene.resolve("three-channel")
+    starts = [circuit.channel_timing(three, c).start_s for c in three.active_channels]
+    assert np.allclose(starts, [0.0, three.period_s / 3, 2 * three.period_s / 3])
+    assert circuit.stop_time(three, 2) == pytest.approx(2 * three.period_s + starts[-1])
+
+
+def test_preset_sets_tmax_from_the_pwm_period() -> None:
+    demo = scene.resolve("paper-demo")
+    lines = circuit.analysis_lines(demo, 1, circuit.PRESETS["fast"])
+    tran = lines[-1].split()
+    assert float(tran[-1]) == pytest.approx(4e-6 / 10)
+    assert "method=gear" in lines[0] and "reltol=0.003" in lines[0]
+
+
+def test_parts_overrides_reach_the_channel() -> None:
+    demo = scene.resolve("paper-demo")
+    corner = dataclasses.replace(demo, parts=scene.Parts(q2_vto_V=4.54, t1_lp_H=5.6e-6))
+    line = next(ln for ln in circuit.build_deck(corner, 1).splitlines() if ln.startswith("X1 "))
+    assert "q2_vto=4.54" in line and "lp=5.6e-06" in line
+
+
+def test_transformer_table_in_lib_matches_the_fit() -> None:
+    text = (parts.SPICE_DIR / "atb322515.lib").read_text()
+    assert parts.atb322515_pwl_table() in text
+
+
+def test_channel_defaults_match_the_part_models() -> None:
+    ch = parts.subckt_defaults("channel.lib", "flyback_channel")
+    t1 = parts.subckt_defaults("atb322515.lib", "atb322515")
+    for key in ("lp", "llk", "rp", "rs", "cw"):
+        assert ch[key] == t1[key], key
+    assert ch["q1_vto"] == parts.subckt_defaults("2n7002k.lib", "q2n7002k")["vto"]
+    assert ch["q2_vto"] == parts.subckt_defaults("bss127s.lib", "bss127s")["vto"]
+    dea = parts.subckt_defaults("dea.lib", "dea_load")
+    assert (ch["r_dea"], ch["c_dea"]) == (dea["r"], dea["c"]) == (0.41e6, 1.69e-9)
+
+
+def test_saturation_fit_reproduces_the_parts_notes() -> None:
+    # parts notes, section 1a: lambda 1.94/3.11/3.67/4.71/5.50 V*us, E 0.28/0.75/1.06/1.78/2.49 uJ
+    check = parts.magnetizing_energy_check()
+    for amps, lam, energy in [(0.3, 1.94, 0.28), (0.5, 3.11, 0.75), (0.6, 3.67, 1.06),
+                              (0.8, 4.71, 1.78), (1.0, 5.50, 2.49)]:
+        assert check[f"lambda_Vus_{amps}"] == pytest.approx(lam, abs=0.01)
+        assert check[f"energy_uJ_{amps}"] == pytest.approx(energy, abs=0.01)
+    # digitised L(I) points, within the fit's stated 0.045 uH
+    for amps, l_uH in [(0.0, 7.03), (0.3, 6.05), (0.6, 5.49), (0.8, 4.77), (1.0, 2.97)]:
+        assert float(parts.ATB322515.inductance(amps)) * 1e6 == pytest.approx(l_uH, abs=0.045)
+
+
+def test_spice_numbers() -> None:
+    assert parts.spice_number("0.41meg") == pytest.approx(0.41e6)
+    assert parts.spice_number("10p") == pytest.approx(1e-11)
+    assert parts.spice_number("2.5") == 2.5
+    with pytest.raises(ValueError):
+        parts.spice_number("abc")
