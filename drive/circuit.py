@@ -54,7 +54,12 @@ PRESETS: dict[str, AccuracyPreset] = {
     "accurate": AccuracyPreset("accurate", reltol=1e-3, max_step_per_pwm=1 / 40, method="gear"),
     "fast": AccuracyPreset("fast", reltol=3e-3, max_step_per_pwm=1 / 10, method="gear"),
 }
-"""Provisional settings; the benchmark (``drive-sim bench``) measures what each costs and errs."""
+"""Provisional settings; the benchmark (``drive-sim bench``, next issue) is to measure what
+each costs and errs. Measured so far (short 400 Hz scene of the physics tests): the output
+node's charge balance closes to 1.7 % with ``accurate`` (gear) and to 0.001 % with
+``reference`` (trapezoidal, as the audit integrates). ``accurate`` with the trapezoidal rule
+instead closed to 0.03 % on that scene but ran over 10 minutes on paper-demo, undamped ringing
+of the transformer forcing tiny steps, so gear stays the default."""
 
 LIBRARIES = {
     "q1": "2n7002k.lib",

@@ -244,8 +244,9 @@ def _int(value: float | None) -> int | None:
 
 
 def _kill(proc: subprocess.Popen[str]) -> None:
+    """End ngspice's whole process group and close its pipe."""
     try:
         os.killpg(proc.pid, signal.SIGKILL)
     except ProcessLookupError:
         pass
-    proc.wait()
+    proc.communicate()
