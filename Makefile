@@ -26,7 +26,7 @@ $(STAMP): pyproject.toml
 	@touch $@
 
 run: setup
-	$(BIN)/drive-sim dea --sweep-voltage
+	$(BIN)/drive-sim run
 
 test: setup
 	$(BIN)/python -m pytest

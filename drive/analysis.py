@@ -39,7 +39,9 @@ class Waveforms:
         try:
             return self.signals[name]
         except KeyError:
-            raise KeyError(f"signal {name!r} was not saved; saved: {sorted(self.signals)}") from None
+            raise KeyError(
+                f"signal {name!r} was not saved; saved: {sorted(self.signals)}"
+            ) from None
 
     def has(self, name: str) -> bool:
         """True when the signal was saved."""
@@ -126,11 +128,14 @@ def cycle_change(a: CycleMetrics, b: CycleMetrics, target_V: float) -> float:
     few tenths of a volt: at a tolerance of 2e-3, voltages must settle within
     0.44 V of 220 V and the energy within 2 %).
     """
-    dv = max(
-        abs(a.v_c_start_V - b.v_c_start_V),
-        abs(a.v_c_peak_V - b.v_c_peak_V),
-        abs(a.v_c_min_V - b.v_c_min_V),
-    ) / target_V
+    dv = (
+        max(
+            abs(a.v_c_start_V - b.v_c_start_V),
+            abs(a.v_c_peak_V - b.v_c_peak_V),
+            abs(a.v_c_min_V - b.v_c_min_V),
+        )
+        / target_V
+    )
     de = abs(a.energy_J - b.energy_J) / max(abs(b.energy_J), 1e-30) / 10.0
     return max(dv, de)
 
@@ -195,8 +200,14 @@ def audit_vectors(channel_id: int) -> list[str]:
     """The extra vectors :func:`energy_audit` needs for one channel."""
     k = channel_id
     return [
-        f"v(x{k}.drain)", f"v(x{k}.s2)", f"i(v.x{k}.vid)", f"i(v.x{k}.vq2)", f"i(v.x{k}.vdea)",
-        f"i(v.x{k}.xt1.vsns)", f"v(x{k}.xt1.phi)", "i(v.xsup.vdd)",
+        f"v(x{k}.drain)",
+        f"v(x{k}.s2)",
+        f"i(v.x{k}.vid)",
+        f"i(v.x{k}.vq2)",
+        f"i(v.x{k}.vdea)",
+        f"i(v.x{k}.xt1.vsns)",
+        f"v(x{k}.xt1.phi)",
+        "i(v.xsup.vdd)",
     ]
 
 
@@ -225,8 +236,9 @@ class Audit:
         return (self.charge_in_C - self.charge_out_C) / self.charge_in_C
 
 
-def energy_audit(wave: Waveforms, scene: object, channel_id: int, start_s: float,
-                 stop_s: float) -> Audit:
+def energy_audit(
+    wave: Waveforms, scene: object, channel_id: int, start_s: float, stop_s: float
+) -> Audit:
     """Energy from the cell against stored energy plus each element's dissipation.
 
     Elements: the cell's internal resistance, the 10 µF capacitor, the MCU supply
@@ -276,7 +288,9 @@ def energy_audit(wave: Waveforms, scene: object, channel_id: int, start_s: float
         "Q1": integrate(t, w[f"v(x{k}.drain)"] * i_p),
         "T1 copper": integrate(t, i_p**2 * ch["rp"] + i_s**2 * ch["rs"]),
         "T1 stored (leakage, core, winding C)": (
-            delta(i_p, ch["llk"]) + magnetizing(float(lam[-1])) - magnetizing(float(lam[0]))
+            delta(i_p, ch["llk"])
+            + magnetizing(float(lam[-1]))
+            - magnetizing(float(lam[0]))
             + delta(s2, ch["cw"])
         ),
         "D1": integrate(t, (s2 - vout) * i_d),

@@ -132,12 +132,20 @@ def saved_vectors(scene: Scene) -> list[str]:
     return list(dict.fromkeys(vectors))
 
 
-def _pulse(circuit: Circuit, name: str, node: str, delay: float, width: float, period: float) -> None:
+def _pulse(
+    circuit: Circuit, name: str, node: str, delay: float, width: float, period: float
+) -> None:
     circuit.PulseVoltageSource(
-        name, node, circuit.gnd,
-        initial_value=0, pulsed_value=1,
-        delay_time=delay, rise_time=EDGE_TIME_S, fall_time=EDGE_TIME_S,
-        pulse_width=max(width - EDGE_TIME_S, EDGE_TIME_S), period=period,
+        name,
+        node,
+        circuit.gnd,
+        initial_value=0,
+        pulsed_value=1,
+        delay_time=delay,
+        rise_time=EDGE_TIME_S,
+        fall_time=EDGE_TIME_S,
+        pulse_width=max(width - EDGE_TIME_S, EDGE_TIME_S),
+        period=period,
     )
 
 
@@ -145,15 +153,28 @@ def build_circuit(scene: Scene) -> Circuit:
     """The PySpice top level of a scene (without the inlined libraries)."""
     c = Circuit(f"drive-sim {scene.name}")
     cell = scene.cell
-    c.X("B", "lp311013", "cellp", c.gnd,
-        voc=cell.open_circuit_voltage_V, rint=cell.internal_resistance_ohm)
+    c.X(
+        "B",
+        "lp311013",
+        "cellp",
+        c.gnd,
+        voc=cell.open_circuit_voltage_V,
+        rint=cell.internal_resistance_ohm,
+    )
     c.V("cs", "cellp", "vbus", 0)
     c.C("bus", "vbus", "vbesr", cell.bus_capacitance_F)
     c.R("besr", "vbesr", c.gnd, 0.01)  # ESR of the 10 uF ceramic [ohm], estimate
     mcu = scene.mcu
     if mcu.supply == "regulator":
-        c.X("sup", "mcu_supply_regulated", "vbus", "vdd", c.gnd,
-            vreg=mcu.regulator_voltage_V, imcu=mcu.supply_current_A)
+        c.X(
+            "sup",
+            "mcu_supply_regulated",
+            "vbus",
+            "vdd",
+            c.gnd,
+            vreg=mcu.regulator_voltage_V,
+            imcu=mcu.supply_current_A,
+        )
     else:
         c.X("sup", "mcu_supply_cell", "vbus", "vdd", c.gnd, imcu=mcu.supply_current_A)
     period = scene.period_s
@@ -169,8 +190,16 @@ def build_circuit(scene: Scene) -> Circuit:
             gates = {"rgser": 10e3, "rgpd": 1e12}
         load = scene.load
         c.X(
-            str(k), "flyback_channel",
-            "vbus", c.gnd, "vdd", f"pwm{k}", f"chg{k}", f"dis{k}", f"out{k}", f"vc{k}",
+            str(k),
+            "flyback_channel",
+            "vbus",
+            c.gnd,
+            "vdd",
+            f"pwm{k}",
+            f"chg{k}",
+            f"dis{k}",
+            f"out{k}",
+            f"vc{k}",
             regulate=1 if ch.charge.mode == "regulate" else 0,
             vtarget=scene.target_voltage_V,
             tsense=ch.charge.sense_delay_s,
@@ -199,8 +228,10 @@ def analysis_lines(scene: Scene, cycles: int, preset: AccuracyPreset | None = No
     tmax = pwm * preset.max_step_per_pwm
     tstop = stop_time(scene, cycles)
     lines = [
-        f".options reltol={preset.reltol:g} abstol={preset.abstol_A:g} vntol={preset.vntol_V:g} "
-        f"method={preset.method} acct",
+        (
+            f".options reltol={preset.reltol:g} abstol={preset.abstol_A:g} vntol={preset.vntol_V:g} "
+            f"method={preset.method} acct"
+        ),
         ".save " + " ".join(saved_vectors(scene)),
         f".tran {tmax:.6g} {tstop:.9g} 0 {tmax:.6g}",
     ]

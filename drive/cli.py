@@ -209,13 +209,25 @@ def dea(
 @main.command()
 @click.argument("scene", required=False)
 @click.option("--json", "as_json", is_flag=True, help="Print the figures as JSON (SI units).")
-@click.option("--out", type=click.Path(path_type=Path), default=None,
-              help="Report folder [default: reports/<scene name>].")
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Report folder [default: reports/<scene name>].",
+)
 @click.option("--no-report", is_flag=True, help="Print only; write no report folder.")
-@click.option("--preset", type=click.Choice(["reference", "accurate", "fast"]), default=None,
-              help="Accuracy preset (overrides the scene's).")
-@click.option("--quality-factor", type=float, default=None,
-              help="Mechanical Q of the TS-DEA for the stroke [1].")
+@click.option(
+    "--preset",
+    type=click.Choice(["reference", "accurate", "fast"]),
+    default=None,
+    help="Accuracy preset (overrides the scene's).",
+)
+@click.option(
+    "--quality-factor",
+    type=float,
+    default=None,
+    help="Mechanical Q of the TS-DEA for the stroke [1].",
+)
 def run(
     scene: str | None,
     as_json: bool,

@@ -172,8 +172,10 @@ def _failure(log: str, returncode: int) -> NgspiceError:
     found = [ln for ln in lines if any(k in ln.lower() for k in keys)]
     detail = "; ".join(dict.fromkeys(found[:6])) or (lines[-1] if lines else "no output")
     text = log.lower()
-    if "timestep too small" in text or "gmin stepping failed" in text or (
-        "source stepping failed" in text
+    if (
+        "timestep too small" in text
+        or "gmin stepping failed" in text
+        or ("source stepping failed" in text)
     ):
         return ConvergenceError(f"ngspice did not converge (exit {returncode}): {detail}")
     return NgspiceError(f"ngspice failed (exit {returncode}): {detail}")

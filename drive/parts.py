@@ -84,7 +84,11 @@ class SaturationFit:
     def inductance(self, current_A: NDArray[np.float64] | float) -> NDArray[np.float64]:
         """Incremental inductance L(|I|) [H], floored at ``l_air_H``."""
         i = np.abs(np.asarray(current_A, dtype=float))
-        fit = self.l0_H * (1 - self.a * (1 - np.exp(-i / self.ic_A))) / (1 + (i / self.is_A) ** self.n)
+        fit = (
+            self.l0_H
+            * (1 - self.a * (1 - np.exp(-i / self.ic_A)))
+            / (1 + (i / self.is_A) ** self.n)
+        )
         return np.maximum(fit, self.l_air_H)
 
     def flux_table(
@@ -177,15 +181,26 @@ def subckt_defaults(library: str, name: str) -> dict[str, float]:
     raise KeyError(f"no .subckt {name} in spice/{library}")
 
 
-_SCALE = {"t": 1e12, "g": 1e9, "meg": 1e6, "k": 1e3, "m": 1e-3, "u": 1e-6, "n": 1e-9,
-          "p": 1e-12, "f": 1e-15}
+_SCALE = {
+    "t": 1e12,
+    "g": 1e9,
+    "meg": 1e6,
+    "k": 1e3,
+    "m": 1e-3,
+    "u": 1e-6,
+    "n": 1e-9,
+    "p": 1e-12,
+    "f": 1e-15,
+}
 
 
 def spice_number(text: str) -> float:
     """A SPICE number with its scale suffix (``0.41meg``, ``10p``, ``2.5``) as a float."""
     import re
 
-    match = re.fullmatch(r"([-+]?[0-9.]+(?:e[-+]?\d+)?)(meg|[tgkmunpf])?[a-z]*", text.strip().lower())
+    match = re.fullmatch(
+        r"([-+]?[0-9.]+(?:e[-+]?\d+)?)(meg|[tgkmunpf])?[a-z]*", text.strip().lower()
+    )
     if match is None:
         raise ValueError(f"not a SPICE number: {text!r}")
     value = float(match.group(1))

@@ -101,7 +101,9 @@ class ChannelResult:
             "reference_stroke_pp_m": self.reference_stroke_pp_m,
             "stroke_ratio": self.stroke_ratio,
             "stress": [s.as_dict() for s in self.stress],
-            "energy_audit": None if self.audit is None else {
+            "energy_audit": None
+            if self.audit is None
+            else {
                 "cell_J": self.audit.cell_J,
                 "terms_J": self.audit.terms_J,
                 "energy_error": self.audit.energy_error,
@@ -211,8 +213,10 @@ def dea_parameters(scene: Scene) -> TSDEAParameters:
     """The TS-DEA parameter set with the scene's electrical load."""
     return with_overrides(
         PAPER,
-        {"electrode_resistance_ohm": scene.load.resistance_ohm,
-         "capacitance_F": scene.load.capacitance_F},
+        {
+            "electrode_resistance_ohm": scene.load.resistance_ohm,
+            "capacitance_F": scene.load.capacitance_F,
+        },
     )
 
 
@@ -279,7 +283,9 @@ class Simulation:
         attempts: list[Attempt] = []
         while True:
             deck, out = self._run_once(cycles)
-            wave = Waveforms(out.raw.data["time"], {k: v for k, v in out.raw.data.items() if k != "time"})
+            wave = Waveforms(
+                out.raw.data["time"], {k: v for k, v in out.raw.data.items() if k != "time"}
+            )
             per_channel = {ch.id: self._cycles(wave, ch, cycles) for ch in scene.active_channels}
             change = self._max_change(per_channel)
             attempts.append(Attempt(cycles, out.stats, change))
@@ -291,7 +297,9 @@ class Simulation:
                 f"{scene.duration.tolerance:g}); rerunning longer"
             )
             cycles = min(2 * cycles, scene.duration.max_cycles)
-        channels = [self._channel_result(wave, ch, per_channel[ch.id]) for ch in scene.active_channels]
+        channels = [
+            self._channel_result(wave, ch, per_channel[ch.id]) for ch in scene.active_channels
+        ]
         cell_energy = self._cell_energy(wave, cycles)
         vbus = wave["v(vbus)"]
         return Result(
@@ -314,8 +322,13 @@ class Simulation:
         t0 = circuit.channel_timing(scene, ch).start_s
         return [
             analysis.cycle_metrics(
-                wave, ch.id, t0 + j * scene.period_s, scene.period_s, j,
-                scene.target_voltage_V, scene.load.capacitance_F,
+                wave,
+                ch.id,
+                t0 + j * scene.period_s,
+                scene.period_s,
+                j,
+                scene.target_voltage_V,
+                scene.load.capacitance_F,
             )
             for j in range(cycles)
         ]
@@ -330,13 +343,17 @@ class Simulation:
             )
         return max(changes)
 
-    def _channel_result(self, wave: Waveforms, ch: Any, metrics: list[CycleMetrics]) -> ChannelResult:
+    def _channel_result(
+        self, wave: Waveforms, ch: Any, metrics: list[CycleMetrics]
+    ) -> ChannelResult:
         scene = self.scene
         result = ChannelResult(ch.id, metrics, scene.target_voltage_V)
         if scene.outputs.stroke:
             params = dea_parameters(scene)
             vmax = max(1.5 * scene.target_voltage_V, float(wave[f"v(vc{ch.id})"].max()) * 1.01)
-            osc = dynamics.oscillator(params, quality_factor=self.quality_factor, max_voltage_V=vmax)
+            osc = dynamics.oscillator(
+                params, quality_factor=self.quality_factor, max_voltage_V=vmax
+            )
             last = metrics[-1]
             w = wave.window(last.start_s, last.start_s + scene.period_s)
             result.stroke_pp_m = osc.steady_stroke(

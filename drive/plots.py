@@ -3,14 +3,20 @@
 from __future__ import annotations
 
 import io
+import itertools
+from typing import TYPE_CHECKING
 
 import matplotlib
 
 matplotlib.use("Agg")
+
 import matplotlib.pyplot as plt
 import numpy as np
 
 from drive.dea.params import PAPER_MEASURED, PAPER_VOLTAGE_V
+
+if TYPE_CHECKING:
+    from drive.pipeline import Result
 
 
 def _png(fig: plt.Figure) -> bytes:
@@ -71,7 +77,7 @@ def _envelope(t: np.ndarray, y: np.ndarray, bins: int = 3000) -> tuple[np.ndarra
     edges = np.linspace(t[0], t[-1], bins + 1)
     idx = np.clip(np.searchsorted(t, edges), 0, t.size)
     ts, ys = [], []
-    for a, b in zip(idx[:-1], idx[1:], strict=True):
+    for a, b in itertools.pairwise(idx):
         if b <= a:
             continue
         seg = y[a:b]
@@ -82,13 +88,15 @@ def _envelope(t: np.ndarray, y: np.ndarray, bins: int = 3000) -> tuple[np.ndarra
     return np.asarray(ts), np.asarray(ys)
 
 
-def overview_png(result) -> bytes:  # type: ignore[no-untyped-def]
+def overview_png(result: Result) -> bytes:
     """V_C and terminal voltage per channel over the run, and the shared rail."""
     wave = result.waveforms
+    assert wave is not None, "the result holds no waveforms"
     scene = result.scene
     n = len(result.channels)
-    fig, axes = plt.subplots(n + 1, 1, figsize=(10, 2.6 * (n + 1)), sharex=True,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(
+        n + 1, 1, figsize=(10, 2.6 * (n + 1)), sharex=True, constrained_layout=True
+    )
     t = wave.time_s
     for ax, ch in zip(axes[:-1], result.channels, strict=True):
         k = ch.channel_id
@@ -113,14 +121,17 @@ def overview_png(result) -> bytes:  # type: ignore[no-untyped-def]
     ax.set_xlabel("time [ms]")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
-    ax.set_title(f"shared cell rail: {result.vbus_min_V:.3f} to {result.vbus_max_V:.3f} V", fontsize=9)
+    ax.set_title(
+        f"shared cell rail: {result.vbus_min_V:.3f} to {result.vbus_max_V:.3f} V", fontsize=9
+    )
     fig.suptitle(f"{scene.name}: {scene.description}", fontsize=10)
     return _png(fig)
 
 
-def switching_png(result) -> bytes:  # type: ignore[no-untyped-def]
+def switching_png(result: Result) -> bytes:
     """Gate, drain and primary current over the first PWM pulses of the last cycle."""
     wave = result.waveforms
+    assert wave is not None, "the result holds no waveforms"
     scene = result.scene
     ch = result.channels[0]
     k = ch.channel_id
@@ -136,8 +147,9 @@ def switching_png(result) -> bytes:  # type: ignore[no-untyped-def]
         panels.append((f"v(x{k}.drain)", "Q1 drain [V]", "tab:orange"))
     panels.append((f"i(v.x{k}.vip)", "primary current [A]", "tab:blue"))
     panels.append((f"v(out{k})", "terminal V(out) [V]", "tab:gray"))
-    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 2.0 * len(panels)), sharex=True,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(
+        len(panels), 1, figsize=(10, 2.0 * len(panels)), sharex=True, constrained_layout=True
+    )
     for ax, (name, label, colour) in zip(axes, panels, strict=True):
         ax.plot(t_us, w[name], color=colour, lw=0.9)
         ax.set_ylabel(label, fontsize=8)
@@ -151,34 +163,47 @@ def switching_png(result) -> bytes:  # type: ignore[no-untyped-def]
     return _png(fig)
 
 
-def stroke_png(result) -> bytes:  # type: ignore[no-untyped-def]
+def stroke_png(result: Result) -> bytes:
     """Displacement in periodic steady state against the reference drive."""
     from drive.dea import dynamics
     from drive.pipeline import dea_parameters
 
     wave = result.waveforms
+    assert wave is not None, "the result holds no waveforms"
     scene = result.scene
     params = dea_parameters(scene)
     period = scene.period_s
     n = 2048
     grid = np.arange(n) * (period / n)
     fig, (ax_v, ax_x) = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
-    vmax = max(1.5 * scene.target_voltage_V, max(ch.final.v_c_peak_V for ch in result.channels) * 1.01)
+    vmax = max(
+        1.5 * scene.target_voltage_V, max(ch.final.v_c_peak_V for ch in result.channels) * 1.01
+    )
     osc = dynamics.oscillator(params, quality_factor=result.quality_factor, max_voltage_V=vmax)
-    _, v_ref, _ = dynamics.reference_drive(params, grid, scene.target_voltage_V,
-                                           scene.actuation_frequency_Hz)
+    _, v_ref, _ = dynamics.reference_drive(
+        params, grid, scene.target_voltage_V, scene.actuation_frequency_Hz
+    )
     x_ref = osc.periodic_response(v_ref, period)
     ax_v.plot(grid * 1e3, v_ref, "k--", lw=1, label="reference drive V_C")
-    ax_x.plot(grid * 1e3, (x_ref - x_ref.mean()) * 1e6, "k--", lw=1,
-              label=f"reference: {np.ptp(x_ref) * 1e6:.0f} um pp")
+    ax_x.plot(
+        grid * 1e3,
+        (x_ref - x_ref.mean()) * 1e6,
+        "k--",
+        lw=1,
+        label=f"reference: {np.ptp(x_ref) * 1e6:.0f} um pp",
+    )
     for ch in result.channels:
         k = ch.channel_id
         start = ch.final.start_s
         v = np.interp(start + grid, wave.time_s, wave[f"v(vc{k})"])
         x = osc.periodic_response(v, period)
         ax_v.plot(grid * 1e3, v, lw=1.2, label=f"channel {k} V_C")
-        ax_x.plot(grid * 1e3, (x - x.mean()) * 1e6, lw=1.2,
-                  label=f"channel {k}: {np.ptp(x) * 1e6:.0f} um pp")
+        ax_x.plot(
+            grid * 1e3,
+            (x - x.mean()) * 1e6,
+            lw=1.2,
+            label=f"channel {k}: {np.ptp(x) * 1e6:.0f} um pp",
+        )
     ax_v.set_ylabel("V_C [V]")
     ax_x.set_ylabel("displacement about the mean [um]")
     ax_x.set_xlabel("time within the cycle [ms]")

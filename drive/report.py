@@ -21,7 +21,9 @@ WAVEFORM_RATE_HZ = 200e3
 for V_C and the rail, far below the switching detail (which is in the plots)."""
 
 
-def _fmt(value: float | None, scale: float = 1.0, spec: str = ".3g", none: str = "not reached") -> str:
+def _fmt(
+    value: float | None, scale: float = 1.0, spec: str = ".3g", none: str = "not reached"
+) -> str:
     return none if value is None else format(value * scale, spec)
 
 
@@ -45,7 +47,9 @@ def channel_lines(result: Result) -> list[str]:
             f"  energy per cycle    {ch.energy_per_cycle_J * 1e6:8.2f} uJ  (flyback input from the rail)"
         )
         eff = ch.efficiency
-        lines.append(f"  efficiency          {_fmt(eff, 100, '8.1f', 'n/a'):>8s} %   (rail -> DEA capacitance)")
+        lines.append(
+            f"  efficiency          {_fmt(eff, 100, '8.1f', 'n/a'):>8s} %   (rail -> DEA capacitance)"
+        )
         if ch.stroke_pp_m is not None:
             lines.append(
                 f"  effective stroke    {ch.stroke_pp_m * 1e6:8.1f} um  pp, "
@@ -67,13 +71,19 @@ def header_lines(result: Result) -> list[str]:
     pts = sum((a.stats.accepted_points or 0) for a in result.attempts)
     return [
         f"scene {scene.name}: {scene.description}",
-        f"{len(result.channels)} active channel(s), {scene.actuation_frequency_Hz:g} Hz, target "
-        f"{scene.target_voltage_V:g} V, preset {scene.preset}, ngspice {last.ngspice_version}",
-        f"wall {result.wall_s:.1f} s, {result.cycles_simulated} cycle(s) simulated, steady state: "
-        f"{'yes' if result.steady_state else 'NO'}, {pts:,} accepted time points",
-        f"cell: {result.cell_energy_per_cycle_J * 1e6:.1f} uJ per cycle from the EMF "
-        f"(MCU included), rail {result.vbus_min_V:.3f}-{result.vbus_max_V:.3f} V, "
-        f"system efficiency {_fmt(result.system_efficiency, 100, '.2f', 'n/a')} %",
+        (
+            f"{len(result.channels)} active channel(s), {scene.actuation_frequency_Hz:g} Hz, target "
+            f"{scene.target_voltage_V:g} V, preset {scene.preset}, ngspice {last.ngspice_version}"
+        ),
+        (
+            f"wall {result.wall_s:.1f} s, {result.cycles_simulated} cycle(s) simulated, steady state: "
+            f"{'yes' if result.steady_state else 'NO'}, {pts:,} accepted time points"
+        ),
+        (
+            f"cell: {result.cell_energy_per_cycle_J * 1e6:.1f} uJ per cycle from the EMF "
+            f"(MCU included), rail {result.vbus_min_V:.3f}-{result.vbus_max_V:.3f} V, "
+            f"system efficiency {_fmt(result.system_efficiency, 100, '.2f', 'n/a')} %"
+        ),
     ]
 
 

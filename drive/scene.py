@@ -31,8 +31,14 @@ Preset = Literal["reference", "accurate", "fast"]
 INF = math.inf
 
 
-def _f(default: Any = None, *, low: float = -INF, high: float = INF, low_open: bool = False,
-       doc: str = "") -> Any:
+def _f(
+    default: Any = None,
+    *,
+    low: float = -INF,
+    high: float = INF,
+    low_open: bool = False,
+    doc: str = "",
+) -> Any:
     meta = {"low": low, "high": high, "low_open": low_open, "doc": doc}
     if default is None:
         return field(default=None, metadata=meta)
@@ -46,8 +52,12 @@ class Charge:
     mode: ChargeMode = "regulate"
     pwm_frequency_Hz: float = _f(250e3, low=1e3, high=5e6, doc="PWM carrier frequency")
     on_time_s: float = _f(1.0e-6, low=10e-9, high=1e-3, doc="Q1 on-time per PWM pulse")
-    window_s: float | None = _f(low=0.0, high=10.0, low_open=True,
-                                doc="length of the charge window; default half the period")
+    window_s: float | None = _f(
+        low=0.0,
+        high=10.0,
+        low_open=True,
+        doc="length of the charge window; default half the period",
+    )
     sense_delay_s: float = _f(2e-6, low=1e-9, high=1e-2, doc="regulation sense lag (regulate)")
     burst_pulses: int | None = _f(low=1, high=1e7, doc="pulses per cycle (burst)")
 
@@ -56,10 +66,12 @@ class Charge:
 class Discharge:
     """Discharge phase of one channel: Q2 is on for ``on_time_s`` after the charge window."""
 
-    on_time_s: float | None = _f(low=0.0, high=10.0, low_open=True,
-                                 doc="Q2 on-time; default the rest of the period")
-    delay_s: float = _f(0.0, low=0.0, high=10.0,
-                        doc="gap between the end of the charge window and Q2 turning on")
+    on_time_s: float | None = _f(
+        low=0.0, high=10.0, low_open=True, doc="Q2 on-time; default the rest of the period"
+    )
+    delay_s: float = _f(
+        0.0, low=0.0, high=10.0, doc="gap between the end of the charge window and Q2 turning on"
+    )
 
 
 @dataclass(frozen=True)
@@ -99,8 +111,9 @@ class Load:
 
     resistance_ohm: float = _f(0.41e6, low=0.0, high=1e9, low_open=True)
     capacitance_F: float = _f(1.69e-9, low=0.0, high=1e-6, low_open=True)
-    leakage_ohm: float | None = _f(low=0.0, high=1e16, low_open=True,
-                                   doc="parallel leakage; absent means none")
+    leakage_ohm: float | None = _f(
+        low=0.0, high=1e16, low_open=True, doc="parallel leakage; absent means none"
+    )
 
 
 @dataclass(frozen=True)
@@ -116,16 +129,26 @@ class Parts:
     q2_vto_V: float | None = _f(low=0.0, high=10.0, doc="BSS127S VDMOS Vto (model 3.52 V)")
     t1_lp_H: float | None = _f(low=0.0, high=1e-3, low_open=True, doc="T1 Lp (7.03 uH)")
     t1_leakage_H: float | None = _f(low=0.0, high=1e-4, low_open=True, doc="T1 leakage (0.2 uH)")
-    t1_winding_capacitance_F: float | None = _f(low=0.0, high=1e-8, low_open=True,
-                                                doc="T1 secondary capacitance (10 pF)")
+    t1_winding_capacitance_F: float | None = _f(
+        low=0.0, high=1e-8, low_open=True, doc="T1 secondary capacitance (10 pF)"
+    )
     c1_F: float | None = _f(low=0.0, high=1e-6, low_open=True, doc="output capacitor (100 pF)")
 
     def channel_params(self) -> dict[str, float]:
         """The ``flyback_channel`` parameters these overrides set."""
-        names = {"q1_vto_V": "q1_vto", "q2_vto_V": "q2_vto", "t1_lp_H": "lp",
-                 "t1_leakage_H": "llk", "t1_winding_capacitance_F": "cw", "c1_F": "c1"}
-        return {spice: getattr(self, attr) for attr, spice in names.items()
-                if getattr(self, attr) is not None}
+        names = {
+            "q1_vto_V": "q1_vto",
+            "q2_vto_V": "q2_vto",
+            "t1_lp_H": "lp",
+            "t1_leakage_H": "llk",
+            "t1_winding_capacitance_F": "cw",
+            "c1_F": "c1",
+        }
+        return {
+            spice: getattr(self, attr)
+            for attr, spice in names.items()
+            if getattr(self, attr) is not None
+        }
 
 
 @dataclass(frozen=True)
@@ -135,8 +158,13 @@ class Duration:
     mode: DurationMode = "steady_state"
     cycles: int = _f(3, low=1, high=1000, doc="fixed: cycles; steady_state: first attempt")
     max_cycles: int = _f(12, low=1, high=1000)
-    tolerance: float = _f(2e-3, low=0.0, high=1.0, low_open=True,
-                          doc="cycle-to-cycle change, relative to the target voltage")
+    tolerance: float = _f(
+        2e-3,
+        low=0.0,
+        high=1.0,
+        low_open=True,
+        doc="cycle-to-cycle change, relative to the target voltage",
+    )
 
 
 @dataclass(frozen=True)
@@ -258,39 +286,56 @@ def _check_timing(scene: Scene) -> None:
     if scene.outputs.energy_audit and len(scene.active_channels) != 1:
         raise InputError("outputs.energy_audit", True, "only with exactly one active channel")
     if scene.duration.max_cycles < scene.duration.cycles:
-        raise InputError("duration.max_cycles", scene.duration.max_cycles,
-                         f">= duration.cycles ({scene.duration.cycles})")
+        raise InputError(
+            "duration.max_cycles",
+            scene.duration.max_cycles,
+            f">= duration.cycles ({scene.duration.cycles})",
+        )
     for k, ch in enumerate(scene.channels):
         p = f"channels[{k}]"
         pwm_period = 1.0 / ch.charge.pwm_frequency_Hz
         if ch.charge.on_time_s >= pwm_period:
-            raise InputError(f"{p}.charge.on_time_s", ch.charge.on_time_s,
-                             f"must be shorter than the PWM period 1/pwm_frequency_Hz = "
-                             f"{pwm_period:.4g} s")
+            raise InputError(
+                f"{p}.charge.on_time_s",
+                ch.charge.on_time_s,
+                f"must be shorter than the PWM period 1/pwm_frequency_Hz = {pwm_period:.4g} s",
+            )
         window = scene.charge_window_s(ch)
         if window > period:
-            raise InputError(f"{p}.charge.window_s", window,
-                             f"at most the actuation period {period:.6g} s")
+            raise InputError(
+                f"{p}.charge.window_s", window, f"at most the actuation period {period:.6g} s"
+            )
         if window < pwm_period:
-            raise InputError(f"{p}.charge.window_s", window,
-                             f"at least one PWM period ({pwm_period:.4g} s)")
+            raise InputError(
+                f"{p}.charge.window_s", window, f"at least one PWM period ({pwm_period:.4g} s)"
+            )
         if ch.charge.mode == "burst":
             if ch.charge.burst_pulses is None:
-                raise InputError(f"{p}.charge.burst_pulses", None,
-                                 "required when charge.mode = 'burst'")
+                raise InputError(
+                    f"{p}.charge.burst_pulses", None, "required when charge.mode = 'burst'"
+                )
             if ch.charge.burst_pulses * pwm_period > window * (1 + 1e-9):
-                raise InputError(f"{p}.charge.burst_pulses", ch.charge.burst_pulses,
-                                 f"at most {int(window / pwm_period)} pulses fit in the "
-                                 f"charge window of {window:.4g} s")
+                raise InputError(
+                    f"{p}.charge.burst_pulses",
+                    ch.charge.burst_pulses,
+                    f"at most {int(window / pwm_period)} pulses fit in the "
+                    f"charge window of {window:.4g} s",
+                )
         elif ch.charge.burst_pulses is not None:
-            raise InputError(f"{p}.charge.burst_pulses", ch.charge.burst_pulses,
-                             "only with charge.mode = 'burst'")
+            raise InputError(
+                f"{p}.charge.burst_pulses",
+                ch.charge.burst_pulses,
+                "only with charge.mode = 'burst'",
+            )
         discharge = scene.discharge_on_time_s(ch)
         used = window + ch.discharge.delay_s + discharge
         if discharge <= 0 or used > period * (1 + 1e-9):
-            raise InputError(f"{p}.discharge.on_time_s", discharge,
-                             f"charge window + delay + Q2 on-time must fit in the period "
-                             f"{period:.6g} s (they add up to {used:.6g} s)")
+            raise InputError(
+                f"{p}.discharge.on_time_s",
+                discharge,
+                f"charge window + delay + Q2 on-time must fit in the period "
+                f"{period:.6g} s (they add up to {used:.6g} s)",
+            )
 
 
 def from_dict(data: dict[str, Any], name: str | None = None) -> Scene:
@@ -314,8 +359,9 @@ def load(path: str | Path) -> Scene:
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise InputError("scene", str(path), f"no such file; built-in scenes: "
-                         f"{', '.join(builtin_names())}") from None
+        raise InputError(
+            "scene", str(path), f"no such file; built-in scenes: {', '.join(builtin_names())}"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:

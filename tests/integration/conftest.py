@@ -24,9 +24,7 @@ def ngspice() -> Runner:
     engine.ngspice_version()  # fails with the install hint when ngspice is missing
 
     def run(body: str, analysis: str, *libs: str, options: str = "") -> dict[str, np.ndarray]:
-        deck = "\n".join(
-            ["* test deck", _libraries(*libs), body, options, analysis, ".end"]
-        )
+        deck = "\n".join(["* test deck", _libraries(*libs), body, options, analysis, ".end"])
         return engine.run_deck(deck, timeout_s=120).raw.data
 
     return run

@@ -46,13 +46,15 @@ def capacitances(ngspice, lib: str, sub: str, vds: float) -> tuple[float, float,
     # Ciss: gate ramp 0 -> 0.5 V with the drain held at vds
     d = ngspice(
         f"Vg g 0 PWL(0 0 0.5u 0.5)\nVd d 0 DC {vds}\nX1 d g 0 {sub}",
-        ".tran 1n 0.5u 0 1n", lib,
+        ".tran 1n 0.5u 0 1n",
+        lib,
     )
     ciss = float(np.median(-d["i(vg)"][len(d["i(vg)"]) // 2 :])) / slope
     # Crss and Coss: drain ramp around vds, gate held at 0 V
     d = ngspice(
         f"Vg g 0 DC 0\nVd d 0 PWL(0 {vds} 0.5u {vds + 0.5})\nX1 d g 0 {sub}",
-        ".tran 1n 0.5u 0 1n", lib,
+        ".tran 1n 0.5u 0 1n",
+        lib,
     )
     half = len(d["i(vg)"]) // 2
     crss = float(np.median(d["i(vg)"][half:])) / slope
@@ -167,7 +169,8 @@ def test_cmsd2004s_reverse_recovery(ngspice) -> None:  # type: ignore[no-untyped
     vf = diode_voltage(ngspice, 30e-3)
     d = ngspice(
         f"Vs s 0 PWL(0 {3.0 + vf} 1u {3.0 + vf} 1.001u -3 2u -3)\nRl s a 100\nX1 a 0 cmsd2004s",
-        ".tran 0.1n 1.5u 0 0.2n", "cmsd2004s.lib",
+        ".tran 0.1n 1.5u 0 0.2n",
+        "cmsd2004s.lib",
     )
     t, i = d["time"], -d["i(vs)"]
     assert float(np.interp(0.9e-6, t, i)) == pytest.approx(30e-3, rel=0.05)
@@ -206,8 +209,12 @@ def test_atb322515_inductance_ratio_and_leakage(ngspice) -> None:  # type: ignor
     f = 100e3
     w = 2 * np.pi * f
     opts = ".options method=gear reltol=1e-5"
-    d = ngspice("Vp p1 0 SIN(0 0.02 100k)\nXT p1 0 0 s2 atb322515\nRl s2 0 1e9",
-                ".tran 5n 80u 0 5n", T1, options=opts)
+    d = ngspice(
+        "Vp p1 0 SIN(0 0.02 100k)\nXT p1 0 0 s2 atb322515\nRl s2 0 1e9",
+        ".tran 5n 80u 0 5n",
+        T1,
+        options=opts,
+    )
     z = lock_in(d["time"], d["v(p1)"], f) / lock_in(d["time"], -d["i(vp)"], f)
     lp = z.imag / w
     assert lp == pytest.approx(7.0e-6, rel=0.2)  # datasheet 7.0 uH +-20 % (Lm + leakage)
@@ -216,8 +223,12 @@ def test_atb322515_inductance_ratio_and_leakage(ngspice) -> None:  # type: ignor
     ratio = abs(lock_in(d["time"], d["v(s2)"], f)) / 0.02
     assert ratio == pytest.approx(10.0, rel=0.05)  # 1:10 (less the leakage division)
     # secondary shorted: the series inductance seen at the primary is the leakage
-    d = ngspice("Vp p1 0 SIN(0 0.02 100k)\nXT p1 0 0 s2 atb322515\nRsc s2 0 1e-3",
-                ".tran 5n 80u 0 5n", T1, options=opts)
+    d = ngspice(
+        "Vp p1 0 SIN(0 0.02 100k)\nXT p1 0 0 s2 atb322515\nRsc s2 0 1e-3",
+        ".tran 5n 80u 0 5n",
+        T1,
+        options=opts,
+    )
     z = lock_in(d["time"], d["v(p1)"], f) / lock_in(d["time"], -d["i(vp)"], f)
     assert z.imag / w <= 0.4e-6  # datasheet max 0.4 uH
     # the model's 0.25 uH plus what the referred 0.6 ohm in parallel with Lm adds
@@ -229,8 +240,12 @@ def test_atb322515_inductance_ratio_and_leakage(ngspice) -> None:  # type: ignor
 
 def test_atb322515_saturates_as_the_datasheet_curve(ngspice) -> None:  # type: ignore[no-untyped-def]
     # 3.7 V on the primary for 2 us, secondary open: I against flux linkage
-    d = ngspice("Vp p1 0 PWL(0 0 1n 3.7)\nXT p1 0 0 s2 atb322515\nRl s2 0 1e9",
-                ".tran 1n 2u 0 2n", T1, options=".options method=gear reltol=1e-5")
+    d = ngspice(
+        "Vp p1 0 PWL(0 0 1n 3.7)\nXT p1 0 0 s2 atb322515\nRl s2 0 1e9",
+        ".tran 1n 2u 0 2n",
+        T1,
+        options=".options method=gear reltol=1e-5",
+    )
     t, v, i = d["time"], d["v(p1)"], -d["i(vp)"]
     from scipy.integrate import cumulative_trapezoid
 
@@ -249,15 +264,20 @@ def test_cell_internal_resistance(ngspice) -> None:  # type: ignore[no-untyped-d
 
 
 def test_mcu_pin_and_regulator(ngspice) -> None:  # type: ignore[no-untyped-def]
-    body = ("Vcell cell 0 DC 3.7\nXs cell vdd 0 mcu_supply_regulated imcu=0\n"
-            "Vl l 0 DC 1\nXp l vdd o 0 lpc1102_pin\nIl o 0 DC 4m")
+    body = (
+        "Vcell cell 0 DC 3.7\nXs cell vdd 0 mcu_supply_regulated imcu=0\n"
+        "Vl l 0 DC 1\nXp l vdd o 0 lpc1102_pin\nIl o 0 DC 4m"
+    )
     d = ngspice(body, ".op", "lpc1102.lib")
     assert float(d["v(vdd)"][0]) == pytest.approx(3.3, abs=1e-9)
     assert float(d["v(o)"][0]) == pytest.approx(3.3 - 4e-3 * 75, abs=1e-6)
     # the cell supplies the pin's current: the regulator and pin create no energy
     assert float(-d["i(vcell)"][0]) == pytest.approx(4e-3, rel=1e-6)
-    sink = ngspice(body.replace("Il o 0 DC 4m", "Il vdd o DC 4m").replace("DC 1\n", "DC 0\n"),
-                   ".op", "lpc1102.lib")
+    sink = ngspice(
+        body.replace("Il o 0 DC 4m", "Il vdd o DC 4m").replace("DC 1\n", "DC 0\n"),
+        ".op",
+        "lpc1102.lib",
+    )
     assert float(-sink["i(vcell)"][0]) == pytest.approx(4e-3, rel=1e-6)  # sinks to ground
     low = ngspice(body.replace("DC 3.7", "DC 3.0"), ".op", "lpc1102.lib")
     assert float(low["v(vdd)"][0]) == pytest.approx(2.9, abs=1e-9)  # 0.1 V dropout
@@ -268,7 +288,9 @@ def test_dea_rc_charging_matches_analytic_within_half_percent(ngspice) -> None: 
     period = 1 / 86.0
     d = ngspice(
         f"Vs t 0 PULSE(0 220 0 1n 1n {period / 2} {period})\nXD t vc 0 dea_load",
-        f".tran 1u {2 * period} 0 2u", "dea.lib", options=".options reltol=1e-5",
+        f".tran 1u {2 * period} 0 2u",
+        "dea.lib",
+        options=".options reltol=1e-5",
     )
     t, vc = d["time"], d["v(vc)"]
     tau = 0.41e6 * 1.69e-9

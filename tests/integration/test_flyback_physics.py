@@ -73,8 +73,9 @@ def test_open_loop_burst_delivers_per_pulse_energy(short_run) -> None:  # type: 
     from drive.parts import ATB322515
 
     data = dict(SHORT)
-    data["channels"] = [{"id": 1, "charge": {"mode": "burst", "burst_pulses": 10,
-                                              "on_time_s": 0.8e-6}}]
+    data["channels"] = [
+        {"id": 1, "charge": {"mode": "burst", "burst_pulses": 10, "on_time_s": 0.8e-6}}
+    ]
     data["duration"] = {"mode": "fixed", "cycles": 1}
     run = Simulation(scene.from_dict(data)).run()
     cyc = run.channels[0].final

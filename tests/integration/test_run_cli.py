@@ -33,8 +33,15 @@ max_cycles = 2
 """
 
 CHANNEL_KEYS = {
-    "v_c_peak_V", "charge_deficit", "discharge_residual", "t95_s", "energy_per_cycle_J",
-    "efficiency", "stroke_pp_m", "stroke_ratio", "stress",
+    "v_c_peak_V",
+    "charge_deficit",
+    "discharge_residual",
+    "t95_s",
+    "energy_per_cycle_J",
+    "efficiency",
+    "stroke_pp_m",
+    "stroke_ratio",
+    "stress",
 }
 
 
@@ -64,12 +71,25 @@ def test_json_has_the_documented_keys(short_report) -> None:  # type: ignore[no-
 def test_report_folder_and_deck_run_in_plain_ngspice(short_report, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     _, out = short_report
     names = {p.name for p in out.iterdir()}
-    assert {"summary.md", "result.json", "deck.cir", "overview.png", "switching.png",
-            "stroke.png", "waveforms.npz"} <= names
+    assert {
+        "summary.md",
+        "result.json",
+        "deck.cir",
+        "overview.png",
+        "switching.png",
+        "stroke.png",
+        "waveforms.npz",
+    } <= names
     deck = (out / "deck.cir").read_text()
     shutil.copy(out / "deck.cir", tmp_path / "deck.cir")
-    proc = subprocess.run(["ngspice", "-b", "-r", "again.raw", "deck.cir"], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=300, check=False)
+    proc = subprocess.run(
+        ["ngspice", "-b", "-r", "again.raw", "deck.cir"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert proc.returncode == 0
     again = engine.read_raw(tmp_path / "again.raw")
     assert "v(vc1)" in again.names and ".include" not in deck
@@ -104,8 +124,12 @@ def test_ngspice_failure_is_a_typed_error() -> None:
 
 
 def _ngspice_pids() -> set[int]:
-    proc = subprocess.run(["pgrep", "-f", "ngspice -b -r out.raw deck.cir"],
-                          capture_output=True, text=True, check=False)
+    proc = subprocess.run(
+        ["pgrep", "-f", "ngspice -b -r out.raw deck.cir"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     return {int(p) for p in proc.stdout.split()}
 
 

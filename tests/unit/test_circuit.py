@@ -76,8 +76,13 @@ def test_channel_defaults_match_the_part_models() -> None:
 def test_saturation_fit_reproduces_the_parts_notes() -> None:
     # parts notes, section 1a: lambda 1.94/3.11/3.67/4.71/5.50 V*us, E 0.28/0.75/1.06/1.78/2.49 uJ
     check = parts.magnetizing_energy_check()
-    for amps, lam, energy in [(0.3, 1.94, 0.28), (0.5, 3.11, 0.75), (0.6, 3.67, 1.06),
-                              (0.8, 4.71, 1.78), (1.0, 5.50, 2.49)]:
+    for amps, lam, energy in [
+        (0.3, 1.94, 0.28),
+        (0.5, 3.11, 0.75),
+        (0.6, 3.67, 1.06),
+        (0.8, 4.71, 1.78),
+        (1.0, 5.50, 2.49),
+    ]:
         assert check[f"lambda_Vus_{amps}"] == pytest.approx(lam, abs=0.01)
         assert check[f"energy_uJ_{amps}"] == pytest.approx(energy, abs=0.01)
     # digitised L(I) points, within the fit's stated 0.045 uH
