@@ -98,3 +98,34 @@ def test_bad_input_with_sweep_leaves_existing_report_untouched(tmp_path: Path) -
     assert code == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dea"]
     assert (out / "keep.txt").read_text() == "earlier report"
+
+
+SCENE = """
+name = "s"
+actuation_frequency_Hz = 86.0
+[[channels]]
+id = 1
+[channels.charge]
+on_time_s = 0.8e-6
+"""
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field"),
+    [
+        ("on_time_s = 0.8e-6", "on_tme_s = 0.8e-6", "channels[0].charge.key"),
+        ("on_time_s = 0.8e-6", "on_time_s = 0.8e-6\n[load]\ncapacitance_F = -1.69e-9",
+         "load.capacitance_F"),
+        ("on_time_s = 0.8e-6", "on_time_s = 5e-6", "channels[0].charge.on_time_s"),
+    ],
+)
+def test_run_refuses_bad_scenes_with_exit_2(tmp_path: Path, old: str, new: str, field: str) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(SCENE.replace(old, new))
+    out = tmp_path / "report"
+    result = CliRunner(env={"PATH": str(tmp_path)}).invoke(
+        main, ["run", str(path), "--out", str(out)]
+    )
+    assert result.exit_code == 2
+    assert field in result.stderr
+    assert not out.exists()
