@@ -20,11 +20,16 @@ from dataclasses import dataclass
 from PySpice.Spice.Netlist import Circuit
 
 from drive.parts import SPICE_DIR
-from drive.scene import Channel, Scene
+from drive.scene import DEAD_TIME_S, Channel, Scene
 
 EDGE_TIME_S = 10e-9
 """Rise and fall time of the MCU's timing edges [s] (estimate: an LPC11xx pin
 into a small gate switches in a few ns; 10 ns keeps the edges resolvable)."""
+
+
+PWM_OFFSET_S = 3 * EDGE_TIME_S
+"""Delay of each PWM carrier after its channel's cycle start [s] (30 ns: clear of the
+charge window's 10 ns edge)."""
 
 
 @dataclass(frozen=True)
@@ -95,13 +100,16 @@ def channel_timing(scene: Scene, channel: Channel) -> ChannelTiming:
         assert channel.charge.burst_pulses is not None
         # close the window half-way through the gap after the last pulse
         n = channel.charge.burst_pulses
-        window = min(window, (n - 1) * pwm_period + 0.5 * (pwm_period + channel.charge.on_time_s))
+        last_gap = 0.5 * (pwm_period + channel.charge.on_time_s)
+        window = min(window, PWM_OFFSET_S + (n - 1) * pwm_period + last_gap)
     return ChannelTiming(
         channel=channel,
         start_s=start,
         pwm_period_s=pwm_period,
         charge_window_s=window,
-        discharge_start_s=start + scene.charge_window_s(channel) + channel.discharge.delay_s,
+        discharge_start_s=(
+            start + scene.charge_window_s(channel) + channel.discharge.delay_s + DEAD_TIME_S
+        ),
         discharge_on_s=scene.discharge_on_time_s(channel),
     )
 
@@ -181,7 +189,10 @@ def build_circuit(scene: Scene) -> Circuit:
     for ch in scene.active_channels:
         k = ch.id
         tm = channel_timing(scene, ch)
-        _pulse(c, f"pwm{k}", f"pwm{k}", tm.start_s, ch.charge.on_time_s, tm.pwm_period_s)
+        # the carrier starts PWM_OFFSET_S after the window opens, so its edges never
+        # coincide with the window's when the period is a multiple of the PWM period
+        _pulse(c, f"pwm{k}", f"pwm{k}", tm.start_s + PWM_OFFSET_S, ch.charge.on_time_s,
+               tm.pwm_period_s)
         _pulse(c, f"chg{k}", f"chg{k}", tm.start_s, tm.charge_window_s, period)
         _pulse(c, f"dis{k}", f"dis{k}", tm.discharge_start_s, tm.discharge_on_s, period)
         if mcu.gate_resistor_topology == "pulldown":

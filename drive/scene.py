@@ -30,6 +30,13 @@ Preset = Literal["reference", "accurate", "fast"]
 
 INF = math.inf
 
+DEAD_TIME_S = 1e-6
+"""Dead time between the phases of a channel [s]: Q2 turns on this long after the charge
+window closes, and turns off this long before the next one opens. Firmware practice (one
+PWM period or so, so Q1 and Q2 never conduct together) and numerics both want it: edges of
+two sources that coincide to the last bit make ngspice's breakpoints collide ("timestep too
+small" at 5.5 periods in a run before it existed)."""
+
 
 def _f(
     default: Any = None,
@@ -64,7 +71,8 @@ class Charge:
 
 @dataclass(frozen=True)
 class Discharge:
-    """Discharge phase of one channel: Q2 is on for ``on_time_s`` after the charge window."""
+    """Discharge phase of one channel: Q2 turns on ``delay_s`` plus a dead time of
+    :data:`DEAD_TIME_S` after the charge window closes, for ``on_time_s``."""
 
     on_time_s: float | None = _f(
         low=0.0, high=10.0, low_open=True, doc="Q2 on-time; default the rest of the period"
@@ -214,7 +222,12 @@ class Scene:
         """Q2 on-time of a channel [s]."""
         on = channel.discharge.on_time_s
         if on is None:
-            return self.period_s - self.charge_window_s(channel) - channel.discharge.delay_s
+            return (
+                self.period_s
+                - self.charge_window_s(channel)
+                - channel.discharge.delay_s
+                - 2 * DEAD_TIME_S
+            )
         return on
 
 

@@ -96,3 +96,18 @@ def test_spice_numbers() -> None:
     assert parts.spice_number("2.5") == 2.5
     with pytest.raises(ValueError):
         parts.spice_number("abc")
+
+
+def test_source_edges_never_coincide() -> None:
+    # coincident edges of two sources make ngspice's breakpoints collide
+    s = scene.from_dict({
+        "actuation_frequency_Hz": 100.0,  # period = 2500 PWM periods exactly
+        "channels": [{"id": 1, "charge": {"on_time_s": 0.8e-6}}],
+    })
+    tm = circuit.channel_timing(s, s.channels[0])
+    window_end = tm.start_s + tm.charge_window_s
+    assert tm.discharge_start_s - window_end >= scene.DEAD_TIME_S
+    assert tm.discharge_start_s + tm.discharge_on_s <= s.period_s - scene.DEAD_TIME_S * 0.999
+    pwm_line = next(ln for ln in circuit.build_deck(s, 1).splitlines() if ln.startswith("Vpwm1"))
+    assert f"{circuit.PWM_OFFSET_S:g}" in pwm_line.replace("3e-08s", "3e-08")
+    assert "minbreak" in circuit.analysis_lines(s, 1)[0]

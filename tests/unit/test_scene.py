@@ -41,7 +41,7 @@ def test_default_windows_split_the_period() -> None:
     s = scene.from_dict(base())
     ch = s.channels[0]
     assert s.charge_window_s(ch) == pytest.approx(s.period_s / 2)
-    assert s.discharge_on_time_s(ch) == pytest.approx(s.period_s / 2)
+    assert s.discharge_on_time_s(ch) == pytest.approx(s.period_s / 2 - 2 * scene.DEAD_TIME_S)
 
 
 def test_paper_demo_on_time_stays_below_t1_knee_at_full_cell() -> None:
