@@ -109,5 +109,7 @@ def test_source_edges_never_coincide() -> None:
     assert tm.discharge_start_s - window_end >= scene.DEAD_TIME_S
     assert tm.discharge_start_s + tm.discharge_on_s <= s.period_s - scene.DEAD_TIME_S * 0.999
     pwm_line = next(ln for ln in circuit.build_deck(s, 1).splitlines() if ln.startswith("Vpwm1"))
-    assert f"{circuit.PWM_OFFSET_S:g}" in pwm_line.replace("3e-08s", "3e-08")
+    delay = float(pwm_line.split("PULSE(")[1].split()[2].rstrip("s"))
+    assert delay == pytest.approx(circuit.PWM_OFFSET_S)
+    assert delay >= 2 * circuit.EDGE_TIME_S  # clear of the window's rising edge
     assert "minbreak" in circuit.analysis_lines(s, 1)[0]
