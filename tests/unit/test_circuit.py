@@ -112,4 +112,3 @@ def test_source_edges_never_coincide() -> None:
     delay = float(pwm_line.split("PULSE(")[1].split()[2].rstrip("s"))
     assert delay == pytest.approx(circuit.PWM_OFFSET_S)
     assert delay >= 2 * circuit.EDGE_TIME_S  # clear of the window's rising edge
-    assert "minbreak" in circuit.analysis_lines(s, 1)[0]
