@@ -76,6 +76,8 @@ class CycleMetrics:
     t95_s: float | None
     energy_J: float
     delivered_J: float
+    rail_min_V: float
+    """Lowest shared-rail voltage during this cycle's charge window [V]."""
 
     def charge_deficit(self, target_V: float) -> float:
         """1 − max(V_C)/U_target [1]."""
@@ -99,9 +101,15 @@ def cycle_metrics(
     index: int,
     target_V: float,
     capacitance_F: float,
+    charge_window_s: float | None = None,
 ) -> CycleMetrics:
-    """Metrics of channel ``channel_id`` over [start, start + period]."""
+    """Metrics of channel ``channel_id`` over [start, start + period].
+
+    ``charge_window_s`` bounds the search for the rail's minimum (default: the
+    whole cycle)."""
     w = wave.window(start_s, start_s + period_s)
+    window = period_s if charge_window_s is None else charge_window_s
+    rail = w["v(vbus)"][w.time_s <= start_s + window]
     vc = w[f"v(vc{channel_id})"]
     reached = np.nonzero(vc >= 0.95 * target_V)[0]
     t95 = float(w.time_s[reached[0]] - start_s) if reached.size else None
@@ -116,6 +124,7 @@ def cycle_metrics(
         t95_s=t95,
         energy_J=integrate(w.time_s, power),
         delivered_J=0.5 * capacitance_F * (peak**2 - float(vc[0]) ** 2),
+        rail_min_V=float(rail.min()),
     )
 
 

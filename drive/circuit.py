@@ -191,8 +191,9 @@ def build_circuit(scene: Scene) -> Circuit:
         tm = channel_timing(scene, ch)
         # the carrier starts PWM_OFFSET_S after the window opens, so its edges never
         # coincide with the window's when the period is a multiple of the PWM period
-        _pulse(c, f"pwm{k}", f"pwm{k}", tm.start_s + PWM_OFFSET_S, ch.charge.on_time_s,
-               tm.pwm_period_s)
+        _pulse(
+            c, f"pwm{k}", f"pwm{k}", tm.start_s + PWM_OFFSET_S, ch.charge.on_time_s, tm.pwm_period_s
+        )
         _pulse(c, f"chg{k}", f"chg{k}", tm.start_s, tm.charge_window_s, period)
         _pulse(c, f"dis{k}", f"dis{k}", tm.discharge_start_s, tm.discharge_on_s, period)
         if mcu.gate_resistor_topology == "pulldown":

@@ -93,6 +93,7 @@ class ChannelResult:
             "charge_deficit": f.charge_deficit(self.target_V),
             "discharge_residual": f.discharge_residual(self.target_V),
             "v_c_start_V": f.v_c_start_V,
+            "rail_min_during_charge_V": f.rail_min_V,
             "t95_s": f.t95_s,
             "energy_per_cycle_J": self.energy_per_cycle_J,
             "delivered_per_cycle_J": f.delivered_J,
@@ -117,6 +118,7 @@ class ChannelResult:
                     "v_c_min_V": c.v_c_min_V,
                     "t95_s": c.t95_s,
                     "energy_J": c.energy_J,
+                    "rail_min_V": c.rail_min_V,
                 }
                 for c in self.cycles
             ],

@@ -46,6 +46,10 @@ def channel_lines(result: Result) -> list[str]:
         lines.append(
             f"  energy per cycle    {ch.energy_per_cycle_J * 1e6:8.2f} uJ  (flyback input from the rail)"
         )
+        lines.append(
+            f"  rail during charge  {f.rail_min_V:8.3f} V   minimum (cell EMF "
+            f"{result.scene.cell.open_circuit_voltage_V:g} V, shared by all channels)"
+        )
         eff = ch.efficiency
         lines.append(
             f"  efficiency          {_fmt(eff, 100, '8.1f', 'n/a'):>8s} %   (rail -> DEA capacitance)"
@@ -95,14 +99,18 @@ def summary_markdown(result: Result) -> str:
     lines += [
         "## Per cycle",
         "",
-        "| channel | cycle | V_C start [V] | V_C peak [V] | V_C min [V] | t95 [ms] | energy [uJ] |",
-        "|---|---|---|---|---|---|---|",
+        (
+            "| channel | cycle | V_C start [V] | V_C peak [V] | V_C min [V] | t95 [ms] | energy [uJ] "
+            "| rail min in charge [V] |"
+        ),
+        "|---|---|---|---|---|---|---|---|",
     ]
     for ch in result.channels:
         for c in ch.cycles:
             lines.append(
                 f"| {ch.channel_id} | {c.index + 1} | {c.v_c_start_V:.2f} | {c.v_c_peak_V:.2f} | "
-                f"{c.v_c_min_V:.2f} | {_fmt(c.t95_s, 1e3, '.3f', '-')} | {c.energy_J * 1e6:.2f} |"
+                f"{c.v_c_min_V:.2f} | {_fmt(c.t95_s, 1e3, '.3f', '-')} | {c.energy_J * 1e6:.2f} | "
+                f"{c.rail_min_V:.3f} |"
             )
     lines += [
         "",

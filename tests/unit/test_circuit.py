@@ -100,10 +100,12 @@ def test_spice_numbers() -> None:
 
 def test_source_edges_never_coincide() -> None:
     # coincident edges of two sources make ngspice's breakpoints collide
-    s = scene.from_dict({
-        "actuation_frequency_Hz": 100.0,  # period = 2500 PWM periods exactly
-        "channels": [{"id": 1, "charge": {"on_time_s": 0.8e-6}}],
-    })
+    s = scene.from_dict(
+        {
+            "actuation_frequency_Hz": 100.0,  # period = 2500 PWM periods exactly
+            "channels": [{"id": 1, "charge": {"on_time_s": 0.8e-6}}],
+        }
+    )
     tm = circuit.channel_timing(s, s.channels[0])
     window_end = tm.start_s + tm.charge_window_s
     assert tm.discharge_start_s - window_end >= scene.DEAD_TIME_S

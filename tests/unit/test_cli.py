@@ -114,8 +114,11 @@ on_time_s = 0.8e-6
     ("old", "new", "field"),
     [
         ("on_time_s = 0.8e-6", "on_tme_s = 0.8e-6", "channels[0].charge.key"),
-        ("on_time_s = 0.8e-6", "on_time_s = 0.8e-6\n[load]\ncapacitance_F = -1.69e-9",
-         "load.capacitance_F"),
+        (
+            "on_time_s = 0.8e-6",
+            "on_time_s = 0.8e-6\n[load]\ncapacitance_F = -1.69e-9",
+            "load.capacitance_F",
+        ),
         ("on_time_s = 0.8e-6", "on_time_s = 5e-6", "channels[0].charge.on_time_s"),
     ],
 )
