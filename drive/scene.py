@@ -267,9 +267,26 @@ def _convert(path: str, hint: Any, value: Any, meta: dict[str, Any]) -> Any:
         low_ok = number > low if meta.get("low_open") else number >= low
         if not math.isfinite(number) or not low_ok or number > high:
             left = "(" if meta.get("low_open") else "["
-            raise InputError(path, value, f"must lie in {left}{low:g}, {high:g}]")
+            raise InputError(path, value, f"must lie in {left}{low:g}, {high:g}]{_unit(path)}")
         return number
     raise TypeError(f"unsupported field type {hint!r} at {path}")  # pragma: no cover
+
+
+_UNITS = {
+    "Hz": "Hz",
+    "s": "s",
+    "V": "V",
+    "F": "F",
+    "ohm": "ohm",
+    "A": "A",
+    "H": "H",
+    "deg": "degrees",
+}
+
+
+def _unit(path: str) -> str:
+    suffix = path.rsplit(".", 1)[-1].rsplit("_", 1)[-1]
+    return f" {_UNITS[suffix]}" if suffix in _UNITS else ""
 
 
 def _build(cls: Any, data: Any, path: str) -> Any:
