@@ -61,7 +61,7 @@ PRESETS: dict[str, AccuracyPreset] = {
 }
 """Provisional settings; the benchmark (``drive-sim bench``, next issue) is to measure what
 each costs and errs. Measured so far (short 400 Hz scene of the physics tests): the output
-node's charge balance closes to 1.7 % with ``accurate`` (gear) and to 0.001 % with
+node's charge balance closes to 1.8 % with ``accurate`` (gear) and to 0.001 % with
 ``reference`` (trapezoidal, as the audit integrates). ``accurate`` with the trapezoidal rule
 instead closed to 0.03 % on that scene but ran over 10 minutes on paper-demo, undamped ringing
 of the transformer forcing tiny steps, so gear stays the default."""

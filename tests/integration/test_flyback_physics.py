@@ -46,7 +46,7 @@ def test_energy_balance_within_2_percent(short_run) -> None:  # type: ignore[no-
 
 
 def test_charge_conservation_on_the_output_node(short_run, reference_run) -> None:  # type: ignore[no-untyped-def]
-    # accurate: within 2 % (gear's steps against the audit's trapezoidal sums: 1.7 % seen)
+    # accurate: within 2 % (gear's steps against the audit's trapezoidal sums: 1.8 % seen)
     assert abs(short_run.channels[0].audit.charge_error) <= 0.02
     # reference: the trapezoidal rule both in the solver and in the audit
     assert abs(reference_run.channels[0].audit.charge_error) <= 1e-3
