@@ -157,8 +157,45 @@ def _pulse(
     )
 
 
-def build_circuit(scene: Scene) -> Circuit:
-    """The PySpice top level of a scene (without the inlined libraries)."""
+def pwm_pulses_per_window(scene: Scene, channel: Channel) -> int:
+    """PWM pulses a channel fires per charge window at most [1]: a burst's count, or
+    every pulse whose on-time ends inside the window."""
+    tm = channel_timing(scene, channel)
+    if channel.charge.mode == "burst":
+        assert channel.charge.burst_pulses is not None
+        return channel.charge.burst_pulses
+    room = tm.charge_window_s - PWM_OFFSET_S - channel.charge.on_time_s
+    return max(1, math.floor(room / tm.pwm_period_s + 1e-9) + 1)
+
+
+def pwm_carrier_lines(scene: Scene, channel: Channel, cycles: int) -> list[str]:
+    """The PWM carrier of a channel as one PULSE source per cycle, in series.
+
+    Each source fires only the pulses of its own charge window (PULSE's pulse
+    count), so ngspice gets no breakpoints from the carrier outside the windows,
+    and the carrier restarts at every window (the firmware starts its PWM timer
+    when the charge phase opens).
+    """
+    k = channel.id
+    tm = channel_timing(scene, channel)
+    count = pwm_pulses_per_window(scene, channel)
+    width = max(channel.charge.on_time_s - EDGE_TIME_S, EDGE_TIME_S)
+    lines = []
+    below = "0"
+    for j in range(cycles):
+        node = f"pwm{k}" if j == cycles - 1 else f"pwm{k}_{j}"
+        delay = tm.start_s + j * scene.period_s + PWM_OFFSET_S
+        lines.append(
+            f"Vpwm{k}_{j} {node} {below} PULSE(0 1 {delay:.15g} {EDGE_TIME_S:g} {EDGE_TIME_S:g} "
+            f"{width:.15g} {tm.pwm_period_s:.15g} {count})"
+        )
+        below = node
+    return lines
+
+
+def build_circuit(scene: Scene, cycles: int = 1) -> Circuit:
+    """The PySpice top level of a scene (without the inlined libraries), for ``cycles``
+    actuation cycles (the PWM carrier has one source per cycle)."""
     c = Circuit(f"drive-sim {scene.name}")
     cell = scene.cell
     c.X(
@@ -190,10 +227,8 @@ def build_circuit(scene: Scene) -> Circuit:
         k = ch.id
         tm = channel_timing(scene, ch)
         # the carrier starts PWM_OFFSET_S after the window opens, so its edges never
-        # coincide with the window's when the period is a multiple of the PWM period
-        _pulse(
-            c, f"pwm{k}", f"pwm{k}", tm.start_s + PWM_OFFSET_S, ch.charge.on_time_s, tm.pwm_period_s
-        )
+        # coincide with the window's
+        c.raw_spice += "\n".join(pwm_carrier_lines(scene, ch, cycles)) + "\n"
         _pulse(c, f"chg{k}", f"chg{k}", tm.start_s, tm.charge_window_s, period)
         _pulse(c, f"dis{k}", f"dis{k}", tm.discharge_start_s, tm.discharge_on_s, period)
         if mcu.gate_resistor_topology == "pulldown":
@@ -215,6 +250,7 @@ def build_circuit(scene: Scene) -> Circuit:
             regulate=1 if ch.charge.mode == "regulate" else 0,
             vtarget=scene.target_voltage_V,
             tsense=ch.charge.sense_delay_s,
+            vhyst=ch.charge.hysteresis_V,
             rout=mcu.output_resistance_ohm,
             r_dea=load.resistance_ohm,
             c_dea=load.capacitance_F,
@@ -252,7 +288,7 @@ def analysis_lines(scene: Scene, cycles: int, preset: AccuracyPreset | None = No
 
 def build_deck(scene: Scene, cycles: int, preset: AccuracyPreset | None = None) -> str:
     """The complete, self-contained deck text of a scene."""
-    circuit = build_circuit(scene)
+    circuit = build_circuit(scene, cycles)
     body = str(circuit).splitlines()
     title, elements = body[0], body[1:]
     preset = preset or PRESETS[scene.preset]
@@ -270,9 +306,3 @@ def build_deck(scene: Scene, cycles: int, preset: AccuracyPreset | None = None) 
 def cycles_for(scene: Scene) -> int:
     """Cycles of the first run of a scene."""
     return scene.duration.cycles
-
-
-def pwm_pulses_per_cycle(scene: Scene, channel: Channel) -> int:
-    """How many PWM periods fit in a channel's charge window [1]."""
-    tm = channel_timing(scene, channel)
-    return math.floor(tm.charge_window_s / tm.pwm_period_s + 1e-9)

@@ -66,6 +66,14 @@ class Charge:
         doc="length of the charge window; default half the period",
     )
     sense_delay_s: float = _f(2e-6, low=1e-9, high=1e-2, doc="regulation sense lag (regulate)")
+    hysteresis_V: float = _f(
+        1.0,
+        low=0.0,
+        high=50.0,
+        low_open=True,
+        doc="regulation resumes below target - hysteresis (estimate: a few "
+        "LSB of a 10-bit ADC over ~300 V)",
+    )
     burst_pulses: int | None = _f(low=1, high=1e7, doc="pulses per cycle (burst)")
 
 
