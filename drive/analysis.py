@@ -161,8 +161,8 @@ class StressCheck:
 
     @property
     def ok(self) -> bool:
-        """True when the value stays within the limit."""
-        return self.value <= self.limit
+        """True when the value stays within the limit (NaN, not measured, is not ok)."""
+        return bool(self.value <= self.limit)
 
     def as_dict(self) -> dict[str, object]:
         """JSON form."""
@@ -174,6 +174,23 @@ class StressCheck:
             "pass": self.ok,
             "source": self.source,
         }
+
+
+def d1_avalanche_current(wave: Waveforms, channel_id: int, keep: NDArray[np.bool_]) -> float:
+    """Peak reverse current of D1 while its reverse voltage is at or past the model's
+    300 V breakdown [A]: the avalanche current, which tells how hard the clamp works
+    (below 300 V the reverse current is mostly junction charge). Needs the rectifier
+    current ``i(v.xk.vid)``; NaN when it was not saved.
+    """
+    k = channel_id
+    name = f"i(v.x{k}.vid)"
+    if not wave.has(name):
+        return math.nan
+    reverse = wave[f"v(out{k})"] - wave[f"v(x{k}.s2)"]
+    near = keep & (reverse >= 300.0)
+    if not near.any():
+        return 0.0
+    return float(np.max(-wave[name][near]))
 
 
 def stress_checks(wave: Waveforms, channel_id: int, skip_s: float = 0.0) -> list[StressCheck]:
@@ -190,6 +207,8 @@ def stress_checks(wave: Waveforms, channel_id: int, skip_s: float = 0.0) -> list
     checks = [
         (parts.Q1_VDS_MAX, peak(wave[f"v(x{k}.drain)"])),
         (parts.D1_VR_MAX, peak(wave[f"v(out{k})"] - wave[f"v(x{k}.s2)"])),
+        (parts.D1_AVALANCHE, d1_avalanche_current(wave, k, keep)),
+        (parts.Q1_ID_PULSED, peak(wave[f"i(v.x{k}.vip)"])),
         (parts.T1_KNEE, peak(wave[f"i(v.x{k}.vip)"])),
         (parts.Q2_ID_PULSED, peak(np.abs(wave[f"i(v.x{k}.vq2)"]))),
         (parts.Q2_VDS_MAX, peak(wave[f"v(out{k})"])),

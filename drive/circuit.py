@@ -127,7 +127,7 @@ def saved_vectors(scene: Scene) -> list[str]:
         k = ch.id
         vectors += [f"v(vc{k})", f"v(out{k})", f"i(v.x{k}.vip)"]
         if scene.outputs.stress:
-            vectors += [f"v(x{k}.drain)", f"v(x{k}.s2)", f"i(v.x{k}.vq2)"]
+            vectors += [f"v(x{k}.drain)", f"v(x{k}.s2)", f"i(v.x{k}.vq2)", f"i(v.x{k}.vid)"]
         if scene.outputs.plots:
             vectors += [f"v(x{k}.g1)", f"v(x{k}.g2)"]
     if scene.outputs.stress:
@@ -262,6 +262,7 @@ def build_circuit(scene: Scene, cycles: int = 1) -> Circuit:
 
 
 def _libraries(scene: Scene) -> str:
+    """Every model file: the channel subcircuit uses all of them, whatever the scene."""
     chunks = []
     for key in ("q1", "q2", "t1", "d1", "cell", "mcu", "dea", "channel"):
         path = SPICE_DIR / LIBRARIES[key]

@@ -187,7 +187,8 @@ def run_deck(deck: str, *, timeout_s: float = 600.0, keep_dir: Path | None = Non
     Parameters
     ----------
     deck : str
-        A complete netlist (ending in ``.end``), with ``.include`` paths absolute.
+        A complete, self-contained netlist ending in ``.end`` (any ``.include`` must use an
+        absolute path: the deck runs in a private temporary folder).
     timeout_s : float
         Wall-time budget [s]; past it the process group is killed and
         :class:`NgspiceTimeout` raised.

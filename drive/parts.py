@@ -35,7 +35,18 @@ class Rating:
 Q1_VDS_MAX = Rating("Q1 Vds", 60.0, "V", "2N7002K V(BR)DSS >= 60 V (Vishay doc 71333)")
 Q1_ID_PULSED = Rating("Q1 Id pulsed", 0.8, "A", "2N7002K IDM 0.8 A (Vishay doc 71333)")
 D1_VR_MAX = Rating(
-    "D1 reverse voltage", 300.0, "V", "2004 family VRRM 300 V (Comchip ACDST-2004S); VR 240 V"
+    "D1 reverse voltage",
+    300.0,
+    "V",
+    "2004 family VRRM 300 V (Comchip ACDST-2004S); VR 240 V. The model breaks down at "
+    "300 V: a reading of 300 V means D1 avalanches (see D1 reverse current)",
+)
+D1_AVALANCHE = Rating(
+    "D1 reverse current (avalanche)",
+    100e-6,
+    "A",
+    "2004 family VBR >= 300 V at 100 uA: reverse current while D1 is at its 300 V "
+    "breakdown is avalanche",
 )
 T1_KNEE = Rating(
     "T1 primary current (saturation knee)",

@@ -2,7 +2,7 @@
 
 Library use, three lines::
 
-    sim = drive.Simulation(drive.scene.resolve("paper-demo"))
+    sim = drive.Simulation(drive.scene.resolve("paper-demo"))  # after: import drive
     result = sim.run()
     result.report("reports/paper-demo")
 """
@@ -71,11 +71,15 @@ class ChannelResult:
         return float(np.mean([c.energy_J for c in self.steady_cycles]))
 
     @property
+    def delivered_per_cycle_J(self) -> float:
+        """Mean energy put into the DEA capacitance per cycle over :attr:`steady_cycles` [J]."""
+        return float(np.mean([c.delivered_J for c in self.steady_cycles]))
+
+    @property
     def efficiency(self) -> float | None:
         """Energy into the DEA capacitance over the flyback's input, per cycle [1]."""
         energy = self.energy_per_cycle_J
-        delivered = float(np.mean([c.delivered_J for c in self.steady_cycles]))
-        return delivered / energy if energy > 0 else None
+        return self.delivered_per_cycle_J / energy if energy > 0 else None
 
     @property
     def stroke_ratio(self) -> float | None:
@@ -96,7 +100,7 @@ class ChannelResult:
             "rail_min_during_charge_V": f.rail_min_V,
             "t95_s": f.t95_s,
             "energy_per_cycle_J": self.energy_per_cycle_J,
-            "delivered_per_cycle_J": f.delivered_J,
+            "delivered_per_cycle_J": self.delivered_per_cycle_J,
             "efficiency": self.efficiency,
             "stroke_pp_m": self.stroke_pp_m,
             "reference_stroke_pp_m": self.reference_stroke_pp_m,
@@ -149,9 +153,7 @@ class Result:
     @property
     def system_efficiency(self) -> float | None:
         """Energy into all DEA capacitances over the cell's energy, per cycle [1]."""
-        delivered = sum(
-            float(np.mean([c.delivered_J for c in ch.steady_cycles])) for ch in self.channels
-        )
+        delivered = sum(ch.delivered_per_cycle_J for ch in self.channels)
         if self.cell_energy_per_cycle_J <= 0:
             return None
         return delivered / self.cell_energy_per_cycle_J
@@ -294,8 +296,9 @@ class Simulation:
             steady = change is not None and change <= scene.duration.tolerance
             if scene.duration.mode == "fixed" or steady or cycles >= scene.duration.max_cycles:
                 break
+            shown = "n/a (one cycle)" if change is None else f"{change:.2e}"
             self.progress(
-                f"  not yet periodic (cycle-to-cycle change {change:.2e} > "
+                f"  not yet periodic (cycle-to-cycle change {shown} > "
                 f"{scene.duration.tolerance:g}); rerunning longer"
             )
             cycles = min(2 * cycles, scene.duration.max_cycles)
@@ -321,7 +324,8 @@ class Simulation:
     # helpers -------------------------------------------------------------------
     def _cycles(self, wave: Waveforms, ch: Any, cycles: int) -> list[CycleMetrics]:
         scene = self.scene
-        t0 = circuit.channel_timing(scene, ch).start_s
+        timing = circuit.channel_timing(scene, ch)
+        t0 = timing.start_s
         return [
             analysis.cycle_metrics(
                 wave,
@@ -331,6 +335,7 @@ class Simulation:
                 j,
                 scene.target_voltage_V,
                 scene.load.capacitance_F,
+                timing.charge_window_s,
             )
             for j in range(cycles)
         ]
@@ -366,12 +371,11 @@ class Simulation:
             )
         if scene.outputs.stress:
             result.stress = analysis.stress_checks(wave, ch.id)
-            if scene.mcu.supply == "cell":
-                from drive import parts
+            from drive import parts
 
-                vdd = float(wave["v(vdd)"].max())
-                r = parts.MCU_VDD_MAX
-                result.stress.append(StressCheck(r.name, vdd, r.limit, r.unit, r.source))
+            vdd = float(wave["v(vdd)"].max())
+            r = parts.MCU_VDD_MAX
+            result.stress.append(StressCheck(r.name, vdd, r.limit, r.unit, r.source))
         if scene.outputs.energy_audit:
             last = metrics[-1]
             result.audit = analysis.energy_audit(

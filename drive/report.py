@@ -35,7 +35,8 @@ def channel_lines(result: Result) -> list[str]:
         f = ch.final
         lines.append(f"channel {ch.channel_id}:")
         lines.append(
-            f"  V_C peak            {f.v_c_peak_V:8.2f} V   (target {target:g} V, inside the 0.41 Mohm)"
+            f"  V_C peak            {f.v_c_peak_V:8.2f} V   (target {target:g} V, inside the "
+            f"{result.scene.load.resistance_ohm / 1e6:g} Mohm)"
         )
         lines.append(f"  charge deficit      {f.charge_deficit(target) * 100:8.2f} %")
         lines.append(

@@ -365,14 +365,23 @@ def _check_timing(scene: Scene) -> None:
                 ch.charge.burst_pulses,
                 "only with charge.mode = 'burst'",
             )
+        room = period - 2 * DEAD_TIME_S
+        if window + ch.discharge.delay_s > room * (1 + 1e-12):
+            raise InputError(
+                f"{p}.charge.window_s",
+                window,
+                f"with discharge.delay_s ({ch.discharge.delay_s:g} s) it must leave room for "
+                f"Q2 and two dead times of {DEAD_TIME_S:g} s: at most {room:.9g} s",
+            )
         discharge = scene.discharge_on_time_s(ch)
-        used = window + ch.discharge.delay_s + discharge
-        if discharge <= 0 or used > period * (1 + 1e-9):
+        used = window + ch.discharge.delay_s + discharge + 2 * DEAD_TIME_S
+        if discharge <= 0 or used > period * (1 + 1e-12):
             raise InputError(
                 f"{p}.discharge.on_time_s",
                 discharge,
-                f"charge window + delay + Q2 on-time must fit in the period "
-                f"{period:.6g} s (they add up to {used:.6g} s)",
+                f"charge window + delay + Q2 on-time + 2 dead times of {DEAD_TIME_S:g} s must "
+                f"fit in the period {period:.9g} s (they add up to {used:.9g} s); at most "
+                f"{period - window - ch.discharge.delay_s - 2 * DEAD_TIME_S:.9g} s",
             )
 
 

@@ -171,9 +171,12 @@ class Oscillator:
         if not (frequency_Hz > 0 and math.isfinite(frequency_Hz)):
             raise InputError("frequency_Hz", frequency_Hz, "must be > 0 Hz")
         period = 1.0 / frequency_Hz
-        if t[-1] - t[0] < period * (1.0 - 1e-9):
+        step = float(np.max(np.diff(t))) if t.size > 1 else period
+        if t[-1] - t[0] < period - step * (1.0 + 1e-9):
             raise InputError(
-                "time_s", f"span {t[-1] - t[0]:.4g} s", f"at least one period ({period:.4g} s)"
+                "time_s",
+                f"a span of {t[-1] - t[0]:.9g} s",
+                f"at least one period ({period:.9g} s), less one sample step",
             )
         grid = t[-1] - period + np.arange(samples) * (period / samples)
         x = self.periodic_response(np.interp(grid, t, v), period)

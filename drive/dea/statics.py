@@ -262,8 +262,20 @@ def _solve_length(
 def free_length(
     params: TSDEAParameters, mode: Mode = "calibrated", calibration: Calibration = PAPER_CALIBRATION
 ) -> float:
-    """Length l_DEA of the un-actuated TS-DEA, from F_t_y = F_a_y [m]."""
-    return _solve_length(params, 0.0, mode, calibration)
+    """Length l_DEA of the un-actuated TS-DEA, from F_t_y = F_a_y [m].
+
+    Raises DriveError when the balance leaves the layers slack (within 1 % of the
+    length at which their tension vanishes): the tensioner cannot hold the prestretch.
+    """
+    length = _solve_length(params, 0.0, mode, calibration)
+    slack = params.layer_length_y_m / math.sqrt(params.prestretch_x)
+    if length < 1.01 * slack:
+        raise DriveError(
+            f"the tensioner cannot hold the prestretch ({mode}): the layers go slack at "
+            f"l = {length * 1e3:.4g} mm, stretch {length / params.layer_length_y_m:.3g}; "
+            f"the tensioner stiffness is {tensioner_stiffness(params, mode, calibration):.3g} N/m"
+        )
+    return length
 
 
 def actuated_length(
@@ -335,6 +347,14 @@ def natural_frequency(
     k = actuator_stiffness(params, mode, calibration) + tensioner_stiffness(
         params, mode, calibration
     )
+    if not k > 0.0:
+        length = free_length(params, mode, calibration)
+        raise DriveError(
+            f"the TS-DEA has no positive stiffness ({k:.3g} N/m, {mode}): its free length "
+            f"{length * 1e3:.4g} mm leaves the layers at stretch "
+            f"{length / params.layer_length_y_m:.3g} (slack below 1); the tensioner is too "
+            "weak to hold the prestretch"
+        )
     return math.sqrt(k / moving_mass(params, mode, calibration)) / (2.0 * math.pi)
 
 

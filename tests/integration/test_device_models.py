@@ -20,7 +20,7 @@ Q2 = "bss127s.lib"
 
 def sweep(d: dict) -> np.ndarray:
     """The swept source's values of a .dc run."""
-    return d["v(v-sweep)"] if "v(v-sweep)" in d else sweep(d)
+    return d["v(v-sweep)"] if "v(v-sweep)" in d else d["v-sweep"]
 
 
 def threshold(ngspice, lib: str, sub: str, params: str = "") -> float:  # type: ignore[no-untyped-def]
@@ -90,6 +90,7 @@ def test_2n7002k_at_a_3v3_gate(ngspice) -> None:  # type: ignore[no-untyped-def]
 
 def test_2n7002k_capacitances(ngspice) -> None:  # type: ignore[no-untyped-def]
     ciss, crss, coss = capacitances(ngspice, Q1, "q2n7002k", 25.0)
+    # 15 %: the datasheet gives typical values only; the fit lands within 8 %
     assert ciss == pytest.approx(30e-12, rel=0.15)
     assert crss == pytest.approx(2.5e-12, rel=0.15)
     assert coss == pytest.approx(6e-12, rel=0.15)
@@ -122,6 +123,7 @@ def test_bss127s_transfer_admittance(ngspice) -> None:  # type: ignore[no-untype
     d = ngspice("Vg g 0 DC 4\nVd d 0 DC 10\nX1 d g 0 bss127s", ".dc Vg 3 8 0.001", Q2)
     vg, i = sweep(d), -d["i(vd)"]
     yfs = float(np.interp(16e-3, i, np.gradient(i, vg)))
+    # 25 %: |Yfs| is a typical figure of the datasheet, without limits
     assert yfs == pytest.approx(76e-3, rel=0.25)
 
 
@@ -240,6 +242,7 @@ def test_atb322515_inductance_ratio_and_leakage(ngspice) -> None:  # type: ignor
 
 def test_atb322515_saturates_as_the_datasheet_curve(ngspice) -> None:  # type: ignore[no-untyped-def]
     # 3.7 V on the primary for 2 us, secondary open: I against flux linkage
+    # (the model's leakage, LLK = 0.2 uH, is taken off the terminal flux)
     d = ngspice(
         "Vp p1 0 PWL(0 0 1n 3.7)\nXT p1 0 0 s2 atb322515\nRl s2 0 1e9",
         ".tran 1n 2u 0 2n",

@@ -60,11 +60,21 @@ def test_regulation_holds_the_target(short_run) -> None:  # type: ignore[no-unty
     assert ch.final.t95_s is not None and ch.final.t95_s < 1.25e-3
 
 
-def test_delivered_energy_is_half_c_v_squared(short_run) -> None:  # type: ignore[no-untyped-def]
+def test_delivered_energy_is_the_power_into_the_capacitance(short_run) -> None:  # type: ignore[no-untyped-def]
+    # 1/2 C (Vpk^2 - Vstart^2) against the integral of V_C * i(DEA) up to the peak
+    import numpy as np
+
+    from drive.analysis import integrate
+
     c = short_run.channels[0].final
-    assert c.delivered_J == pytest.approx(
-        0.5 * 0.5e-9 * (c.v_c_peak_V**2 - c.v_c_start_V**2), rel=1e-12
-    )
+    wave = short_run.waveforms
+    t = wave.time_s
+    in_cycle = (t >= c.start_s) & (t <= c.start_s + 1 / 400.0)
+    vc = wave["v(vc1)"]
+    t_peak = t[in_cycle][np.argmax(vc[in_cycle])]
+    w = wave.window(c.start_s, float(t_peak))
+    power_in = integrate(w.time_s, w["v(vc1)"] * w["i(v.x1.vdea)"])
+    assert c.delivered_J == pytest.approx(power_in, rel=0.01)
     assert 0 < c.delivered_J < c.energy_J  # the flyback's input exceeds what the DEA stores
 
 
@@ -81,6 +91,7 @@ def test_open_loop_burst_delivers_per_pulse_energy(short_run) -> None:  # type: 
     cyc = run.channels[0].final
     stored_max = 10 * ATB322515.energy(0.6)
     c_total = 0.5e-9 + 100e-12
-    assert 0.5 * c_total * 0 <= cyc.delivered_J < stored_max
+    assert 0.0 < cyc.delivered_J < stored_max
+    assert 0.5 * c_total * cyc.v_c_peak_V**2 < stored_max  # cannot store more than it got
     assert cyc.v_c_peak_V < 220.0  # open loop, far from the target after 10 pulses
     assert cyc.v_c_peak_V > 20.0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -123,19 +124,17 @@ def test_ngspice_failure_is_a_typed_error() -> None:
     assert "ngspice" in str(info.value)
 
 
-def _ngspice_pids() -> set[int]:
+def _children() -> set[int]:
+    """Processes whose parent is this test process (pgrep leaves itself out)."""
     proc = subprocess.run(
-        ["pgrep", "-f", "ngspice -b -r out.raw deck.cir"],
-        capture_output=True,
-        text=True,
-        check=False,
+        ["pgrep", "-P", str(os.getpid())], capture_output=True, text=True, check=False
     )
     return {int(p) for p in proc.stdout.split()}
 
 
 def test_timeout_ends_ngspice_cleanly() -> None:
-    before = _ngspice_pids()
+    before = _children()
     deck = "* long\nV1 a 0 SIN(0 1 1meg)\nR1 a 0 1k\n.tran 1n 10 0 1n\n.end\n"
     with pytest.raises(engine.NgspiceTimeout, match="time budget"):
         engine.run_deck(deck, timeout_s=1.0)
-    assert _ngspice_pids() <= before  # the killed run left no process behind
+    assert _children() <= before  # the killed ngspice left no process behind

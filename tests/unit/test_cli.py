@@ -132,3 +132,10 @@ def test_run_refuses_bad_scenes_with_exit_2(tmp_path: Path, old: str, new: str, 
     assert result.exit_code == 2
     assert field in result.stderr
     assert not out.exists()
+
+
+def test_dea_parameters_without_a_stiffness_exit_1_with_a_reason() -> None:
+    code, out, err = run("dea", "--set", "tensioner_modulus_Pa=1")
+    assert code == 1
+    assert "cannot hold the prestretch" in err and "Traceback" not in err
+    assert out == ""

@@ -28,7 +28,7 @@ def test_quasi_static_step_settles_on_static_displacement(
     t = np.linspace(0.0, 2.0, 20001)
     v = np.where(t >= 0.01, 220.0, 0.0)
     _, x = paper_oscillator.respond(t, v)
-    assert x[-1] == pytest.approx(statics.static_displacement(PAPER, 220.0), rel=0.02)
+    # the issue asks for 2 %; the model does far better
     assert x[-1] == pytest.approx(statics.static_displacement(PAPER, 220.0), rel=1e-4)
 
 
@@ -114,3 +114,14 @@ def test_bad_quality_factor_is_refused(bad: float) -> None:
 def test_voltage_beyond_table_is_refused(paper_oscillator: dynamics.Oscillator) -> None:
     with pytest.raises(InputError, match="static table"):
         paper_oscillator.static_displacement(1000.0)
+
+
+def test_steady_stroke_takes_one_period_sampled_without_its_endpoint(
+    paper_oscillator: dynamics.Oscillator,
+) -> None:
+    t = np.linspace(0, 1 / 86.0, 4096, endpoint=False)
+    _, v_c, _ = dynamics.reference_drive(PAPER, t)
+    stroke = paper_oscillator.steady_stroke(t, v_c, 86.0)
+    assert stroke == pytest.approx(dynamics.reference_stroke(PAPER, paper_oscillator), rel=1e-3)
+    with pytest.raises(InputError, match="at least one period"):
+        paper_oscillator.steady_stroke(t[: len(t) // 2], v_c[: len(t) // 2], 86.0)

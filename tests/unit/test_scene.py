@@ -143,3 +143,20 @@ def test_shipped_scene_files_parse_as_plain_toml() -> None:
     folder = Path(scene.__file__).parent / "scenes"
     for path in folder.glob("*.toml"):
         assert isinstance(tomllib.loads(path.read_text()), dict)
+
+
+def test_explicit_q2_on_time_must_leave_the_dead_times() -> None:
+    data = base()
+    period = 1 / 86.0
+    data["channels"][0]["discharge"] = {"on_time_s": period / 2}
+    err = refused(data)
+    assert err.field == "channels[0].discharge.on_time_s" and "dead times" in str(err)
+    data["channels"][0]["discharge"] = {"on_time_s": period / 2 - 2 * scene.DEAD_TIME_S}
+    assert scene.from_dict(data).channels[0].discharge.on_time_s is not None
+
+
+def test_full_period_window_is_blamed_on_the_window() -> None:
+    data = base()
+    data["channels"][0]["charge"]["window_s"] = 1 / 86.0
+    err = refused(data)
+    assert err.field == "channels[0].charge.window_s" and "at most" in str(err)

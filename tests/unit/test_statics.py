@@ -128,7 +128,10 @@ def test_bad_mode_is_refused() -> None:
 
 
 def test_a_tensioner_too_weak_to_hold_the_layers_is_reported() -> None:
+    # the layers pull a 1 Pa tensioner in until they are slack: no free state
     weak = with_overrides(PAPER, {"tensioner_modulus_Pa": 1.0})
-    length = statics.free_length(weak, "as_printed")
-    # the layers pull the tensioner in until they are nearly slack
-    assert length < 1.2 * PAPER.layer_length_y_m / math.sqrt(PAPER.prestretch_x)
+    for mode in ("as_printed", "calibrated"):
+        with pytest.raises(DriveError, match="cannot hold the prestretch"):
+            statics.free_length(weak, mode)  # type: ignore[arg-type]
+        with pytest.raises(DriveError, match="cannot hold the prestretch"):
+            statics.natural_frequency(weak, mode)  # type: ignore[arg-type]
