@@ -180,10 +180,13 @@ def pwm_carrier_lines(scene: Scene, channel: Channel, cycles: int) -> list[str]:
     tm = channel_timing(scene, channel)
     count = pwm_pulses_per_window(scene, channel)
     width = max(channel.charge.on_time_s - EDGE_TIME_S, EDGE_TIME_S)
+    # a channel that starts early runs past its own `cycles` while the later ones
+    # finish theirs: give it the windows up to the end of the run
+    windows = math.ceil((stop_time(scene, cycles) - tm.start_s) / scene.period_s - 1e-9)
     lines = []
     below = "0"
-    for j in range(cycles):
-        node = f"pwm{k}" if j == cycles - 1 else f"pwm{k}_{j}"
+    for j in range(windows):
+        node = f"pwm{k}" if j == windows - 1 else f"pwm{k}_{j}"
         delay = tm.start_s + j * scene.period_s + PWM_OFFSET_S
         lines.append(
             f"Vpwm{k}_{j} {node} {below} PULSE(0 1 {delay:.15g} {EDGE_TIME_S:g} {EDGE_TIME_S:g} "

@@ -114,3 +114,13 @@ def test_source_edges_never_coincide() -> None:
     delay = float(pwm_line.split("PULSE(")[1].split()[2].rstrip("s"))
     assert delay == pytest.approx(circuit.PWM_OFFSET_S)
     assert delay >= 2 * circuit.EDGE_TIME_S  # clear of the window's rising edge
+
+
+def test_every_channel_pulses_until_the_end_of_the_run() -> None:
+    # channel 1 starts first and keeps charging while channels 2 and 3 finish their cycles
+    three = scene.resolve("three-channel")
+    deck = circuit.build_deck(three, 3)
+    counts = {k: sum(ln.startswith(f"Vpwm{k}_") for ln in deck.splitlines()) for k in (1, 2, 3)}
+    assert counts == {1: 4, 2: 4, 3: 3}
+    single = circuit.build_deck(scene.resolve("paper-demo"), 3)
+    assert sum(ln.startswith("Vpwm1_") for ln in single.splitlines()) == 3
