@@ -103,7 +103,8 @@ def overview_png(result: Result) -> bytes:
         tt, vo = _envelope(t, wave[f"v(out{k})"])
         ax.plot(tt * 1e3, vo, color="tab:gray", lw=0.7, label="terminal V(out) (C1)")
         tt, vc = _envelope(t, wave[f"v(vc{k})"])
-        ax.plot(tt * 1e3, vc, color="tab:blue", lw=1.2, label="V_C (inside 0.41 Mohm)")
+        label = f"V_C (inside {scene.load.resistance_ohm / 1e6:g} Mohm)"
+        ax.plot(tt * 1e3, vc, color="tab:blue", lw=1.2, label=label)
         ax.axhline(scene.target_voltage_V, color="tab:red", ls="--", lw=0.8, label="target")
         ax.set_ylabel(f"channel {k} [V]")
         ax.grid(True, alpha=0.3)
