@@ -40,6 +40,9 @@ class Attempt:
     cycles: int
     stats: engine.RunStats
     max_change: float | None
+    preset: str = ""
+    warm_up: bool = False
+    """True for the cheap run from rest whose end state starts the others."""
 
 
 @dataclass
@@ -53,6 +56,8 @@ class ChannelResult:
     reference_stroke_pp_m: float | None = None
     stress: list[StressCheck] = field(default_factory=list)
     audit: analysis.Audit | None = None
+    warm: bool = False
+    """True when the run started from a warm state, not from rest."""
 
     @property
     def final(self) -> CycleMetrics:
@@ -61,9 +66,10 @@ class ChannelResult:
 
     @property
     def steady_cycles(self) -> list[CycleMetrics]:
-        """The cycles energy figures are averaged over: the last two, once the
-        start-up cycle is left out (the last one alone for shorter runs)."""
-        return self.cycles[-2:] if len(self.cycles) >= 3 else self.cycles[-1:]
+        """The cycles energy figures are averaged over: the last two, once a start-up
+        cycle from rest is left out (the last one alone for shorter runs)."""
+        enough = 2 if self.warm else 3
+        return self.cycles[-2:] if len(self.cycles) >= enough else self.cycles[-1:]
 
     @property
     def energy_per_cycle_J(self) -> float:
@@ -147,8 +153,14 @@ class Result:
 
     @property
     def cycles_simulated(self) -> int:
-        """Cycles of the run the metrics come from."""
-        return self.attempts[-1].cycles
+        """Cycles simulated at the scene's preset, over all runs (a warm start's cheap
+        run from rest is counted apart, in :attr:`warm_up_cycles`)."""
+        return sum(a.cycles for a in self.attempts if not a.warm_up)
+
+    @property
+    def warm_up_cycles(self) -> int:
+        """Cycles simulated from rest at the ``fast`` preset to start the others warm."""
+        return sum(a.cycles for a in self.attempts if a.warm_up)
 
     @property
     def system_efficiency(self) -> float | None:
@@ -169,6 +181,7 @@ class Result:
                 "preset": self.scene.preset,
                 "wall_s": self.wall_s,
                 "cycles_simulated": self.cycles_simulated,
+                "warm_up_cycles": self.warm_up_cycles,
                 "steady_state": self.steady_state,
                 "target_V": self.scene.target_voltage_V,
                 "actuation_frequency_Hz": self.scene.actuation_frequency_Hz,
@@ -181,6 +194,8 @@ class Result:
                 "runs": [
                     {
                         "cycles": a.cycles,
+                        "preset": a.preset,
+                        "warm_up": a.warm_up,
                         "wall_s": a.stats.wall_s,
                         "accepted_points": a.stats.accepted_points,
                         "rejected_points": a.stats.rejected_points,
@@ -252,12 +267,20 @@ class Simulation:
         self.progress = progress or _quiet
         self.timeout_s = timeout_s
 
-    def _run_once(self, cycles: int) -> tuple[str, engine.RunOutput]:
-        deck = circuit.build_deck(self.scene, cycles)
-        simulated = circuit.stop_time(self.scene, cycles)
+    def _run_once(
+        self,
+        cycles: int,
+        scene: Scene | None = None,
+        initial_V: dict[str, float] | None = None,
+        what: str = "",
+    ) -> tuple[str, engine.RunOutput]:
+        scene = scene or self.scene
+        deck = circuit.build_deck(scene, cycles, initial_V=initial_V)
+        simulated = circuit.stop_time(scene, cycles)
+        start_from = "from a warm state" if initial_V else "from rest"
         self.progress(
-            f"ngspice: {len(self.scene.active_channels)} channel(s), {cycles} cycle(s), "
-            f"{simulated * 1e3:.1f} ms simulated, preset {self.scene.preset}"
+            f"ngspice{what}: {len(scene.active_channels)} channel(s), {cycles} cycle(s), "
+            f"{simulated * 1e3:.1f} ms simulated {start_from}, preset {scene.preset}"
         )
         done = threading.Event()
         start = time.perf_counter()
@@ -285,26 +308,42 @@ class Simulation:
         start = time.perf_counter()
         cycles = scene.duration.cycles
         attempts: list[Attempt] = []
+        initial: dict[str, float] | None = None
+        warm = scene.duration.mode == "steady_state" and scene.duration.warm_start
+        if warm:
+            initial = self._warm_up(attempts)
+        done_cycles = 0
         while True:
-            deck, out = self._run_once(cycles)
+            deck, out = self._run_once(cycles, initial_V=initial)
             wave = Waveforms(
                 out.raw.data["time"], {k: v for k, v in out.raw.data.items() if k != "time"}
             )
             per_channel = {ch.id: self._cycles(wave, ch, cycles) for ch in scene.active_channels}
             change = self._max_change(per_channel)
-            attempts.append(Attempt(cycles, out.stats, change))
+            attempts.append(Attempt(cycles, out.stats, change, scene.preset))
+            done_cycles += cycles
             steady = change is not None and change <= scene.duration.tolerance
-            if scene.duration.mode == "fixed" or steady or cycles >= scene.duration.max_cycles:
+            limit = done_cycles >= scene.duration.max_cycles
+            if scene.duration.mode == "fixed" or steady or limit:
                 break
             shown = "n/a (one cycle)" if change is None else f"{change:.2e}"
+            if warm:
+                # continue from where this run ended
+                initial = self._end_state(wave, cycles)
+                cycles = min(cycles, scene.duration.max_cycles - done_cycles)
+                how = "continuing from its end"
+            else:
+                cycles = min(2 * cycles, scene.duration.max_cycles)
+                how = "rerunning longer from rest"
             self.progress(
                 f"  not yet periodic (cycle-to-cycle change {shown} > "
-                f"{scene.duration.tolerance:g}); rerunning longer"
+                f"{scene.duration.tolerance:g}); {how}"
             )
-            cycles = min(2 * cycles, scene.duration.max_cycles)
         channels = [
             self._channel_result(wave, ch, per_channel[ch.id]) for ch in scene.active_channels
         ]
+        for ch_result in channels:
+            ch_result.warm = warm
         cell_energy = self._cell_energy(wave, cycles)
         vbus = wave["v(vbus)"]
         return Result(
@@ -322,6 +361,36 @@ class Simulation:
         )
 
     # helpers -------------------------------------------------------------------
+    def _warm_up(self, attempts: list[Attempt]) -> dict[str, float]:
+        """One cycle from rest at the ``fast`` preset; its end state starts the real run."""
+        cheap = dataclasses.replace(
+            self.scene,
+            preset="fast",
+            outputs=dataclasses.replace(
+                self.scene.outputs, stress=False, plots=False, energy_audit=False
+            ),
+        )
+        _, out = self._run_once(1, scene=cheap, what=" warm-up")
+        wave = Waveforms(
+            out.raw.data["time"], {k: v for k, v in out.raw.data.items() if k != "time"}
+        )
+        attempts.append(Attempt(1, out.stats, None, "fast", warm_up=True))
+        return self._end_state(wave, 1)
+
+    def _end_state(self, wave: Waveforms, cycles: int) -> dict[str, float]:
+        """Each channel's V_C, output and sense voltages at the end of its last cycle [V]:
+        the initial condition of a run that continues it (the flyback is quiet then)."""
+        state: dict[str, float] = {}
+        for ch in self.scene.active_channels:
+            k = ch.id
+            t_end = circuit.channel_timing(self.scene, ch).start_s + cycles * self.scene.period_s
+            t_end = min(t_end, float(wave.time_s[-1]))
+            out = float(np.interp(t_end, wave.time_s, wave[f"v(out{k})"]))
+            state[f"vc{k}"] = float(np.interp(t_end, wave.time_s, wave[f"v(vc{k})"]))
+            state[f"out{k}"] = out
+            state[f"x{k}.sn"] = out
+        return state
+
     def _cycles(self, wave: Waveforms, ch: Any, cycles: int) -> list[CycleMetrics]:
         scene = self.scene
         timing = circuit.channel_timing(scene, ch)

@@ -81,8 +81,13 @@ def header_lines(result: Result) -> list[str]:
             f"{scene.target_voltage_V:g} V, preset {scene.preset}, ngspice {last.ngspice_version}"
         ),
         (
-            f"wall {result.wall_s:.1f} s, {result.cycles_simulated} cycle(s) simulated, steady state: "
-            f"{'yes' if result.steady_state else 'NO'}, {pts:,} accepted time points"
+            f"wall {result.wall_s:.1f} s, {result.cycles_simulated} cycle(s) simulated"
+            + (
+                f" after {result.warm_up_cycles} warm-up cycle(s) from rest at the fast preset"
+                if result.warm_up_cycles
+                else " from rest"
+            )
+            + f", steady state: {'yes' if result.steady_state else 'NO'}, {pts:,} accepted points"
         ),
         (
             f"cell: {result.cell_energy_per_cycle_J * 1e6:.1f} uJ per cycle from the EMF "
@@ -117,12 +122,16 @@ def summary_markdown(result: Result) -> str:
         "",
         "## Runs",
         "",
-        "| cycles | wall [s] | accepted points | rejected points | raw [MB] | cycle-to-cycle change |",
-        "|---|---|---|---|---|---|",
+        (
+            "| cycles | preset | wall [s] | accepted points | rejected points | raw [MB] "
+            "| cycle-to-cycle change |"
+        ),
+        "|---|---|---|---|---|---|---|",
     ]
     for a in result.attempts:
         lines.append(
-            f"| {a.cycles} | {a.stats.wall_s:.1f} | {a.stats.accepted_points or 0:,} | "
+            f"| {a.cycles}{' (warm-up)' if a.warm_up else ''} | {a.preset} | {a.stats.wall_s:.1f} | "
+            f"{a.stats.accepted_points or 0:,} | "
             f"{a.stats.rejected_points or 0:,} | {a.stats.raw_bytes / 1e6:.1f} | "
             f"{_fmt(a.max_change, 1, '.2e', '-')} |"
         )

@@ -174,6 +174,10 @@ class Duration:
     mode: DurationMode = "steady_state"
     cycles: int = _f(3, low=1, high=1000, doc="fixed: cycles; steady_state: first attempt")
     max_cycles: int = _f(12, low=1, high=1000)
+    warm_start: bool = True
+    """steady_state only: first simulate one cycle from rest with the ``fast`` preset, then
+    start the scene's preset from that state (no start-up at the accurate settings); a run
+    that is not yet periodic continues from where it ended. False: start from rest."""
     tolerance: float = _f(
         2e-3,
         low=0.0,
@@ -323,6 +327,12 @@ def _check_timing(scene: Scene) -> None:
         raise InputError("channels", "no active channel", "at least one channel with active = true")
     if scene.outputs.energy_audit and len(scene.active_channels) != 1:
         raise InputError("outputs.energy_audit", True, "only with exactly one active channel")
+    if scene.duration.mode == "steady_state" and scene.duration.cycles < 2:
+        raise InputError(
+            "duration.cycles",
+            scene.duration.cycles,
+            "at least 2 with mode = 'steady_state' (one cycle cannot show periodicity)",
+        )
     if scene.duration.max_cycles < scene.duration.cycles:
         raise InputError(
             "duration.max_cycles",

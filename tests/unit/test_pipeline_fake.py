@@ -70,16 +70,48 @@ def test_pipeline_reports_the_rail_during_the_charge_window(
     assert [c.rail_min_V for c in result.channels[0].cycles] == pytest.approx([3.6, 3.6])
 
 
-def test_steady_state_from_one_cycle_reruns_instead_of_failing(
+def test_steady_state_needs_two_cycles() -> None:
+    with pytest.raises(scene.InputError, match="one cycle cannot show periodicity"):
+        scene.from_dict({**BASE, "duration": {"mode": "steady_state", "cycles": 1}})
+
+
+def test_warm_start_runs_one_cheap_cycle_then_starts_from_its_end(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     fake = FakeEngine()
+    decks: list[str] = []
+
+    def recording(deck: str, timeout_s: float = 0.0) -> engine.RunOutput:
+        decks.append(deck)
+        return fake(deck, timeout_s)
+
+    monkeypatch.setattr(engine, "run_deck", recording)
+    s = scene.from_dict({**BASE, "duration": {"mode": "steady_state", "cycles": 2}})
+    result = Simulation(s).run()
+    assert len(decks) == 2
+    assert "reltol=0.003" in decks[0] and ".ic" not in decks[0]  # fast, from rest
+    ic = next(ln for ln in decks[1].splitlines() if ln.startswith(".ic"))
+    # the synthetic V_C at the end of the warm-up cycle (t = 10 ms) is 220 e^-20
+    assert "v(vc1)=" in ic and "v(out1)=" in ic and "v(x1.sn)=" in ic
+    assert result.warm_up_cycles == 1 and result.cycles_simulated == 2
+    assert result.steady_state
+
+
+def test_cold_start_doubles_the_cycles_when_not_periodic(monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = FakeEngine()
     monkeypatch.setattr(engine, "run_deck", fake)
-    messages: list[str] = []
     s = scene.from_dict(
-        {**BASE, "duration": {"mode": "steady_state", "cycles": 1, "max_cycles": 4}}
+        {
+            **BASE,
+            "duration": {
+                "mode": "steady_state",
+                "cycles": 2,
+                "warm_start": False,
+                "tolerance": 1e-12,
+                "max_cycles": 4,
+            },
+        }
     )
-    result = Simulation(s, progress=messages.append).run()
-    assert len(fake.cycles_run) == 2  # one cycle cannot show periodicity: 1, then 2 cycles
-    assert result.steady_state and result.cycles_simulated == 2
-    assert any("n/a (one cycle)" in m for m in messages)
+    result = Simulation(s).run()
+    assert len(fake.cycles_run) == 2  # 2 cycles, then 4 (the limit)
+    assert result.cycles_simulated == 6 and result.warm_up_cycles == 0
