@@ -216,13 +216,6 @@ def stress_checks(wave: Waveforms, channel_id: int, skip_s: float = 0.0) -> list
     return [StressCheck(r.name, v, r.limit, r.unit, r.source) for r, v in checks]
 
 
-def finite_or_none(value: float | None) -> float | None:
-    """None for None, NaN or infinity (JSON-safe)."""
-    if value is None or not math.isfinite(value):
-        return None
-    return value
-
-
 # Conservation audits -----------------------------------------------------------
 def audit_vectors(channel_id: int) -> list[str]:
     """The extra vectors :func:`energy_audit` needs for one channel."""

@@ -316,8 +316,3 @@ def build_deck(
         lines.append(".ic " + " ".join(f"v({n})={v:.9g}" for n, v in initial_V.items()))
     lines.append(".end")
     return "\n".join(lines) + "\n"
-
-
-def cycles_for(scene: Scene) -> int:
-    """Cycles of the first run of a scene."""
-    return scene.duration.cycles

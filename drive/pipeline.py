@@ -458,12 +458,3 @@ class Simulation:
         stop = circuit.stop_time(scene, cycles)
         w = wave.window(stop - scene.period_s, stop)
         return scene.cell.open_circuit_voltage_V * analysis.integrate(w.time_s, w["i(vcs)"])
-
-
-def replace_scene(scene: Scene, **changes: Any) -> Scene:
-    """A copy of a scene with top-level fields replaced (re-validated)."""
-    from drive.scene import _check_timing
-
-    new = dataclasses.replace(scene, **changes)
-    _check_timing(new)
-    return new

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
@@ -399,15 +399,9 @@ def from_dict(data: dict[str, Any], name: str | None = None) -> Scene:
     """Build and validate a scene from a parsed TOML table."""
     scene = _build(Scene, data, "")
     if name is not None and "name" not in data:
-        scene = _replace(scene, name=name)
+        scene = replace(scene, name=name)
     _check_timing(scene)
     return scene
-
-
-def _replace(scene: Scene, **changes: Any) -> Scene:
-    from dataclasses import replace
-
-    return replace(scene, **changes)
 
 
 def load(path: str | Path) -> Scene:
