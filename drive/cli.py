@@ -256,8 +256,7 @@ def run(
         if preset is not None:
             sc = dataclasses.replace(sc, preset=preset)  # type: ignore[arg-type]
         q = dynamics.QUALITY_FACTOR if quality_factor is None else quality_factor
-        if not (math.isfinite(q) and 0.5 < q <= 1000.0):
-            raise InputError("--quality-factor", q, "must lie in (0.5, 1000]")
+        dynamics.check_quality_factor(q, "--quality-factor")  # before ngspice starts
         result = Simulation(sc, quality_factor=q, progress=progress).run()
         folder = None
         if not no_report:

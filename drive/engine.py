@@ -14,6 +14,7 @@ operating points, :class:`NgspiceError` for anything else.
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import shutil
@@ -156,6 +157,12 @@ def ngspice_version() -> str:
             "ngspice is not installed or not on the PATH: install it with "
             "'apt-get install -y ngspice libngspice0' (or run 'make run', which does)"
         )
+    return _version_of(exe)
+
+
+@functools.lru_cache(maxsize=4)
+def _version_of(exe: str) -> str:
+    """``ngspice -v`` of one executable, asked once per process."""
     out = subprocess.run([exe, "-v"], capture_output=True, text=True, timeout=30, check=False)
     match = _VERSION_RE.search(out.stdout + out.stderr)
     return match.group(1) if match else "unknown"
@@ -195,10 +202,9 @@ def run_deck(deck: str, *, timeout_s: float = 600.0, keep_dir: Path | None = Non
     keep_dir : Path, optional
         When given, the deck and the log are copied there (the raw file is not).
     """
+    version = ngspice_version()  # raises NgspiceMissing with the install hint
     exe = shutil.which(NGSPICE)
-    if exe is None:
-        ngspice_version()  # raises NgspiceMissing with the install hint
-    version = ngspice_version()
+    assert exe is not None
     with tempfile.TemporaryDirectory(prefix="drive-sim-") as tmp:
         work = Path(tmp)
         (work / "deck.cir").write_text(deck if deck.endswith("\n") else deck + "\n")

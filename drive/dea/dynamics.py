@@ -183,6 +183,12 @@ class Oscillator:
         return float(np.max(x) - np.min(x))
 
 
+def check_quality_factor(quality_factor: float, field: str = "quality_factor") -> None:
+    """Raise InputError naming ``field`` unless 0.5 < Q <= 1000 [1]."""
+    if not (math.isfinite(quality_factor) and 0.5 < quality_factor <= 1000.0):
+        raise InputError(field, quality_factor, "must lie in (0.5, 1000]")
+
+
 def oscillator(
     params: TSDEAParameters,
     mode: Mode = "calibrated",
@@ -199,8 +205,7 @@ def oscillator(
     max_voltage_V : float
         Highest V_C the static table must cover [V].
     """
-    if not (math.isfinite(quality_factor) and 0.5 < quality_factor <= 1000.0):
-        raise InputError("quality_factor", quality_factor, "must lie in (0.5, 1000]")
+    check_quality_factor(quality_factor)
     if not (math.isfinite(max_voltage_V) and 0.0 < max_voltage_V <= 10_000.0):
         raise InputError("max_voltage_V", max_voltage_V, "must lie in (0, 10000] V")
     # uniform in U², so linear interpolation in U² is exact for a pure U² law
