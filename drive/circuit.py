@@ -14,6 +14,7 @@ k: ``outk`` (C1, DEA terminal), ``vck`` (V_C), ``pwmk``, ``chgk``, ``disk``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -48,23 +49,56 @@ class AccuracyPreset:
 
     name: str
     reltol: float
-    max_step_per_pwm: float
+    max_step_per_pwm: float | None
+    """TMAX as a fraction of the shortest PWM period; None: no cap below the print step
+    (ngspice's truncation-error control and the sources' breakpoints set the step)."""
     method: str
     vntol_V: float = 1e-6
     abstol_A: float = 1e-12
+    print_step_per_period: float = 1 / 500
+    """``.tran`` print step (TSTEP, also ngspice's default TMAX) as a fraction of the
+    actuation period [1]. ngspice writes every accepted point whatever it is."""
+    defaults: bool = False
+    """True for the ``naive`` bench baseline: no ``.options`` but ``acct``, ``.tran 1u``."""
+
+    def halved(self) -> AccuracyPreset:
+        """The same settings with the step cap and tolerances halved (the convergence
+        check of the reference)."""
+        return dataclasses.replace(
+            self,
+            name=f"{self.name}/2",
+            reltol=self.reltol / 2,
+            max_step_per_pwm=None if self.max_step_per_pwm is None else self.max_step_per_pwm / 2,
+            vntol_V=self.vntol_V / 2,
+            abstol_A=self.abstol_A / 2,
+        )
 
 
 PRESETS: dict[str, AccuracyPreset] = {
-    "reference": AccuracyPreset("reference", reltol=1e-4, max_step_per_pwm=1 / 200, method="trap"),
-    "accurate": AccuracyPreset("accurate", reltol=1e-3, max_step_per_pwm=1 / 40, method="gear"),
-    "fast": AccuracyPreset("fast", reltol=3e-3, max_step_per_pwm=1 / 10, method="gear"),
+    "reference": AccuracyPreset("reference", reltol=1e-4, max_step_per_pwm=1 / 200, method="gear"),
+    "accurate": AccuracyPreset("accurate", reltol=1e-3, max_step_per_pwm=None, method="gear"),
+    "fast": AccuracyPreset("fast", reltol=3e-3, max_step_per_pwm=None, method="gear"),
 }
-"""Provisional settings; the benchmark (``drive-sim bench``, next issue) is to measure what
-each costs and errs. Measured so far (short 400 Hz scene of the physics tests): the output
-node's charge balance closes to 1.8 % with ``accurate`` (gear) and to 0.001 % with
-``reference`` (trapezoidal, as the audit integrates). ``accurate`` with the trapezoidal rule
-instead closed to 0.03 % on that scene but ran over 10 minutes on paper-demo, undamped ringing
-of the transformer forcing tiny steps, so gear stays the default."""
+"""The settings of each preset. What each costs and errs is measured by ``drive-sim bench``
+(reports/bench/README.md): the figures quoted in the README come from there.
+
+Why gear everywhere: the trapezoidal rule does not damp the transformer's undamped ringing
+and ran over 10 minutes on paper-demo at ``accurate`` tolerances. Why no step cap tied to
+the PWM period below ``reference``: the PULSE sources put breakpoints on every edge and the
+truncation-error control resolves the switching; a cap of 1/40 of the PWM period cost 58,000
+points in the quiet discharge half of each cycle alone."""
+
+NAIVE = AccuracyPreset("naive", reltol=1e-3, max_step_per_pwm=None, method="trap", defaults=True)
+"""What a user would run by hand: ngspice defaults (trapezoidal, reltol 1e-3, TMAX = TSTEP
+= 1 µs), every vector saved, a fixed number of periods from rest. The bench's baseline."""
+
+SWITCH_LIBRARIES = {
+    "q1": "switch/2n7002k.lib",
+    "q2": "switch/bss127s.lib",
+    "d1": "switch/cmsd2004s.lib",
+}
+"""The ``switch`` fidelity level: simplified switch and diode models with the same
+subcircuit names and pins, calibrated from the device models (see spice/switch/)."""
 
 LIBRARIES = {
     "q1": "2n7002k.lib",
@@ -196,9 +230,17 @@ def pwm_carrier_lines(scene: Scene, channel: Channel, cycles: int) -> list[str]:
     return lines
 
 
-def build_circuit(scene: Scene, cycles: int = 1) -> Circuit:
+MCU_CLOCK_HZ = 50e6
+"""The LPC1102's core clock [Hz] (datasheet: up to 50 MHz), for the benchmark's
+"MCU as a device" comparison only."""
+
+
+def build_circuit(
+    scene: Scene, cycles: int = 1, *, idle_channels: bool = False, mcu_clock: bool = False
+) -> Circuit:
     """The PySpice top level of a scene (without the inlined libraries), for ``cycles``
-    actuation cycles (the PWM carrier has one source per cycle)."""
+    actuation cycles (the PWM carrier has one source per cycle). See :func:`build_deck`
+    for the keyword switches."""
     c = Circuit(f"drive-sim {scene.name}")
     cell = scene.cell
     c.X(
@@ -226,6 +268,31 @@ def build_circuit(scene: Scene, cycles: int = 1) -> Circuit:
     else:
         c.X("sup", "mcu_supply_cell", "vbus", "vdd", c.gnd, imcu=mcu.supply_current_A)
     period = scene.period_s
+    if mcu_clock:
+        half = 0.5 / MCU_CLOCK_HZ
+        c.raw_spice += (
+            f"Vclk mclk 0 PULSE(0 1 0 1n 1n {half - 1e-9:.6g} {2 * half:.6g})\nRclk mclk 0 1meg\n"
+        )
+    for ch in scene.channels:
+        if ch.active or not idle_channels:
+            continue
+        k = ch.id
+        c.V(f"pwm{k}", f"pwm{k}", c.gnd, 0)
+        c.V(f"chg{k}", f"chg{k}", c.gnd, 0)
+        c.V(f"dis{k}", f"dis{k}", c.gnd, 0)
+        c.X(
+            str(k),
+            "flyback_channel",
+            "vbus",
+            c.gnd,
+            "vdd",
+            f"pwm{k}",
+            f"chg{k}",
+            f"dis{k}",
+            f"out{k}",
+            f"vc{k}",
+            **scene.parts.channel_params(),
+        )
     for ch in scene.active_channels:
         k = ch.id
         tm = channel_timing(scene, ch)
@@ -264,29 +331,49 @@ def build_circuit(scene: Scene, cycles: int = 1) -> Circuit:
     return c
 
 
+def libraries_for(fidelity: str) -> dict[str, str]:
+    """The model file of each part at a fidelity level (``device`` or ``switch``)."""
+    if fidelity == "switch":
+        return {**LIBRARIES, **SWITCH_LIBRARIES}
+    if fidelity == "device":
+        return dict(LIBRARIES)
+    raise ValueError(f"no ngspice libraries for fidelity {fidelity!r}")
+
+
 def _libraries(scene: Scene) -> str:
     """Every model file: the channel subcircuit uses all of them, whatever the scene."""
     chunks = []
+    libs = libraries_for("device" if scene.fidelity == "auto" else scene.fidelity)
     for key in ("q1", "q2", "t1", "d1", "cell", "mcu", "dea", "channel"):
-        path = SPICE_DIR / LIBRARIES[key]
-        chunks.append(f"* ---- {LIBRARIES[key]} (inlined from spice/) ----\n{path.read_text()}")
+        path = SPICE_DIR / libs[key]
+        chunks.append(f"* ---- {libs[key]} (inlined from spice/) ----\n{path.read_text()}")
     return "\n".join(chunks)
 
 
-def analysis_lines(scene: Scene, cycles: int, preset: AccuracyPreset | None = None) -> list[str]:
-    """The ``.options``, ``.save`` and ``.tran`` lines."""
+def analysis_lines(
+    scene: Scene, cycles: int, preset: AccuracyPreset | None = None, *, save_all: bool = False
+) -> list[str]:
+    """The ``.options``, ``.save`` and ``.tran`` lines (``save_all``: no ``.save``, so
+    ngspice keeps every node and branch)."""
     preset = preset or PRESETS[scene.preset]
-    pwm = min(1.0 / c.charge.pwm_frequency_Hz for c in scene.active_channels)
-    tmax = pwm * preset.max_step_per_pwm
     tstop = stop_time(scene, cycles)
+    if preset.defaults:
+        return [".options acct", f".tran 1u {tstop:.9g}"]
+    pwm = min(1.0 / c.charge.pwm_frequency_Hz for c in scene.active_channels)
+    tstep = scene.period_s * preset.print_step_per_period
     lines = [
         (
             f".options reltol={preset.reltol:g} abstol={preset.abstol_A:g} vntol={preset.vntol_V:g} "
             f"method={preset.method} acct"
-        ),
-        ".save " + " ".join(saved_vectors(scene)),
-        f".tran {tmax:.6g} {tstop:.9g} 0 {tmax:.6g}",
+        )
     ]
+    if not save_all:
+        lines.append(".save " + " ".join(saved_vectors(scene)))
+    if preset.max_step_per_pwm is None:
+        lines.append(f".tran {tstep:.6g} {tstop:.9g}")
+    else:
+        tmax = pwm * preset.max_step_per_pwm
+        lines.append(f".tran {min(tmax, tstep):.6g} {tstop:.9g} 0 {tmax:.6g}")
     return lines
 
 
@@ -295,13 +382,22 @@ def build_deck(
     cycles: int,
     preset: AccuracyPreset | None = None,
     initial_V: dict[str, float] | None = None,
+    *,
+    save_all: bool = False,
+    idle_channels: bool = False,
+    mcu_clock: bool = False,
 ) -> str:
     """The complete, self-contained deck text of a scene.
 
     ``initial_V`` maps node names (``vc1``, ``out1``, ``x1.sn``) to voltages [V]
     written as ``.ic``: the operating point is solved with them held, then the
-    transient starts from there (a warm start)."""
-    circuit = build_circuit(scene, cycles)
+    transient starts from there (a warm start).
+
+    The three keyword switches undo a skip, for the benchmark to measure what it saves:
+    ``save_all`` saves every vector, ``idle_channels`` puts the idle channels in the deck
+    (switches held off), ``mcu_clock`` adds the MCU's 50 MHz core clock as a source (what
+    simulating the MCU as a clocked device would cost at the least: its breakpoints)."""
+    circuit = build_circuit(scene, cycles, idle_channels=idle_channels, mcu_clock=mcu_clock)
     body = str(circuit).splitlines()
     title, elements = body[0], body[1:]
     preset = preset or PRESETS[scene.preset]
@@ -311,7 +407,8 @@ def build_deck(
         f"* {cycles} cycles at {scene.actuation_frequency_Hz:g} Hz, preset {preset.name}",
         "* generated by drive-sim; runs as it is in: ngspice -b -r out.raw deck.cir",
     ]
-    lines = header + [_libraries(scene)] + elements + analysis_lines(scene, cycles, preset)
+    analysis = analysis_lines(scene, cycles, preset, save_all=save_all)
+    lines = header + [_libraries(scene)] + elements + analysis
     if initial_V:
         lines.append(".ic " + " ".join(f"v({n})={v:.9g}" for n, v in initial_V.items()))
     lines.append(".end")

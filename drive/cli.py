@@ -220,7 +220,16 @@ def dea(
     "--preset",
     type=click.Choice(["reference", "accurate", "fast"]),
     default=None,
-    help="Accuracy preset (overrides the scene's).",
+    help="Accuracy preset of the ngspice levels (overrides the scene's; with --fidelity "
+    "auto, auto keeps it).",
+)
+@click.option(
+    "--fidelity",
+    type=click.Choice(["auto", "device", "switch", "reduced"]),
+    default=None,
+    help="Model level: device models, simplified switches, or the reduced Python model; "
+    "auto (the scenes' default) picks the cheapest whose benchmarked error meets the "
+    "scene's [tolerance] (device models whenever stress is asked for).",
 )
 @click.option(
     "--quality-factor",
@@ -234,6 +243,7 @@ def run(
     out: Path | None,
     no_report: bool,
     preset: str | None,
+    fidelity: str | None,
     quality_factor: float | None,
 ) -> None:
     """Simulate a scene (default: the paper's demonstration) and report per channel.
@@ -255,9 +265,12 @@ def run(
         sc = scene_mod.resolve(scene)
         if preset is not None:
             sc = dataclasses.replace(sc, preset=preset)  # type: ignore[arg-type]
+        if fidelity is not None:
+            sc = dataclasses.replace(sc, fidelity=fidelity)  # type: ignore[arg-type]
         q = dynamics.QUALITY_FACTOR if quality_factor is None else quality_factor
         dynamics.check_quality_factor(q, "--quality-factor")  # before ngspice starts
-        result = Simulation(sc, quality_factor=q, progress=progress).run()
+        sim = Simulation(sc, quality_factor=q, progress=progress, keep_preset=preset is not None)
+        result = sim.run()
         folder = None
         if not no_report:
             folder = result.report(out if out is not None else Path("reports") / sc.name)
@@ -270,6 +283,64 @@ def run(
         click.echo("\n".join(header_lines(result) + [""] + channel_lines(result)))
     if folder is not None:
         click.echo(f"report: {folder}/summary.md", err=as_json)
+
+
+# bench ---------------------------------------------------------------------------
+@main.command()
+@click.option(
+    "--quick",
+    is_flag=True,
+    help="A small grid (two short scenes, a few skips, two scaling points): a few minutes.",
+)
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path),
+    default=Path("reports/bench"),
+    show_default=True,
+    help="Folder for results.csv, pareto.png, README.md and ladder.json (written whole).",
+)
+@click.option(
+    "--jobs",
+    type=click.IntRange(1, 64),
+    default=2,
+    show_default=True,
+    help="Runs at once, each in its own process.",
+)
+@click.option(
+    "--strict",
+    is_flag=True,
+    help="Exit 1 when a target of the targets table is missed (not only when a run fails).",
+)
+def bench(quick: bool, out: Path, jobs: int, strict: bool) -> None:
+    """Run time against error for every fidelity level and preset (reports/bench/)."""
+    from drive import bench as bench_mod
+
+    def progress(message: str) -> None:
+        click.echo(message, err=True)
+
+    try:
+        rows, target_rows = bench_mod.run_bench(out, quick=quick, jobs=jobs, progress=progress)
+    except DriveError as err:
+        _fail(err)
+        return
+    for t in target_rows:
+        missed = [c for c, ok in t["errors_ok"].items() if not ok]
+        if not t["speed_ok"]:
+            missed.append("speed")
+        verdict = "met" if not missed else "MISSED " + ", ".join(missed)
+        e = t["errors"]
+        click.echo(
+            f"{t['target']:16s} {t['rung']:16s} deficit {e['err_charge_deficit_pp']:.3g} pp, "
+            f"V_C peak {e['err_v_c_peak_rel'] * 100:.3g} %, stroke {e['err_stroke_rel'] * 100:.3g} %, "
+            f"speed {t['speed_worst']:.1f}x vs {t['speed_versus']}: {verdict}"
+        )
+    click.echo(f"wrote {out}/README.md, results.csv, pareto.png, ladder.json")
+    failed = [r for r in rows if r.get("error")]
+    if failed:
+        _fail(DriveError(f"{len(failed)} bench run(s) failed; see {out}/README.md"))
+    missed_any = any(not t["speed_ok"] or not all(t["errors_ok"].values()) for t in target_rows)
+    if strict and missed_any:
+        _fail(DriveError("a target was missed (--strict); see the targets table above"))
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -24,6 +24,7 @@ from drive import __version__, analysis, circuit, engine
 from drive.analysis import CycleMetrics, StressCheck, Waveforms
 from drive.dea import dynamics
 from drive.dea.params import PAPER, TSDEAParameters, with_overrides
+from drive.errors import DriveError
 from drive.scene import Scene
 
 Progress = Callable[[str], None]
@@ -42,7 +43,8 @@ class Attempt:
     max_change: float | None
     preset: str = ""
     warm_up: bool = False
-    """True for the cheap run from rest whose end state starts the others."""
+    """True for the cheap run whose end state starts the others."""
+    fidelity: str = "device"
 
 
 @dataclass
@@ -150,6 +152,8 @@ class Result:
     deck: str
     waveforms: Waveforms | None = field(default=None, repr=False)
     quality_factor: float = dynamics.QUALITY_FACTOR
+    fidelity_reason: str = ""
+    """Why this fidelity level ran (``--fidelity auto`` says what it weighed)."""
 
     @property
     def cycles_simulated(self) -> int:
@@ -179,6 +183,8 @@ class Result:
                 "tool_version": __version__,
                 "ngspice_version": last.ngspice_version,
                 "preset": self.scene.preset,
+                "fidelity": self.scene.fidelity,
+                "fidelity_reason": self.fidelity_reason,
                 "wall_s": self.wall_s,
                 "cycles_simulated": self.cycles_simulated,
                 "warm_up_cycles": self.warm_up_cycles,
@@ -194,6 +200,7 @@ class Result:
                 "runs": [
                     {
                         "cycles": a.cycles,
+                        "fidelity": a.fidelity,
                         "preset": a.preset,
                         "warm_up": a.warm_up,
                         "wall_s": a.stats.wall_s,
@@ -261,11 +268,22 @@ class Simulation:
         quality_factor: float = dynamics.QUALITY_FACTOR,
         progress: Progress | None = None,
         timeout_s: float = 1800.0,
+        preset: circuit.AccuracyPreset | None = None,
+        deck_options: dict[str, bool] | None = None,
+        keep_preset: bool = False,
     ) -> None:
         self.scene = scene
         self.quality_factor = quality_factor
         self.progress = progress or _quiet
         self.timeout_s = timeout_s
+        self.preset = preset
+        """Settings that replace the scene's preset (the bench's ``naive`` baseline and the
+        halved reference); None: ``circuit.PRESETS[scene.preset]``."""
+        self.keep_preset = keep_preset
+        """``fidelity = "auto"`` keeps ``scene.preset`` (the user named it) instead of
+        choosing one."""
+        self.deck_options = deck_options or {}
+        """Keyword switches of :func:`drive.circuit.build_deck` (the bench undoes skips)."""
 
     def _run_once(
         self,
@@ -274,13 +292,17 @@ class Simulation:
         initial_V: dict[str, float] | None = None,
         what: str = "",
     ) -> tuple[str, engine.RunOutput]:
+        main = scene is None
         scene = scene or self.scene
-        deck = circuit.build_deck(scene, cycles, initial_V=initial_V)
+        preset = self.preset if main and self.preset is not None else None
+        options = self.deck_options if main else {}
+        deck = circuit.build_deck(scene, cycles, preset, initial_V=initial_V, **options)
+        shown = preset.name if preset is not None else scene.preset
         simulated = circuit.stop_time(scene, cycles)
         start_from = "from a warm state" if initial_V else "from rest"
         self.progress(
             f"ngspice{what}: {len(scene.active_channels)} channel(s), {cycles} cycle(s), "
-            f"{simulated * 1e3:.1f} ms simulated {start_from}, preset {scene.preset}"
+            f"{simulated * 1e3:.1f} ms simulated {start_from}, {scene.fidelity} models, preset {shown}"
         )
         done = threading.Event()
         start = time.perf_counter()
@@ -303,9 +325,32 @@ class Simulation:
         return deck, out
 
     def run(self) -> Result:
-        """Simulate until the scene's duration is met and analyse the waveforms."""
-        scene = self.scene
+        """Simulate until the scene's duration is met and analyse the waveforms.
+
+        ``fidelity = "auto"`` is resolved first (:func:`drive.ladder.choose`); the
+        ``reduced`` level runs in Python (:mod:`drive.reduced`), the others in ngspice.
+        """
+        from drive import ladder
+
         start = time.perf_counter()
+        choice = ladder.choose(self.scene, keep_preset=self.keep_preset)
+        if choice.fidelity != self.scene.fidelity or choice.preset != self.scene.preset:
+            self.progress(f"fidelity auto: {choice.reason}")
+        self.scene = dataclasses.replace(self.scene, fidelity=choice.fidelity, preset=choice.preset)
+        if choice.fidelity == "reduced":
+            from drive import reduced
+
+            result = reduced.simulate(
+                self.scene, quality_factor=self.quality_factor, progress=self.progress
+            )
+        else:
+            result = self._run_ngspice()
+        result.fidelity_reason = choice.reason
+        result.wall_s = time.perf_counter() - start
+        return result
+
+    def _run_ngspice(self) -> Result:
+        scene = self.scene
         cycles = scene.duration.cycles
         attempts: list[Attempt] = []
         initial: dict[str, float] | None = None
@@ -319,14 +364,14 @@ class Simulation:
                 out.raw.data["time"], {k: v for k, v in out.raw.data.items() if k != "time"}
             )
             per_channel = {ch.id: self._cycles(wave, ch, cycles) for ch in scene.active_channels}
-            change = self._max_change(per_channel)
-            attempts.append(Attempt(cycles, out.stats, change, scene.preset))
+            change = self._max_change(wave, per_channel, cycles)
+            preset = self.preset.name if self.preset is not None else scene.preset
+            attempts.append(Attempt(cycles, out.stats, change, preset, fidelity=scene.fidelity))
             done_cycles += cycles
-            steady = change is not None and change <= scene.duration.tolerance
+            steady = change <= scene.duration.tolerance
             limit = done_cycles >= scene.duration.max_cycles
             if scene.duration.mode == "fixed" or steady or limit:
                 break
-            shown = "n/a (one cycle)" if change is None else f"{change:.2e}"
             if warm:
                 # continue from where this run ended
                 initial = self._end_state(wave, cycles)
@@ -336,7 +381,7 @@ class Simulation:
                 cycles = min(2 * cycles, scene.duration.max_cycles)
                 how = "rerunning longer from rest"
             self.progress(
-                f"  not yet periodic (cycle-to-cycle change {shown} > "
+                f"  not yet periodic (change over the last cycle {change:.2e} > "
                 f"{scene.duration.tolerance:g}); {how}"
             )
         channels = [
@@ -354,7 +399,7 @@ class Simulation:
             cell_energy_per_cycle_J=cell_energy,
             vbus_min_V=float(vbus.min()),
             vbus_max_V=float(vbus.max()),
-            wall_s=time.perf_counter() - start,
+            wall_s=0.0,
             deck=deck,
             waveforms=wave,
             quality_factor=self.quality_factor,
@@ -362,7 +407,29 @@ class Simulation:
 
     # helpers -------------------------------------------------------------------
     def _warm_up(self, attempts: list[Attempt]) -> dict[str, float]:
-        """One cycle from rest at the ``fast`` preset; its end state starts the real run."""
+        """The state a warm start begins from: the reduced model's periodic state, or (where
+        the reduced model cannot run the scene) the end of one ``fast`` cycle from rest."""
+        began = time.perf_counter()
+        try:
+            from drive import reduced
+
+            state = reduced.periodic_state(self.scene)
+        except (ImportError, DriveError) as why:
+            self.progress(f"warm start: the reduced model cannot run this scene ({why})")
+        else:
+            wall = time.perf_counter() - began
+            attempts.append(
+                Attempt(
+                    0,
+                    engine.RunStats(wall_s=wall, ngspice_version="reduced model"),
+                    None,
+                    "",
+                    warm_up=True,
+                    fidelity="reduced",
+                )
+            )
+            self.progress(f"warm start: periodic state of the reduced model ({wall:.2f} s)")
+            return state
         cheap = dataclasses.replace(
             self.scene,
             preset="fast",
@@ -374,7 +441,9 @@ class Simulation:
         wave = Waveforms(
             out.raw.data["time"], {k: v for k, v in out.raw.data.items() if k != "time"}
         )
-        attempts.append(Attempt(1, out.stats, None, "fast", warm_up=True))
+        attempts.append(
+            Attempt(1, out.stats, None, "fast", warm_up=True, fidelity=self.scene.fidelity)
+        )
         return self._end_state(wave, 1)
 
     def _end_state(self, wave: Waveforms, cycles: int) -> dict[str, float]:
@@ -409,14 +478,19 @@ class Simulation:
             for j in range(cycles)
         ]
 
-    def _max_change(self, per_channel: dict[int, list[CycleMetrics]]) -> float | None:
+    def _max_change(
+        self, wave: Waveforms, per_channel: dict[int, list[CycleMetrics]], cycles: int
+    ) -> float:
+        """How far the run is from periodic [1]: the largest change of V_C over the last
+        cycle (end against start), relative to the target, and, with two cycles or more,
+        of the last two cycles' metrics (:func:`drive.analysis.cycle_change`)."""
+        target = self.scene.target_voltage_V
+        end = self._end_state(wave, cycles)
         changes = []
-        for metrics in per_channel.values():
-            if len(metrics) < 2:
-                return None
-            changes.append(
-                analysis.cycle_change(metrics[-1], metrics[-2], self.scene.target_voltage_V)
-            )
+        for k, metrics in per_channel.items():
+            changes.append(abs(end[f"vc{k}"] - metrics[-1].v_c_start_V) / target)
+            if len(metrics) >= 2:
+                changes.append(analysis.cycle_change(metrics[-1], metrics[-2], target))
         return max(changes)
 
     def _channel_result(

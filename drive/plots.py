@@ -217,3 +217,61 @@ def stroke_png(result: Result) -> bytes:
         fontsize=10,
     )
     return _png(fig)
+
+
+def pareto_png(rows: list[dict[str, object]]) -> bytes:
+    """Wall time against error, one mark per grid run, a panel per metric (log-log).
+
+    Runs with zero error (each scene's reference against itself) sit on the panel's floor."""
+    panels = [
+        ("err_charge_deficit_pp", "charge deficit error [pp]", 1.0),
+        ("err_v_c_peak_rel", "V_C peak error [%]", 100.0),
+        ("err_stroke_rel", "stroke error [%]", 100.0),
+    ]
+    budgets = {
+        "err_charge_deficit_pp": (0.2, 1.0),
+        "err_v_c_peak_rel": (0.3, 1.0, 2.0),
+        "err_stroke_rel": (0.5, 2.0),
+    }
+    grid = [r for r in rows if r.get("group") == "grid" and not r.get("error")]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.8), constrained_layout=True)
+    markers = {"device": "o", "switch": "s", "reduced": "^"}
+    colours = {
+        "reference": "black",
+        "reference/2": "tab:gray",
+        "naive": "tab:red",
+        "accurate": "tab:blue",
+        "fast": "tab:orange",
+        "-": "tab:green",
+    }
+    floor = 1e-4
+    for ax, (column, label, scale) in zip(axes, panels, strict=True):
+        seen = set()
+        for r in grid:
+            value = r.get(column)
+            wall = r.get("wall_s")
+            if value is None or wall is None:
+                continue
+            y = max(float(value) * scale, floor)  # type: ignore[arg-type]
+            key = (r["fidelity"], r["preset"])
+            name = f"{r['fidelity']}/{r['preset']}" if key not in seen else None
+            seen.add(key)
+            ax.scatter(
+                [float(wall)],  # type: ignore[arg-type]
+                [y],
+                marker=markers.get(str(r["fidelity"]), "x"),
+                color=colours.get(str(r["preset"]), "tab:purple"),
+                label=name,
+                alpha=0.8,
+            )
+        for b in budgets[column]:
+            ax.axhline(b, color="tab:gray", lw=0.8, ls=":")
+        ax.set(xscale="log", yscale="log", xlabel="wall time [s]", ylabel=label)
+        ax.set_ylim(bottom=floor * 0.7)
+        ax.grid(True, which="both", alpha=0.25)
+    axes[0].legend(fontsize=7, loc="upper right")
+    fig.suptitle(
+        "drive-sim bench: one mark per run; dotted lines are the error budgets; "
+        f"zero errors are drawn at {floor:g}"
+    )
+    return _png(fig)

@@ -73,21 +73,31 @@ def header_lines(result: Result) -> list[str]:
     """Run-level figures."""
     scene = result.scene
     last = result.attempts[-1].stats
-    pts = sum((a.stats.accepted_points or 0) for a in result.attempts)
+    pts = sum((a.stats.accepted_points or 0) for a in result.attempts if a.fidelity != "reduced")
+    warm = [a for a in result.attempts if a.warm_up]
+    if scene.fidelity == "reduced":
+        engine_text = "reduced model (Python)"
+        start = ""
+    else:
+        engine_text = f"preset {scene.preset}, ngspice {last.ngspice_version}"
+        if not warm:
+            start = " from rest"
+        elif warm[0].fidelity == "reduced":
+            start = " from the reduced model's periodic state"
+        else:
+            start = f" after {result.warm_up_cycles} warm-up cycle(s) from rest at the fast preset"
     return [
         f"scene {scene.name}: {scene.description}",
         (
             f"{len(result.channels)} active channel(s), {scene.actuation_frequency_Hz:g} Hz, target "
-            f"{scene.target_voltage_V:g} V, preset {scene.preset}, ngspice {last.ngspice_version}"
+            f"{scene.target_voltage_V:g} V, {scene.fidelity} models, {engine_text}"
         ),
+        f"fidelity: {result.fidelity_reason}" if result.fidelity_reason else "",
         (
-            f"wall {result.wall_s:.1f} s, {result.cycles_simulated} cycle(s) simulated"
-            + (
-                f" after {result.warm_up_cycles} warm-up cycle(s) from rest at the fast preset"
-                if result.warm_up_cycles
-                else " from rest"
-            )
-            + f", steady state: {'yes' if result.steady_state else 'NO'}, {pts:,} accepted points"
+            f"wall {result.wall_s:.2f} s, {result.cycles_simulated} cycle(s) simulated"
+            + start
+            + f", steady state: {'yes' if result.steady_state else 'NO'}"
+            + (f", {pts:,} accepted points" if scene.fidelity != "reduced" else "")
         ),
         (
             f"cell: {result.cell_energy_per_cycle_J * 1e6:.1f} uJ per cycle from the EMF "

@@ -27,6 +27,7 @@ McuSupply = Literal["regulator", "cell"]
 GateTopology = Literal["pulldown", "series"]
 DurationMode = Literal["fixed", "steady_state"]
 Preset = Literal["reference", "accurate", "fast"]
+Fidelity = Literal["auto", "device", "switch", "reduced"]
 
 INF = math.inf
 
@@ -175,16 +176,34 @@ class Duration:
     cycles: int = _f(3, low=1, high=1000, doc="fixed: cycles; steady_state: first attempt")
     max_cycles: int = _f(12, low=1, high=1000)
     warm_start: bool = True
-    """steady_state only: first simulate one cycle from rest with the ``fast`` preset, then
-    start the scene's preset from that state (no start-up at the accurate settings); a run
-    that is not yet periodic continues from where it ended. False: start from rest."""
+    """steady_state only: start ngspice from the periodic state of the reduced model (one
+    cycle from rest at the ``fast`` preset where the reduced model cannot run), so no
+    start-up is simulated at the scene's settings; a run that is not yet periodic continues
+    from where it ended. False: start from rest."""
     tolerance: float = _f(
         2e-3,
         low=0.0,
         high=1.0,
         low_open=True,
-        doc="cycle-to-cycle change, relative to the target voltage",
+        doc="periodicity: change of V_C over a cycle and of the metrics from cycle to "
+        "cycle, relative to the target voltage",
     )
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """The error a scene accepts in each output, against the full device-model reference.
+
+    ``--fidelity auto`` picks the cheapest fidelity level and preset whose error, as
+    measured by ``drive-sim bench`` on every bench scene, stays within these. The defaults
+    are the ``accurate`` preset's budgets.
+    """
+
+    charge_deficit_pp: float = _f(
+        0.2, low=0.0, high=100.0, low_open=True, doc="charge deficit, absolute [pp of target]"
+    )
+    v_c_peak_rel: float = _f(3e-3, low=0.0, high=1.0, low_open=True, doc="V_C peak, relative")
+    stroke_rel: float = _f(5e-3, low=0.0, high=1.0, low_open=True, doc="stroke, relative")
 
 
 @dataclass(frozen=True)
@@ -213,7 +232,12 @@ class Scene:
     parts: Parts = field(default_factory=Parts)
     duration: Duration = field(default_factory=Duration)
     outputs: Outputs = field(default_factory=Outputs)
+    tolerance: Tolerance = field(default_factory=Tolerance)
     preset: Preset = "accurate"
+    fidelity: Fidelity = "auto"
+    """``device``: full device models in ngspice; ``switch``: ngspice with simplified
+    switches and diodes; ``reduced``: the per-pulse model in Python; ``auto``: the cheapest
+    of them whose benchmarked error meets :attr:`tolerance` for the outputs asked for."""
 
     @property
     def period_s(self) -> float:
@@ -327,11 +351,16 @@ def _check_timing(scene: Scene) -> None:
         raise InputError("channels", "no active channel", "at least one channel with active = true")
     if scene.outputs.energy_audit and len(scene.active_channels) != 1:
         raise InputError("outputs.energy_audit", True, "only with exactly one active channel")
-    if scene.duration.mode == "steady_state" and scene.duration.cycles < 2:
+    if (
+        scene.duration.mode == "steady_state"
+        and scene.duration.cycles < 2
+        and not scene.duration.warm_start
+    ):
         raise InputError(
             "duration.cycles",
             scene.duration.cycles,
-            "at least 2 with mode = 'steady_state' (one cycle cannot show periodicity)",
+            "at least 2 with mode = 'steady_state' and warm_start = false (a first cycle "
+            "from rest is start-up, not steady state)",
         )
     if scene.duration.max_cycles < scene.duration.cycles:
         raise InputError(

@@ -31,7 +31,7 @@ def short_run():  # type: ignore[no-untyped-def]
 
 @pytest.fixture(scope="module")
 def reference_run():  # type: ignore[no-untyped-def]
-    """The ``reference`` preset (trapezoidal, reltol 1e-4, step 1/200 of the PWM period)."""
+    """The ``reference`` preset (gear, reltol 1e-4, step 1/200 of the PWM period)."""
     return Simulation(scene.from_dict({**SHORT, "preset": "reference"})).run()
 
 
@@ -48,8 +48,9 @@ def test_energy_balance_within_2_percent(short_run) -> None:  # type: ignore[no-
 def test_charge_conservation_on_the_output_node(short_run, reference_run) -> None:  # type: ignore[no-untyped-def]
     # accurate: within 2 % (gear's steps against the audit's trapezoidal sums: 1.8 % seen)
     assert abs(short_run.channels[0].audit.charge_error) <= 0.02
-    # reference: the trapezoidal rule both in the solver and in the audit
-    assert abs(reference_run.channels[0].audit.charge_error) <= 1e-3
+    # reference: gear at small steps against the audit's trapezoidal sums (0.34 % seen;
+    # it was 0.001 % with the trapezoidal rule in the solver, which paper-demo cannot afford)
+    assert abs(reference_run.channels[0].audit.charge_error) <= 5e-3
     assert abs(reference_run.channels[0].audit.energy_error) <= 0.005
 
 

@@ -42,12 +42,43 @@ def test_timing_of_phase_offsets() -> None:
     assert circuit.stop_time(three, 2) == pytest.approx(2 * three.period_s + starts[-1])
 
 
-def test_preset_sets_tmax_from_the_pwm_period() -> None:
+def test_reference_preset_caps_the_step_from_the_pwm_period() -> None:
+    demo = scene.resolve("paper-demo")
+    lines = circuit.analysis_lines(demo, 1, circuit.PRESETS["reference"])
+    tran = lines[-1].split()
+    assert float(tran[-1]) == pytest.approx(4e-6 / 200)
+    assert "method=gear" in lines[0] and "reltol=0.0001" in lines[0]
+    halved = circuit.analysis_lines(demo, 1, circuit.PRESETS["reference"].halved())
+    assert float(halved[-1].split()[-1]) == pytest.approx(4e-6 / 400)
+    assert "reltol=5e-05" in halved[0]
+
+
+def test_fast_preset_leaves_the_step_to_ngspice() -> None:
     demo = scene.resolve("paper-demo")
     lines = circuit.analysis_lines(demo, 1, circuit.PRESETS["fast"])
     tran = lines[-1].split()
-    assert float(tran[-1]) == pytest.approx(4e-6 / 10)
+    assert len(tran) == 3  # .tran TSTEP TSTOP: no TMAX of our own
+    assert float(tran[1]) == pytest.approx(demo.period_s / 500)
     assert "method=gear" in lines[0] and "reltol=0.003" in lines[0]
+
+
+def test_naive_baseline_is_ngspice_defaults_saving_everything() -> None:
+    demo = scene.resolve("paper-demo")
+    lines = circuit.analysis_lines(demo, 5, circuit.NAIVE)
+    assert lines == [".options acct", f".tran 1u {circuit.stop_time(demo, 5):.9g}"]
+    deck = circuit.build_deck(demo, 5, circuit.NAIVE, save_all=True)
+    assert ".save" not in deck
+
+
+def test_undone_skips_add_what_they_say() -> None:
+    demo = scene.resolve("paper-demo")
+    plain = circuit.build_deck(demo, 1)
+    idle = circuit.build_deck(demo, 1, idle_channels=True)
+    clock = circuit.build_deck(demo, 1, mcu_clock=True)
+    subckts = [ln for ln in idle.splitlines() if ln.startswith("X") and "flyback_channel" in ln]
+    assert len(subckts) == 3 and ".save" in plain
+    assert "Vclk" in clock and "Vclk" not in plain
+    assert " 2e-08)" in next(ln for ln in clock.splitlines() if ln.startswith("Vclk"))
 
 
 def test_parts_overrides_reach_the_channel() -> None:

@@ -6,10 +6,15 @@ tested with real ngspice under tests/integration.
 
 from __future__ import annotations
 
+import sys
+import types
+
 import numpy as np
 import pytest
 
+import drive
 from drive import engine, scene
+from drive.errors import DriveError
 from drive.analysis import Waveforms, cycle_metrics
 from drive.pipeline import Simulation
 
@@ -70,12 +75,24 @@ def test_pipeline_reports_the_rail_during_the_charge_window(
     assert [c.rail_min_V for c in result.channels[0].cycles] == pytest.approx([3.6, 3.6])
 
 
-def test_steady_state_needs_two_cycles() -> None:
-    with pytest.raises(scene.InputError, match="one cycle cannot show periodicity"):
-        scene.from_dict({**BASE, "duration": {"mode": "steady_state", "cycles": 1}})
+def test_cold_steady_state_needs_two_cycles() -> None:
+    with pytest.raises(scene.InputError, match="first cycle\n? ?from rest is start-up|from rest"):
+        scene.from_dict(
+            {**BASE, "duration": {"mode": "steady_state", "cycles": 1, "warm_start": False}}
+        )
+    warm = scene.from_dict({**BASE, "duration": {"mode": "steady_state", "cycles": 1}})
+    assert warm.duration.cycles == 1
 
 
-def test_warm_start_runs_one_cheap_cycle_then_starts_from_its_end(
+def fake_reduced(monkeypatch: pytest.MonkeyPatch, periodic_state: object) -> None:
+    """Stand in for drive.reduced (whose characterisation would run ngspice)."""
+    module = types.ModuleType("drive.reduced")
+    module.periodic_state = periodic_state  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "drive.reduced", module)
+    monkeypatch.setattr(drive, "reduced", module, raising=False)
+
+
+def test_warm_start_begins_at_the_reduced_models_periodic_state(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     fake = FakeEngine()
@@ -86,6 +103,61 @@ def test_warm_start_runs_one_cheap_cycle_then_starts_from_its_end(
         return fake(deck, timeout_s)
 
     monkeypatch.setattr(engine, "run_deck", recording)
+    # the synthetic waveform starts each cycle at V_C = 0: a periodic state of 0 V
+    fake_reduced(monkeypatch, lambda sc: {"vc1": 0.0, "out1": 0.0, "x1.sn": 0.0})
+    s = scene.from_dict({**BASE, "duration": {"mode": "steady_state", "cycles": 1}})
+    result = Simulation(s).run()
+    assert len(decks) == 1  # no warm-up cycle in ngspice
+    ic = next(ln for ln in decks[0].splitlines() if ln.startswith(".ic"))
+    assert "v(vc1)=0" in ic and "v(out1)=0" in ic and "v(x1.sn)=0" in ic
+    assert result.cycles_simulated == 1 and result.steady_state
+    assert result.attempts[0].warm_up and result.attempts[0].fidelity == "reduced"
+
+
+def test_one_cycle_that_does_not_close_is_continued_from_its_end(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    decks: list[str] = []
+
+    def drifting(deck: str, timeout_s: float = 0.0) -> engine.RunOutput:
+        """V_C starts where .ic puts it and ends 10 V higher: never periodic."""
+        decks.append(deck)
+        tran = next(ln for ln in deck.splitlines() if ln.startswith(".tran"))
+        stop = float(tran.split()[2])
+        ic = next(ln for ln in deck.splitlines() if ln.startswith(".ic"))
+        v0 = float(ic.split("v(vc1)=")[1].split()[0])
+        data = synthetic(stop, 0.01)
+        data["v(vc1)"] = v0 + 10.0 * data["time"] / stop
+        raw = engine.RawData("fake", "Transient Analysis", tuple(data), ("",) * len(data), data)
+        return engine.RunOutput(raw, engine.RunStats(wall_s=0.0, ngspice_version="fake"), "")
+
+    monkeypatch.setattr(engine, "run_deck", drifting)
+    fake_reduced(monkeypatch, lambda sc: {"vc1": 50.0, "out1": 50.0, "x1.sn": 50.0})
+    s = scene.from_dict(
+        {**BASE, "duration": {"mode": "steady_state", "cycles": 1, "max_cycles": 3}}
+    )
+    result = Simulation(s).run()
+    starts = [float(d.split("v(vc1)=")[1].split()[0]) for d in decks]
+    assert starts == pytest.approx([50.0, 60.0, 70.0])  # each run continues the last
+    assert not result.steady_state and result.cycles_simulated == 3
+    assert result.attempts[-1].max_change == pytest.approx(10.0 / 220.0)
+
+
+def test_warm_start_falls_back_to_a_fast_cycle_when_the_reduced_model_cannot_run(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    fake = FakeEngine()
+    decks: list[str] = []
+
+    def recording(deck: str, timeout_s: float = 0.0) -> engine.RunOutput:
+        decks.append(deck)
+        return fake(deck, timeout_s)
+
+    def unsupported(sc: object) -> dict[str, float]:
+        raise DriveError("not supported here")
+
+    monkeypatch.setattr(engine, "run_deck", recording)
+    fake_reduced(monkeypatch, unsupported)
     s = scene.from_dict({**BASE, "duration": {"mode": "steady_state", "cycles": 2}})
     result = Simulation(s).run()
     assert len(decks) == 2

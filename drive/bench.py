@@ -1,0 +1,815 @@
+"""``drive-sim bench``: run time against error for every fidelity level and preset.
+
+What runs (full grid; ``--quick`` runs a small one, see :func:`plan`):
+
+* **grid**: on the default scene and on scene variants no level was tuned on, every
+  (fidelity, preset) the tool offers, the naive baseline (ngspice defaults, every vector
+  saved, a fixed 5 periods from rest), the reference (device models, preset
+  ``reference``) and the reference with its step cap and tolerances halved (which shows
+  that the reference has converged). Errors are taken against the scene's reference.
+* **skip**: each skip of the pipeline undone, one at a time, on the default scene, with
+  its time and raw-file size beside the normal run.
+* **scaling**: wall time against simulated periods, active channels and PWM frequency.
+
+Every case runs in its own process (``--jobs`` at once), so one ngspice run cannot grow
+another's memory and a crash takes one case down, not the bench. Ratios are taken within
+one bench run. Results: ``results.csv`` (one row per run), ``pareto.png``, ``README.md``
+and ``ladder.json`` (the worst error of each rung, which ``--fidelity auto`` reads from the
+package's copy, ``drive/data/ladder.json``).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import dataclasses
+import io
+import json
+import math
+import os
+import platform
+import subprocess
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from drive import circuit
+from drive import scene as scene_mod
+from drive.errors import DriveError
+from drive.scene import Scene
+
+Progress = Callable[[str], None]
+
+BUDGETS: dict[str, dict[str, float]] = {
+    "accurate": {"err_charge_deficit_pp": 0.2, "err_v_c_peak_rel": 3e-3, "err_stroke_rel": 5e-3},
+    "fastest ngspice": {
+        "err_charge_deficit_pp": 1.0,
+        "err_v_c_peak_rel": 1e-2,
+        "err_stroke_rel": 2e-2,
+    },
+    "reduced": {"err_charge_deficit_pp": 1.0, "err_v_c_peak_rel": 2e-2, "err_stroke_rel": 2e-2},
+}
+"""Error budgets of issue 4's targets table (deficit in pp, the others relative)."""
+
+SPEED_TARGETS = {
+    "accurate": ("naive", 5.0),
+    "fastest ngspice": ("accurate", 20.0),
+    "reduced": ("accurate", 500.0),
+}
+"""Speed targets: (what the wall time is compared with, the least ratio)."""
+
+ERROR_COLUMNS = ("err_charge_deficit_pp", "err_v_c_peak_rel", "err_stroke_rel")
+
+COLUMNS = [
+    "group",
+    "scene",
+    "fidelity",
+    "preset",
+    "variant",
+    "wall_s",
+    "ngspice_s",
+    "calibration_s",
+    "cycles",
+    "warm_start",
+    "steady_state",
+    "accepted_points",
+    "rejected_points",
+    "raw_bytes",
+    "v_c_peak_V",
+    "charge_deficit_pp",
+    "stroke_um",
+    *ERROR_COLUMNS,
+    "speedup_vs_accurate",
+    "speedup_vs_naive",
+    "error",
+]
+
+BENCH_OUTPUTS = {"stroke": True, "stress": False, "plots": False, "waveforms": False}
+"""What bench scenes ask for: the three scored metrics, no stress (so every level can run
+them; stress needs device models whatever the bench says)."""
+
+
+# Scenes ------------------------------------------------------------------------------
+def _variant(base: Scene, name: str, description: str, **changes: Any) -> Scene:
+    data = dataclasses.asdict(base)
+    for path, value in changes.items():
+        target = data
+        keys = path.split(".")
+        for key in keys[:-1]:
+            target = target[int(key)] if key.isdigit() else target[key]
+        target[keys[-1]] = value
+    data["channels"] = [c for c in data["channels"] if c["active"]]
+    data["name"], data["description"] = name, description
+    data["outputs"] = {**data["outputs"], **BENCH_OUTPUTS}
+    return scene_mod.from_dict(_strip_none(data))
+
+
+def _strip_none(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _strip_none(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list | tuple):
+        return [_strip_none(v) for v in value]
+    return value
+
+
+def bench_scenes(quick: bool) -> dict[str, Scene]:
+    """The scenes of the grid: the default scene and variants no level was tuned on."""
+    base = scene_mod.resolve("paper-demo")
+    if quick:
+        short = _variant(
+            base,
+            "short-400Hz",
+            "paper-demo at 400 Hz with a 0.5 nF DEA (quick bench)",
+            actuation_frequency_Hz=400.0,
+            **{"load.capacitance_F": 0.5e-9},
+        )
+        return {
+            "short-400Hz": short,
+            "short-400Hz-mcu-on-cell": _variant(
+                short,
+                "short-400Hz-mcu-on-cell",
+                "the quick scene with the MCU on the raw cell (Q2 gate at 3.7 V)",
+                **{"mcu.supply": "cell"},
+            ),
+        }
+    return {
+        "paper-demo": _variant(base, "paper-demo", base.description),
+        "dea-0.4nF": _variant(
+            base, "dea-0.4nF", "paper-demo with a 0.4 nF DEA", **{"load.capacitance_F": 0.4e-9}
+        ),
+        "dea-3nF": _variant(
+            base, "dea-3nF", "paper-demo with a 3 nF DEA", **{"load.capacitance_F": 3e-9}
+        ),
+        "cell-3.0V": _variant(
+            base, "cell-3.0V", "paper-demo, empty cell", **{"cell.open_circuit_voltage_V": 3.0}
+        ),
+        "cell-4.2V": _variant(
+            base, "cell-4.2V", "paper-demo, full cell", **{"cell.open_circuit_voltage_V": 4.2}
+        ),
+        "pwm-150kHz": _variant(
+            base,
+            "pwm-150kHz",
+            "paper-demo with a 150 kHz PWM",
+            **{"channels.0.charge.pwm_frequency_Hz": 150e3},
+        ),
+        "mcu-on-cell": _variant(
+            base, "mcu-on-cell", "paper-demo with the MCU on the raw cell", **{"mcu.supply": "cell"}
+        ),
+    }
+
+
+# Cases -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Case:
+    """One run of the bench."""
+
+    group: str
+    scene: Scene
+    fidelity: str
+    preset: str
+    variant: str = ""
+    options: dict[str, bool] = field(default_factory=dict)
+    label: str = ""
+    """The scene's name in the table (defaults to the scene's own)."""
+
+    @property
+    def scene_label(self) -> str:
+        return self.label or self.scene.name
+
+
+def _steady(scene: Scene, cycles: int | None = None) -> Scene:
+    """A warm, steady-state run; ``cycles`` fixes the count (cycles = max_cycles)."""
+    d = scene.duration
+    if cycles is None:
+        duration = dataclasses.replace(d, mode="steady_state", warm_start=True)
+    else:
+        duration = dataclasses.replace(
+            d, mode="steady_state", warm_start=True, cycles=cycles, max_cycles=cycles
+        )
+    return dataclasses.replace(scene, duration=duration)
+
+
+def _naive(scene: Scene) -> Scene:
+    duration = dataclasses.replace(
+        scene.duration, mode="fixed", cycles=5, max_cycles=max(5, scene.duration.max_cycles)
+    )
+    duration = dataclasses.replace(duration, warm_start=False)
+    return dataclasses.replace(scene, duration=duration)
+
+
+def grid_cases(scenes: dict[str, Scene], quick: bool) -> list[Case]:
+    """Every (fidelity, preset) on every scene, the naive baseline and the reference."""
+    cases = []
+    for sc in scenes.values():
+        s = _steady(sc)
+        cases.append(Case("grid", s, "device", "reference"))
+        cases.append(Case("grid", s, "device", "reference/2"))
+        cases.append(Case("grid", _naive(sc), "device", "naive", "defaults, save all, 5 periods"))
+        for preset in ("accurate", "fast"):
+            cases.append(Case("grid", s, "device", preset))
+            cases.append(Case("grid", s, "switch", preset))
+        cases.append(Case("grid", s, "reduced", "-"))
+    return cases
+
+
+def skip_cases(base: Scene, quick: bool) -> list[Case]:
+    """Each skip undone, one at a time, beside the normal run (device models, accurate)."""
+    s = _steady(base)
+    cases = [
+        Case("skip", s, "device", "accurate", "normal (every skip)"),
+        Case("skip", s, "device", "accurate", "idle channels in the deck", {"idle_channels": True}),
+        Case("skip", s, "device", "accurate", "save all vectors", {"save_all": True}),
+        Case("skip", _naive(base), "device", "accurate", "fixed 5 periods from rest"),
+    ]
+    if not quick:
+        cases.append(
+            Case("skip", s, "device", "accurate", "MCU 50 MHz clock simulated", {"mcu_clock": True})
+        )
+    return cases
+
+
+def scaling_cases(base: Scene, quick: bool) -> list[Case]:
+    """Wall time against simulated periods, active channels and PWM frequency."""
+    cases = []
+    for n in (1, 2) if quick else (1, 2, 4):
+        cases.append(Case("scaling", _steady(base, n), "device", "accurate", f"periods={n}"))
+    if quick:
+        return cases
+    three = scene_mod.resolve("three-channel")
+    for n in (1, 2, 3):
+        chans = tuple(dataclasses.replace(c, active=c.id <= n) for c in three.channels)
+        sc = dataclasses.replace(
+            three, channels=chans, outputs=dataclasses.replace(three.outputs, **BENCH_OUTPUTS)
+        )
+        cases.append(
+            Case(
+                "scaling",
+                _steady(sc, 1),
+                "device",
+                "accurate",
+                f"channels={n}",
+                label="three-channel",
+            )
+        )
+    for f in (150e3, 250e3, 400e3):
+        ch = base.channels[0]
+        chans = (
+            dataclasses.replace(ch, charge=dataclasses.replace(ch.charge, pwm_frequency_Hz=f)),
+        )
+        sc = dataclasses.replace(base, channels=chans)
+        cases.append(Case("scaling", _steady(sc, 1), "device", "accurate", f"pwm_kHz={f / 1e3:g}"))
+    return cases
+
+
+def plan(quick: bool) -> tuple[dict[str, Scene], list[Case]]:
+    """The bench's scenes and cases."""
+    scenes = bench_scenes(quick)
+    base = next(iter(scenes.values()))
+    cases = grid_cases(scenes, quick) + skip_cases(base, quick) + scaling_cases(base, quick)
+    return scenes, cases
+
+
+# Running -----------------------------------------------------------------------------
+def run_case(case: Case) -> dict[str, Any]:
+    """Run one case (in a worker process) and return its row (errors not yet filled)."""
+    from drive.pipeline import Simulation
+
+    row: dict[str, Any] = {
+        "group": case.group,
+        "scene": case.scene_label,
+        "fidelity": case.fidelity,
+        "preset": case.preset,
+        "variant": case.variant,
+    }
+    preset: circuit.AccuracyPreset | None = None
+    sc = dataclasses.replace(case.scene, fidelity=case.fidelity)  # type: ignore[arg-type]
+    if case.preset == "naive":
+        preset = circuit.NAIVE
+        options = {"save_all": True, **case.options}
+    elif case.preset == "reference/2":
+        preset = circuit.PRESETS["reference"].halved()
+        sc = dataclasses.replace(sc, preset="reference")
+        options = dict(case.options)
+    else:
+        if case.preset in circuit.PRESETS:
+            sc = dataclasses.replace(sc, preset=case.preset)  # type: ignore[arg-type]
+        options = dict(case.options)
+    start = time.perf_counter()
+    try:
+        result = Simulation(sc, preset=preset, deck_options=options, timeout_s=3600).run()
+    except DriveError as err:
+        row["error"] = f"{type(err).__name__}: {err}"
+        row["wall_s"] = time.perf_counter() - start
+        return row
+    ch = result.channels[0]
+    final = ch.final
+    real = [a for a in result.attempts if not a.warm_up]
+    row.update(
+        wall_s=result.wall_s,
+        ngspice_s=sum(a.stats.wall_s for a in result.attempts if a.fidelity != "reduced"),
+        cycles=result.cycles_simulated,
+        warm_start=any(a.warm_up for a in result.attempts),
+        steady_state=result.steady_state,
+        accepted_points=sum(a.stats.accepted_points or 0 for a in real),
+        rejected_points=sum(a.stats.rejected_points or 0 for a in real),
+        raw_bytes=sum(a.stats.raw_bytes for a in real),
+        v_c_peak_V=final.v_c_peak_V,
+        charge_deficit_pp=100.0 * final.charge_deficit(ch.target_V),
+        stroke_um=None if ch.stroke_pp_m is None else ch.stroke_pp_m * 1e6,
+        error="",
+    )
+    return row
+
+
+def calibrate(scenes: dict[str, Scene], progress: Progress) -> dict[str, float]:
+    """Characterise every scene for the reduced model (cached on disk), timed apart [s]."""
+    from drive import reduced
+
+    times = {}
+    for name, sc in scenes.items():
+        start = time.perf_counter()
+        for ch in sc.active_channels:
+            reduced.characterise(sc, ch)
+        times[name] = time.perf_counter() - start
+        progress(f"reduced model characterised for {name} in {times[name]:.1f} s")
+    return times
+
+
+def execute(cases: list[Case], jobs: int, progress: Progress) -> list[dict[str, Any]]:
+    """Run the cases, ``jobs`` processes at once, longest first; rows in case order."""
+    order = sorted(range(len(cases)), key=lambda i: -_cost_guess(cases[i]))
+    rows: list[dict[str, Any] | None] = [None] * len(cases)
+    start = time.perf_counter()
+    with cf.ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(run_case, cases[i]): i for i in order}
+        for n, fut in enumerate(cf.as_completed(futures), 1):
+            i = futures[fut]
+            c = cases[i]
+            try:
+                row = fut.result()
+            except Exception as err:  # noqa: BLE001 (a crashed worker takes one case down)
+                row = {
+                    "group": c.group,
+                    "scene": c.scene_label,
+                    "fidelity": c.fidelity,
+                    "preset": c.preset,
+                    "variant": c.variant,
+                    "error": f"{type(err).__name__}: {err}",
+                }
+            rows[i] = row
+            shown = f"{row['wall_s']:.2f} s" if row.get("wall_s") is not None else "failed"
+            tail = f"  ERROR {row['error']}" if row.get("error") else ""
+            progress(
+                f"[{n}/{len(cases)}, {time.perf_counter() - start:.0f} s] {c.group} "
+                f"{c.scene_label} {c.fidelity}/{c.preset} {c.variant}: {shown}{tail}"
+            )
+    return [r for r in rows if r is not None]
+
+
+def _cost_guess(case: Case) -> float:
+    """A rough cost for scheduling the longest cases first [s]."""
+    cost = {"reference/2": 200.0, "reference": 80.0, "naive": 45.0}.get(case.preset, 5.0)
+    if case.fidelity == "reduced":
+        cost = 0.1
+    if case.options.get("mcu_clock"):
+        cost = 120.0
+    return cost * len(case.scene.active_channels)
+
+
+def _find(rows: list[dict[str, Any]], **match: str) -> dict[str, Any] | None:
+    for row in rows:
+        if all(row.get(k) == v for k, v in match.items()) and not row.get("error"):
+            return row
+    return None
+
+
+def fill_errors(rows: list[dict[str, Any]]) -> None:
+    """Errors against each scene's reference, and the speed ratios, in place."""
+    for row in rows:
+        if row["group"] != "grid" or row.get("error"):
+            continue
+        match = {"group": "grid", "scene": row["scene"], "fidelity": "device"}
+        ref = _find(rows, **match, preset="reference")
+        acc = _find(rows, **match, preset="accurate")
+        naive = _find(rows, **match, preset="naive")
+        if ref is not None:
+            row["err_charge_deficit_pp"] = abs(row["charge_deficit_pp"] - ref["charge_deficit_pp"])
+            row["err_v_c_peak_rel"] = abs(row["v_c_peak_V"] / ref["v_c_peak_V"] - 1.0)
+            if row.get("stroke_um") is not None and ref.get("stroke_um"):
+                row["err_stroke_rel"] = abs(row["stroke_um"] / ref["stroke_um"] - 1.0)
+        if acc is not None and row.get("wall_s"):
+            row["speedup_vs_accurate"] = acc["wall_s"] / row["wall_s"]
+        if naive is not None and row.get("wall_s"):
+            row["speedup_vs_naive"] = naive["wall_s"] / row["wall_s"]
+
+
+def rungs(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Worst error and median speed-up of each (fidelity, preset) over the grid's scenes."""
+    out = []
+    keys = sorted({(r["fidelity"], r["preset"]) for r in rows if r["group"] == "grid"})
+    scenes = {r["scene"] for r in rows if r["group"] == "grid"}
+    for fidelity, preset in keys:
+        if preset in ("reference", "reference/2", "naive"):
+            continue
+        mine = [
+            r
+            for r in rows
+            if r["group"] == "grid" and r["fidelity"] == fidelity and r["preset"] == preset
+        ]
+        ok = [r for r in mine if not r.get("error")]
+        errors = {}
+        for col in ERROR_COLUMNS:
+            values = [r.get(col) for r in ok]
+            errors[col] = (
+                max(v for v in values if v is not None)
+                if ok and all(v is not None for v in values) and len(ok) == len(scenes)
+                else math.inf
+            )
+        speed = sorted(r["speedup_vs_accurate"] for r in ok if r.get("speedup_vs_accurate"))
+        out.append(
+            {
+                "fidelity": fidelity,
+                "preset": preset,
+                "errors": errors,
+                "speedup_vs_accurate": speed[len(speed) // 2] if speed else 0.0,
+                "min_speedup_vs_accurate": speed[0] if speed else 0.0,
+                "scenes": len(ok),
+                "failed": len(mine) - len(ok),
+            }
+        )
+    return out
+
+
+def targets(rows: list[dict[str, Any]], rung_list: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The issue's targets table against what this bench measured."""
+    ngspice = [r for r in rung_list if r["fidelity"] in ("device", "switch") and r["scenes"]]
+    fastest = max(ngspice, key=lambda r: r["speedup_vs_accurate"], default=None)
+    chosen = {
+        "accurate": next(
+            (r for r in rung_list if (r["fidelity"], r["preset"]) == ("device", "accurate")), None
+        ),
+        "fastest ngspice": fastest,
+        "reduced": next((r for r in rung_list if r["fidelity"] == "reduced"), None),
+    }
+    out = []
+    for name, rung in chosen.items():
+        if rung is None:
+            continue
+        versus, least = SPEED_TARGETS[name]
+        mine = [
+            r
+            for r in rows
+            if r["group"] == "grid"
+            and (r["fidelity"], r["preset"]) == (rung["fidelity"], rung["preset"])
+            and not r.get("error")
+        ]
+        col = "speedup_vs_naive" if versus == "naive" else "speedup_vs_accurate"
+        speeds = [r[col] for r in mine if r.get(col)]
+        worst_speed = min(speeds) if speeds else 0.0
+        budget = BUDGETS[name]
+        err_ok = {c: rung["errors"][c] <= budget[c] for c in ERROR_COLUMNS}
+        out.append(
+            {
+                "target": name,
+                "rung": f"{rung['fidelity']}/{rung['preset']}",
+                "errors": rung["errors"],
+                "budget": budget,
+                "errors_ok": err_ok,
+                "speed_versus": versus,
+                "speed_least": least,
+                "speed_worst": worst_speed,
+                "speed_median": sorted(speeds)[len(speeds) // 2] if speeds else 0.0,
+                "speed_ok": worst_speed >= least,
+            }
+        )
+    return out
+
+
+def convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Reference against the halved reference, per scene, against a tenth of the accurate
+    budgets (the issue's convergence criterion)."""
+    out = []
+    for row in rows:
+        if row["group"] != "grid" or row["preset"] != "reference/2" or row.get("error"):
+            continue
+        tenth = {c: BUDGETS["accurate"][c] / 10 for c in ERROR_COLUMNS}
+        values = {c: row.get(c) for c in ERROR_COLUMNS}
+        out.append(
+            {
+                "scene": row["scene"],
+                "values": values,
+                "limits": tenth,
+                "ok": all(v is not None and v <= tenth[c] for c, v in values.items()),
+            }
+        )
+    return out
+
+
+# Outputs -----------------------------------------------------------------------------
+def results_csv(rows: list[dict[str, Any]]) -> str:
+    """``results.csv``: one row per run, SI units except where the name says."""
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=COLUMNS, lineterminator="\n", extrasaction="ignore")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: _cell(row.get(k)) for k in COLUMNS})
+    return text.getvalue()
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return "inf" if math.isinf(value) else f"{value:.6g}"
+    return str(value)
+
+
+def machine() -> dict[str, str]:
+    """What the bench ran on."""
+    from drive import __version__, engine
+
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=False,
+            cwd=Path(__file__).resolve().parent,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            check=False,
+            cwd=Path(__file__).resolve().parent,
+        ).stdout.strip()
+    except OSError:
+        commit, dirty = "", ""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "commit": (commit or "unknown") + (" (with uncommitted changes)" if dirty else ""),
+        "tool_version": __version__,
+        "ngspice": engine.ngspice_version(),
+        "python": platform.python_version(),
+        "cpu": cpu,
+        "cores": str(os.cpu_count()),
+        "os": platform.platform(),
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+    }
+
+
+def ladder_json(rung_list: list[dict[str, Any]], info: dict[str, str], quick: bool) -> str:
+    """``ladder.json``: what ``--fidelity auto`` weighs."""
+    return (
+        json.dumps(
+            {
+                "source": "drive-sim bench" + (" --quick" if quick else ""),
+                "machine": info,
+                "rungs": [
+                    {**r, "errors": {k: _json_float(v) for k, v in r["errors"].items()}}
+                    for r in rung_list
+                ],
+            },
+            indent=2,
+        )
+        + "\n"
+    )
+
+
+def _json_float(v: float) -> float | str:
+    return "inf" if math.isinf(v) else v
+
+
+def run_bench(
+    out: Path, *, quick: bool, jobs: int, progress: Progress
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The whole bench: plan, characterise, run, score and write ``out`` atomically.
+
+    Returns the rows and the targets table."""
+    from drive import io as dio
+    from drive import plots
+
+    scenes, cases = plan(quick)
+    progress(f"bench: {len(cases)} runs on {len(scenes)} scenes, {jobs} at once")
+    start = time.perf_counter()
+    calibration = calibrate(scenes, progress)
+    rows = execute(cases, jobs, progress)
+    for row in rows:
+        if row["fidelity"] == "reduced" and row["group"] == "grid":
+            row["calibration_s"] = calibration.get(row["scene"])
+    fill_errors(rows)
+    rung_list = rungs(rows)
+    target_rows = targets(rows, rung_list)
+    info = machine()
+    info["bench_wall_s"] = f"{time.perf_counter() - start:.0f}"
+    readme = readme_text(rows, rung_list, target_rows, convergence(rows), info, quick, jobs)
+    with dio.atomic_directory(out) as tmp:
+        dio.write_text_atomic(tmp / "results.csv", results_csv(rows))
+        dio.write_bytes_atomic(tmp / "pareto.png", plots.pareto_png(rows))
+        dio.write_text_atomic(tmp / "README.md", readme)
+        dio.write_text_atomic(tmp / "ladder.json", ladder_json(rung_list, info, quick))
+    return rows, target_rows
+
+
+def _pct(v: float | None, scale: float = 100.0, fmt: str = ".3f") -> str:
+    if v is None or (isinstance(v, float) and math.isinf(v)):
+        return "n/a"
+    return f"{v * scale:{fmt}}"
+
+
+def readme_text(
+    rows: list[dict[str, Any]],
+    rung_list: list[dict[str, Any]],
+    target_rows: list[dict[str, Any]],
+    conv: list[dict[str, Any]],
+    info: dict[str, str],
+    quick: bool,
+    jobs: int,
+) -> str:
+    """``README.md`` of the bench folder: what ran, where, and what the figures mean."""
+    scenes = sorted({r["scene"] for r in rows if r["group"] == "grid"})
+    lines = [
+        "# drive-sim bench: run time against error",
+        "",
+        (
+            f"Written by `drive-sim bench{' --quick' if quick else ''}` at commit {info['commit']} "
+            f"(drive-sim {info['tool_version']}), {info['date']}."
+        ),
+        (
+            f"Machine: {info['cpu']}, {info['cores']} cores, {info['os']}, Python {info['python']}, "
+            f"ngspice {info['ngspice']}. {jobs} runs at once, each in its own process; the whole "
+            f"bench took {info.get('bench_wall_s', '?')} s. Times are wall-clock seconds of one run "
+            "of `drive-sim run` as a user would start it (warm start, steady-state loop and analysis "
+            "included, plot writing excluded); ratios are taken within this one bench run."
+        ),
+        "",
+        (
+            "Errors are against each scene's reference (device models, preset `reference`): charge "
+            "deficit absolute in percentage points of the target, V_C peak and stroke relative. "
+            "The reduced model's one-time characterisation (ngspice runs of the device models, "
+            "cached on disk) is in `calibration_s`, not in its `wall_s`."
+        ),
+        "",
+        f"Scenes: {', '.join(scenes)}.",
+        "",
+        "## Targets (issue 4)",
+        "",
+        (
+            "| target | rung | charge deficit [pp] | V_C peak [%] | stroke [%] | speed (worst scene) "
+            "| verdict |"
+        ),
+        "|---|---|---|---|---|---|---|",
+    ]
+    for t in target_rows:
+        e, b = t["errors"], t["budget"]
+        cells = [
+            f"{_pct(e['err_charge_deficit_pp'], 1.0)} (≤ {b['err_charge_deficit_pp']:g})",
+            f"{_pct(e['err_v_c_peak_rel'])} (≤ {b['err_v_c_peak_rel'] * 100:g})",
+            f"{_pct(e['err_stroke_rel'])} (≤ {b['err_stroke_rel'] * 100:g})",
+            (
+                f"{t['speed_worst']:.1f}x vs {t['speed_versus']} (≥ {t['speed_least']:g}x; "
+                f"median {t['speed_median']:.1f}x)"
+            ),
+        ]
+        missed = [c for c, ok in t["errors_ok"].items() if not ok]
+        if not t["speed_ok"]:
+            missed.append("speed")
+        verdict = "met" if not missed else "MISSED: " + ", ".join(missed)
+        lines.append(f"| {t['target']} | {t['rung']} | " + " | ".join(cells) + f" | {verdict} |")
+    lines += [
+        "",
+        "## Every rung (worst error over the scenes, median speed-up against device/accurate)",
+        "",
+        (
+            "| fidelity | preset | charge deficit [pp] | V_C peak [%] | stroke [%] | speed-up | "
+            "scenes | failed |"
+        ),
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(rung_list, key=lambda r: -r["speedup_vs_accurate"]):
+        e = r["errors"]
+        lines.append(
+            f"| {r['fidelity']} | {r['preset']} | {_pct(e['err_charge_deficit_pp'], 1.0)} | "
+            f"{_pct(e['err_v_c_peak_rel'])} | {_pct(e['err_stroke_rel'])} | "
+            f"{r['speedup_vs_accurate']:.1f}x | {r['scenes']} | {r['failed']} |"
+        )
+    lines += [
+        "",
+        "## Has the reference converged?",
+        "",
+        (
+            "The reference rerun with its step cap and tolerances halved (`reference/2`), against "
+            "a tenth of the `accurate` budgets:"
+        ),
+        "",
+        "| scene | charge deficit [pp] | V_C peak [%] | stroke [%] | converged |",
+        "|---|---|---|---|---|",
+    ]
+    for c in conv:
+        v, lim = c["values"], c["limits"]
+        lines.append(
+            f"| {c['scene']} | {_pct(v['err_charge_deficit_pp'], 1.0, '.4f')} "
+            f"(≤ {lim['err_charge_deficit_pp']:g}) | {_pct(v['err_v_c_peak_rel'], 100, '.4f')} "
+            f"(≤ {lim['err_v_c_peak_rel'] * 100:g}) | {_pct(v['err_stroke_rel'], 100, '.4f')} "
+            f"(≤ {lim['err_stroke_rel'] * 100:g}) | {'yes' if c['ok'] else 'NO'} |"
+        )
+    lines += ["", "## Grid, per scene", ""]
+    lines += _row_table(
+        [r for r in rows if r["group"] == "grid"],
+        [
+            "scene",
+            "fidelity",
+            "preset",
+            "wall_s",
+            "cycles",
+            "accepted_points",
+            "raw_bytes",
+            "v_c_peak_V",
+            "charge_deficit_pp",
+            "stroke_um",
+            *ERROR_COLUMNS,
+            "speedup_vs_accurate",
+        ],
+    )
+    lines += [
+        "",
+        "## Skips: each one undone, on the first scene, device models at `accurate`",
+        "",
+    ]
+    lines += _row_table(
+        [r for r in rows if r["group"] == "skip"],
+        ["variant", "wall_s", "cycles", "accepted_points", "raw_bytes", "v_c_peak_V"],
+    )
+    lines += [
+        "",
+        (
+            "Parallel runs are separate processes: the bench itself runs its cases in "
+            f"{jobs} worker processes (ngspice in batch mode, one subprocess per run), never "
+            "threads in one ngspice."
+        ),
+        "",
+        "## Scaling (device models at `accurate`, warm start, a fixed count of cycles)",
+        "",
+    ]
+    lines += _row_table(
+        [r for r in rows if r["group"] == "scaling"],
+        ["scene", "variant", "wall_s", "cycles", "accepted_points", "raw_bytes"],
+    )
+    failed = [r for r in rows if r.get("error")]
+    if failed:
+        lines += ["", "## Runs that failed", ""]
+        for r in failed:
+            lines.append(
+                f"- {r['group']} {r['scene']} {r['fidelity']}/{r['preset']} "
+                f"{r.get('variant', '')}: {r['error']}"
+            )
+    lines += [
+        "",
+        "## Files",
+        "",
+        (
+            "- `results.csv`: one row per run (columns as in the tables; `group` is grid, skip or "
+            "scaling; empty cells are figures that do not apply)."
+        ),
+        "- `pareto.png`: wall time against each error, one mark per grid run.",
+        (
+            "- `ladder.json`: the worst error and median speed-up of each rung, what "
+            "`--fidelity auto` weighs (copied to `drive/data/ladder.json` from a full run)."
+        ),
+        "",
+        (
+            "Rerun: `drive-sim bench` (full, about "
+            f"{info.get('bench_wall_s', '?')} s here) or `drive-sim bench --quick`."
+        ),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _row_table(rows: list[dict[str, Any]], cols: list[str]) -> list[str]:
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        cells = []
+        for c in cols:
+            v = r.get(c)
+            if r.get("error") and c == "wall_s":
+                cells.append("failed")
+            elif c == "raw_bytes" and v is not None:
+                cells.append(f"{v / 1e6:.1f} MB")
+            elif isinstance(v, float):
+                cells.append("inf" if math.isinf(v) else f"{v:.4g}")
+            elif v is None:
+                cells.append("")
+            else:
+                cells.append(str(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines

@@ -1,0 +1,134 @@
+"""The fidelity ladder: which level and preset a scene runs at under ``fidelity = "auto"``.
+
+Levels, cheapest first:
+
+* ``reduced``: the per-pulse energy map in Python (:mod:`drive.reduced`);
+* ``switch``: ngspice with simplified switches and diodes (``spice/switch/``);
+* ``device``: ngspice with the full device models (``spice/``).
+
+``auto`` picks the cheapest (level, preset) whose error, as measured by ``drive-sim bench``
+against each bench scene's reference and taken at its worst over the bench scenes, stays
+within the scene's :class:`~drive.scene.Tolerance` for the outputs the scene asks for. The
+measured errors ship with the package (``drive/data/ladder.json``, written by a full bench
+run: ``drive-sim bench`` writes ``reports/bench/ladder.json``, which is copied here). A scene
+that asks for part stress or an energy audit always gets device models: only they resolve
+the drain spike, the diode's breakdown and the rail's branch currents.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any
+
+from drive.scene import Scene
+
+METRICS = {
+    "charge_deficit": ("err_charge_deficit_pp", "charge_deficit_pp", "pp"),
+    "v_c_peak": ("err_v_c_peak_rel", "v_c_peak_rel", ""),
+    "stroke": ("err_stroke_rel", "stroke_rel", ""),
+}
+"""metric → (column of the bench's error table, field of Tolerance, unit shown)."""
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The level and preset a scene runs at, and why."""
+
+    fidelity: str
+    preset: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class Rung:
+    """One (level, preset) with its worst measured error over the bench scenes."""
+
+    fidelity: str
+    preset: str
+    errors: dict[str, float]
+    """Error column (as in results.csv) → worst value over the bench scenes."""
+    speedup_vs_accurate: float
+    """Median over the bench scenes of the device/accurate wall time over this one's [1]."""
+    scenes: int
+
+
+def load_rungs(data: dict[str, Any] | None = None) -> list[Rung]:
+    """The measured rungs, fastest first (from the package's ``data/ladder.json``)."""
+    if data is None:
+        try:
+            text = (resources.files("drive") / "data" / "ladder.json").read_text()
+        except FileNotFoundError:
+            return []
+        data = json.loads(text)
+    rungs = [
+        Rung(
+            fidelity=r["fidelity"],
+            preset=r["preset"],
+            errors={k: float(v) for k, v in r["errors"].items()},
+            speedup_vs_accurate=float(r["speedup_vs_accurate"]),
+            scenes=int(r["scenes"]),
+        )
+        for r in data.get("rungs", [])
+    ]
+    return sorted(rungs, key=lambda r: -r.speedup_vs_accurate)
+
+
+def asked_metrics(scene: Scene) -> list[str]:
+    """The metrics whose error a scene's outputs depend on."""
+    names = ["charge_deficit", "v_c_peak"]
+    if scene.outputs.stroke:
+        names.append("stroke")
+    return names
+
+
+def choose(scene: Scene, rungs: list[Rung] | None = None, *, keep_preset: bool = False) -> Choice:
+    """The fidelity level and preset a scene runs at.
+
+    An explicit ``scene.fidelity`` is kept as it is (with ``scene.preset``). Under ``auto``
+    the preset is chosen too, unless ``keep_preset`` (the user named one): then only
+    ngspice levels at ``scene.preset`` are weighed."""
+    if scene.fidelity != "auto":
+        return Choice(scene.fidelity, scene.preset, f"{scene.fidelity} models, as the scene asks")
+    if scene.outputs.stress or scene.outputs.energy_audit:
+        asked = "part stress" if scene.outputs.stress else "an energy audit"
+        return Choice(
+            "device",
+            scene.preset,
+            f"the scene asks for {asked}: device models at preset {scene.preset}",
+        )
+    rungs = load_rungs() if rungs is None else rungs
+    if not rungs:
+        return Choice(
+            "device",
+            scene.preset,
+            f"no benchmark data shipped: device models at preset {scene.preset}",
+        )
+    wanted = asked_metrics(scene)
+    if keep_preset:
+        rungs = [r for r in rungs if r.preset == scene.preset]
+    for rung in rungs:
+        misses = []
+        for metric in wanted:
+            column, tol_field, _ = METRICS[metric]
+            limit = getattr(scene.tolerance, tol_field)
+            measured = rung.errors.get(column)
+            if measured is None or not measured <= limit:
+                misses.append(metric)
+        if not misses:
+            shown = ", ".join(
+                f"{m} {rung.errors[METRICS[m][0]]:.3g}{METRICS[m][2]}" for m in wanted
+            )
+            return Choice(
+                rung.fidelity,
+                rung.preset,
+                f"{rung.fidelity}/{rung.preset}: the cheapest level whose worst benchmarked "
+                f"error over {rung.scenes} scenes ({shown}) meets the scene's tolerance, "
+                f"{rung.speedup_vs_accurate:.3g}x the speed of device/accurate",
+            )
+    return Choice(
+        "device",
+        scene.preset,
+        f"no benchmarked level meets the scene's tolerance: device models at preset {scene.preset}",
+    )
