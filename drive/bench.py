@@ -325,13 +325,20 @@ def run_case(case: Case) -> dict[str, Any]:
 
 def calibrate(scenes: dict[str, Scene], progress: Progress) -> dict[str, float]:
     """Characterise every scene for the reduced model (cached on disk), timed apart [s]."""
-    from drive import reduced
-
+    try:
+        from drive import reduced
+    except ImportError as err:  # pragma: no cover (the module ships with the package)
+        progress(f"reduced model unavailable: {err}")
+        return {}
     times = {}
     for name, sc in scenes.items():
         start = time.perf_counter()
-        for ch in sc.active_channels:
-            reduced.characterise(sc, ch)
+        try:
+            for ch in sc.active_channels:
+                reduced.characterise(sc, ch)
+        except DriveError as err:
+            progress(f"reduced model: characterisation of {name} failed: {err}")
+            continue
         times[name] = time.perf_counter() - start
         progress(f"reduced model characterised for {name} in {times[name]:.1f} s")
     return times

@@ -14,8 +14,8 @@ import pytest
 
 import drive
 from drive import engine, scene
-from drive.errors import DriveError
 from drive.analysis import Waveforms, cycle_metrics
+from drive.errors import DriveError
 from drive.pipeline import Simulation
 
 BASE = {

@@ -1,0 +1,160 @@
+"""The bench's scoring and outputs on hand-made rows (no ngspice: the runs themselves are
+real in `drive-sim bench`; here only the arithmetic on their figures is checked)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+
+import pytest
+
+from drive import bench
+
+
+def row(
+    scene: str,
+    fidelity: str,
+    preset: str,
+    wall: float,
+    peak: float,
+    deficit_pp: float,
+    stroke: float,
+) -> dict[str, object]:
+    return {
+        "group": "grid",
+        "scene": scene,
+        "fidelity": fidelity,
+        "preset": preset,
+        "variant": "",
+        "wall_s": wall,
+        "v_c_peak_V": peak,
+        "charge_deficit_pp": deficit_pp,
+        "stroke_um": stroke,
+        "error": "",
+    }
+
+
+def grid() -> list[dict[str, object]]:
+    rows = []
+    for scene, shift in (("a", 0.0), ("b", 1.0)):
+        rows += [
+            row(scene, "device", "reference", 100.0, 220.0, 0.0, 100.0),
+            row(scene, "device", "reference/2", 200.0, 220.01, -0.0045, 100.01),
+            row(scene, "device", "naive", 60.0, 219.0, 0.45, 99.0),
+            row(
+                scene, "device", "accurate", 10.0, 219.8 - shift * 0.1, 0.09 + shift * 0.045, 100.2
+            ),
+            row(scene, "switch", "fast", 0.4, 218.0, 0.9, 98.5),
+            row(scene, "reduced", "-", 0.01 + shift * 0.01, 217.0, 1.36, 101.0),
+        ]
+    return rows
+
+
+def test_errors_are_taken_against_the_scenes_reference() -> None:
+    rows = grid()
+    bench.fill_errors(rows)
+    acc_b = next(r for r in rows if r["scene"] == "b" and r["preset"] == "accurate")
+    assert acc_b["err_charge_deficit_pp"] == pytest.approx(0.135)
+    assert acc_b["err_v_c_peak_rel"] == pytest.approx(0.3 / 220)
+    assert acc_b["err_stroke_rel"] == pytest.approx(0.002)
+    assert acc_b["speedup_vs_naive"] == pytest.approx(6.0)
+    red_a = next(r for r in rows if r["scene"] == "a" and r["fidelity"] == "reduced")
+    assert red_a["speedup_vs_accurate"] == pytest.approx(1000.0)
+    ref = next(r for r in rows if r["preset"] == "reference")
+    assert ref["err_v_c_peak_rel"] == 0.0
+
+
+def test_rungs_keep_the_worst_error_and_the_median_speed() -> None:
+    rows = grid()
+    bench.fill_errors(rows)
+    rungs = {(r["fidelity"], r["preset"]): r for r in bench.rungs(rows)}
+    assert set(rungs) == {("device", "accurate"), ("switch", "fast"), ("reduced", "-")}
+    acc = rungs[("device", "accurate")]
+    assert acc["errors"]["err_charge_deficit_pp"] == pytest.approx(0.135)  # scene b, the worse
+    reduced = rungs[("reduced", "-")]
+    assert reduced["min_speedup_vs_accurate"] == pytest.approx(500.0)  # 10 s / 0.02 s
+    assert reduced["scenes"] == 2 and reduced["failed"] == 0
+
+
+def test_targets_table_flags_what_is_missed() -> None:
+    rows = grid()
+    bench.fill_errors(rows)
+    table = {t["target"]: t for t in bench.targets(rows, bench.rungs(rows))}
+    assert table["accurate"]["speed_worst"] == pytest.approx(6.0) and table["accurate"]["speed_ok"]
+    assert all(table["accurate"]["errors_ok"].values())
+    assert table["fastest ngspice"]["rung"] == "switch/fast"
+    assert table["fastest ngspice"]["speed_worst"] == pytest.approx(25.0)
+    # reduced: 1.36 pp deficit error > 1 pp budget, V_C peak 1.36 % <= 2 %
+    assert not table["reduced"]["errors_ok"]["err_charge_deficit_pp"]
+    assert table["reduced"]["errors_ok"]["err_v_c_peak_rel"]
+
+
+def test_a_failed_run_makes_its_rung_infinitely_wrong() -> None:
+    rows = grid()
+    failed = next(r for r in rows if r["scene"] == "b" and r["fidelity"] == "switch")
+    failed["error"] = "ConvergenceError: timestep too small"
+    bench.fill_errors(rows)
+    switch = next(r for r in bench.rungs(rows) if r["fidelity"] == "switch")
+    assert math.isinf(switch["errors"]["err_v_c_peak_rel"]) and switch["failed"] == 1
+
+
+def test_convergence_compares_the_halved_reference_with_a_tenth_of_the_budgets() -> None:
+    rows = grid()
+    bench.fill_errors(rows)
+    conv = bench.convergence(rows)
+    assert [c["scene"] for c in conv] == ["a", "b"]
+    # 0.0045 pp <= 0.02, 0.01/220 = 0.0045 % <= 0.03 %, 0.01 % <= 0.05 %
+    assert all(c["ok"] for c in conv)
+    assert conv[0]["limits"]["err_charge_deficit_pp"] == pytest.approx(0.02)
+
+
+def test_results_csv_has_the_required_columns_and_one_row_per_run() -> None:
+    rows = grid()
+    bench.fill_errors(rows)
+    parsed = list(csv.DictReader(io.StringIO(bench.results_csv(rows))))
+    assert len(parsed) == len(rows)
+    for column in (
+        "scene",
+        "fidelity",
+        "preset",
+        "wall_s",
+        "err_charge_deficit_pp",
+        "err_v_c_peak_rel",
+        "err_stroke_rel",
+        "speedup_vs_accurate",
+    ):
+        assert column in parsed[0]
+    assert float(parsed[3]["speedup_vs_accurate"]) == pytest.approx(1.0)
+
+
+def test_ladder_json_round_trips_into_rungs_for_auto() -> None:
+    from drive import ladder
+
+    rows = grid()
+    bench.fill_errors(rows)
+    text = bench.ladder_json(bench.rungs(rows), {"commit": "x"}, quick=False)
+    rungs = ladder.load_rungs(json.loads(text))
+    assert [r.fidelity for r in rungs] == ["reduced", "switch", "device"]  # fastest first
+    assert rungs[0].errors["err_charge_deficit_pp"] == pytest.approx(1.36)
+
+
+def test_bench_scenes_are_valid_variants_of_the_default_scene() -> None:
+    scenes = bench.bench_scenes(quick=False)
+    assert len(scenes) >= 5 and "paper-demo" in scenes
+    assert scenes["dea-0.4nF"].load.capacitance_F == pytest.approx(0.4e-9)
+    assert scenes["cell-3.0V"].cell.open_circuit_voltage_V == pytest.approx(3.0)
+    assert scenes["pwm-150kHz"].channels[0].charge.pwm_frequency_Hz == pytest.approx(150e3)
+    assert scenes["mcu-on-cell"].mcu.supply == "cell"
+    for sc in scenes.values():
+        assert not sc.outputs.stress and sc.outputs.stroke
+    _, cases = bench.plan(quick=True)
+    presets = {(c.fidelity, c.preset) for c in cases if c.group == "grid"}
+    assert {
+        ("device", "naive"),
+        ("device", "reference"),
+        ("device", "reference/2"),
+        ("reduced", "-"),
+        ("switch", "fast"),
+    } <= presets

@@ -1,0 +1,88 @@
+"""``--fidelity auto``: the choice of level and preset from benchmarked errors."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from drive import ladder, scene
+from drive.ladder import Rung
+
+RUNGS = [
+    Rung(
+        "reduced",
+        "-",
+        {"err_charge_deficit_pp": 0.5, "err_v_c_peak_rel": 0.01, "err_stroke_rel": 0.03},
+        800.0,
+        5,
+    ),
+    Rung(
+        "switch",
+        "fast",
+        {"err_charge_deficit_pp": 0.6, "err_v_c_peak_rel": 0.008, "err_stroke_rel": 0.015},
+        25.0,
+        5,
+    ),
+    Rung(
+        "device",
+        "accurate",
+        {"err_charge_deficit_pp": 0.05, "err_v_c_peak_rel": 0.001, "err_stroke_rel": 0.004},
+        1.0,
+        5,
+    ),
+]
+
+
+def quiet(**tolerance: float) -> scene.Scene:
+    base = scene.resolve("paper-demo")
+    outputs = dataclasses.replace(base.outputs, stress=False)
+    tol = dataclasses.replace(base.tolerance, **tolerance)
+    return dataclasses.replace(base, outputs=outputs, tolerance=tol)
+
+
+def test_stress_always_gets_device_models() -> None:
+    choice = ladder.choose(scene.resolve("paper-demo"), RUNGS)
+    assert (choice.fidelity, choice.preset) == ("device", "accurate")
+    assert "stress" in choice.reason
+
+
+def test_the_cheapest_rung_within_tolerance_wins() -> None:
+    loose = quiet(charge_deficit_pp=1.0, v_c_peak_rel=0.02, stroke_rel=0.05)
+    assert ladder.choose(loose, RUNGS).fidelity == "reduced"
+    # the reduced model's 3 % stroke error is over a 2 % tolerance: the switch level is next
+    middle = quiet(charge_deficit_pp=1.0, v_c_peak_rel=0.01, stroke_rel=0.02)
+    choice = ladder.choose(middle, RUNGS)
+    assert (choice.fidelity, choice.preset) == ("switch", "fast")
+    assert "25x" in choice.reason
+
+
+def test_stroke_error_counts_only_when_the_stroke_is_asked_for() -> None:
+    middle = quiet(charge_deficit_pp=1.0, v_c_peak_rel=0.01, stroke_rel=0.02)
+    no_stroke = dataclasses.replace(
+        middle, outputs=dataclasses.replace(middle.outputs, stroke=False)
+    )
+    assert ladder.choose(no_stroke, RUNGS).fidelity == "reduced"
+
+
+def test_default_tolerance_gets_device_accurate_and_nothing_meets_a_tighter_one() -> None:
+    assert ladder.choose(quiet(), RUNGS).fidelity == "device"
+    tight = quiet(charge_deficit_pp=0.01)
+    choice = ladder.choose(tight, RUNGS)
+    assert choice.fidelity == "device" and "no benchmarked level" in choice.reason
+
+
+def test_an_explicit_level_is_kept_and_a_named_preset_limits_the_choice() -> None:
+    explicit = dataclasses.replace(quiet(), fidelity="switch", preset="accurate")
+    assert (ladder.choose(explicit, RUNGS).fidelity, ladder.choose(explicit, RUNGS).preset) == (
+        "switch",
+        "accurate",
+    )
+    loose = dataclasses.replace(
+        quiet(charge_deficit_pp=1.0, v_c_peak_rel=0.02, stroke_rel=0.05), preset="fast"
+    )
+    choice = ladder.choose(loose, RUNGS, keep_preset=True)
+    assert (choice.fidelity, choice.preset) == ("switch", "fast")
+
+
+def test_no_benchmark_data_falls_back_to_device_models() -> None:
+    choice = ladder.choose(quiet(), [])
+    assert choice.fidelity == "device" and "no benchmark data" in choice.reason
