@@ -1,6 +1,7 @@
 # drive-sim: two commands do all the set-up on a fresh Debian machine.
 #   make run   installs what is missing, then runs the main job on the default scene
-#   make test  installs what is missing, then runs the test suite
+#   make test  installs what is missing, then runs the test suite and the quick bench
+#              (drive-sim bench --quick into build/bench-quick, so the study cannot rot)
 # Both are idempotent: a second call installs nothing and starts at once.
 
 PYTHON ?= python3
@@ -30,10 +31,11 @@ run: setup
 
 test: setup
 	$(BIN)/python -m pytest
+	$(BIN)/drive-sim bench --quick --out build/bench-quick
 
 lint: setup
 	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test,dev]'
 	$(BIN)/ruff check drive tests && $(BIN)/ruff format --check drive tests && $(BIN)/mypy drive
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis *.egg-info
+	rm -rf $(VENV) .pytest_cache .hypothesis *.egg-info build
