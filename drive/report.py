@@ -133,14 +133,15 @@ def summary_markdown(result: Result) -> str:
         "## Runs",
         "",
         (
-            "| cycles | preset | wall [s] | accepted points | rejected points | raw [MB] "
-            "| cycle-to-cycle change |"
+            "| cycles | fidelity | preset | wall [s] | accepted points | rejected points "
+            "| raw [MB] | change over the last cycle |"
         ),
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for a in result.attempts:
         lines.append(
-            f"| {a.cycles}{' (warm-up)' if a.warm_up else ''} | {a.preset} | {a.stats.wall_s:.1f} | "
+            f"| {a.cycles}{' (warm-up)' if a.warm_up else ''} | {a.fidelity} | {a.preset or '-'} | "
+            f"{a.stats.wall_s:.2f} | "
             f"{a.stats.accepted_points or 0:,} | "
             f"{a.stats.rejected_points or 0:,} | {a.stats.raw_bytes / 1e6:.1f} | "
             f"{_fmt(a.max_change, 1, '.2e', '-')} |"
@@ -185,13 +186,17 @@ def write_report(result: Result, folder: Path) -> Path:
     pngs: dict[str, bytes] = {}
     if scene.outputs.plots and result.waveforms is not None:
         pngs["overview.png"] = plots.overview_png(result)
-        pngs["switching.png"] = plots.switching_png(result)
+        if scene.fidelity != "reduced":  # the reduced model has no switching detail
+            pngs["switching.png"] = plots.switching_png(result)
         if all(ch.stroke_pp_m is not None for ch in result.channels):
             pngs["stroke.png"] = plots.stroke_png(result)
     with dio.atomic_directory(folder) as tmp:
         dio.write_text_atomic(tmp / "summary.md", summary_markdown(result))
         dio.write_text_atomic(tmp / "result.json", json.dumps(result.as_dict(), indent=2) + "\n")
-        dio.write_text_atomic(tmp / "deck.cir", result.deck)
+        if scene.fidelity == "reduced":
+            dio.write_text_atomic(tmp / "model.txt", result.deck)
+        else:
+            dio.write_text_atomic(tmp / "deck.cir", result.deck)
         for name, data in pngs.items():
             dio.write_bytes_atomic(tmp / name, data)
         if scene.outputs.waveforms and result.waveforms is not None:
