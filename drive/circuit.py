@@ -95,6 +95,7 @@ NAIVE = AccuracyPreset("naive", reltol=1e-3, max_step_per_pwm=None, method="trap
 SWITCH_LIBRARIES = {
     "q1": "switch/2n7002k.lib",
     "q2": "switch/bss127s.lib",
+    "t1": "switch/atb322515.lib",
     "d1": "switch/cmsd2004s.lib",
 }
 """The ``switch`` fidelity level: simplified switch and diode models with the same
