@@ -125,6 +125,22 @@ def test_d1_breakdown_and_leakage_match(ngspice) -> None:  # type: ignore[no-unt
     )
 
 
+def test_d1_recovery_charge_matches(ngspice) -> None:  # type: ignore[no-untyped-def]
+    # the datasheet's trr condition (IF = IR = 30 mA, RL = 100 ohm): the charge pulled
+    # back at turn-off, which sets the rail energy per cycle, within 5 %
+    q = {}
+    for level in LEVELS:
+        d = ngspice(
+            "Vs s 0 PWL(0 3.78 1u 3.78 1.001u -3 2u -3)\nRl s a 100\nX1 a 0 cmsd2004s",
+            ".tran 0.1n 1.5u 0 0.2n",
+            lib(level, "cmsd2004s.lib"),
+        )
+        t, i = d["time"], -d["i(vs)"]
+        late = t > 1.0e-6
+        q[level] = float(np.trapezoid(np.clip(-i[late], 0.0, None), t[late]))  # reverse charge
+    assert q["switch"] == pytest.approx(q["device"], rel=0.05)
+
+
 # one short flyback scene at both levels ------------------------------------------
 SHORT = {
     "name": "short",
@@ -158,8 +174,8 @@ def short_metrics(fidelity: str) -> dict[str, float]:
 def test_short_flyback_switch_level_within_the_budgets_of_the_device_level() -> None:
     dev, sw = short_metrics("device"), short_metrics("switch")
     # budgets: charge deficit 1 pp, V_C peak 1 %, stroke 2 %; measured here:
-    # peak 219.58 vs 219.27 V (device; 219.20 V at the reference preset), t95 0.705 vs
-    # 0.721 ms (0.728), stroke 529.3 vs 526.2 um (523.9), points 72 k vs 171 k
+    # peak 219.25 vs 219.27 V (device; 219.20 V at the reference preset), t95 0.737 vs
+    # 0.721 ms (0.728), stroke 528.2 vs 526.2 um (523.9), points 80 k vs 171 k
     assert abs(sw["peak"] - dev["peak"]) / 220.0 <= 0.01
     assert sw["peak"] == pytest.approx(dev["peak"], rel=0.01)
     assert sw["min"] == pytest.approx(dev["min"], rel=0.01)
