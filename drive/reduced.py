@@ -1,0 +1,1185 @@
+"""The lowest level of the fidelity ladder: a per-PWM-pulse map of the flyback into the RC load.
+
+What it is
+----------
+Each channel is reduced to five state variables: the output node ``out`` (C1 plus the
+parasitic capacitance of D1 and Q2), the voltage V_C across the DEA capacitance, the
+regulation sense node ``sn`` (the first-order lag of ``channel.lib``), the shared rail
+``vbus`` (the cell's EMF behind its internal resistance, into the 10 µF capacitor) and the
+comparator latch. Between pulses everything is linear and is stepped exactly with
+precomputed matrix exponentials. A PWM pulse is a jump: the charge it puts through D1
+into ``out`` and the charge it draws from the rail are looked up in tables measured on the
+device-level models (``spice/``) with small ngspice decks, as functions of the output
+voltage at the pulse, the rail voltage, the pulse's on-time (the comparator may cut or
+start it inside the on-time) and whether the previous PWM slot fired (the transformer's
+residual ring after a pulse changes the next one by up to ±30 %). The discharge window
+is solved semi-analytically: with C1 ≪ C_DEA the output node follows V_C quasi-statically
+(``(V_C - V_out)/R = I_Q2(V_out)``), and V_C(t) is the inverse of a tabulated integral
+``t(V_C) = ∫ C_eff dV / I(V)`` of the Q2 drain current measured at the scene's actual gate
+drive (pin resistance and gate resistors included).
+
+Calibration
+-----------
+Only from the device-level models: :func:`characterise` builds two decks from the same
+``spice/*.lib`` files the full run inlines (a transient deck of single pulses and pulse
+pairs from precharged outputs, an operating-point deck of Q2, off and on, and D1 reverse
+leakage) and runs them with :func:`drive.engine.run_deck`. Nothing is fitted to a full
+run of the scene under test. The tables are cached on disk, keyed by a hash of the deck
+text (``$XDG_CACHE_HOME/drive-sim/reduced`` or ``~/.cache/drive-sim/reduced``), written
+atomically; their cost is reported apart from a run's (:attr:`Characterisation.cost_s`).
+
+What is approximate (each a named constant below, with its uncertainty): the pulse is a
+charge jump at a fixed instant after the pulse starts; the ring's memory is kept for one
+PWM period only (a pulse after a gap of two or more periods is taken as isolated); the
+on-time dependence and the rail dependence are measured for isolated pulses and applied
+as corrections; the comparator is checked at the slot boundaries and inside the on-time
+(the sense node moves monotonically over a slot); channels share the rail only through
+their own draw (a multi-channel scene sees each channel's own sag, not the sum); the
+primary current is a per-PWM-period average; no part-stress figures at this level.
+"""
+
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from drive import analysis, circuit, engine, io, parts
+from drive.analysis import CycleMetrics, Waveforms
+from drive.dea import dynamics
+from drive.scene import Channel, Scene
+
+Progress = Callable[[str], None]
+
+FORMAT_VERSION = 1
+"""Version of the cached characterisation's layout; part of the cache key [1]."""
+
+# Characterisation grid ------------------------------------------------------------------
+GRID_TOP_FRACTION = 1.25
+"""Highest output voltage of the pulse tables, as a fraction of the target [1]. Pulses fire
+at V_out up to the target plus one pulse's jump (a few to ~25 V) and the sense lag; above
+about 240 V D1's avalanche during the on-time makes the pulse's charge negative, which the
+tables show. Beyond the top the last value is held."""
+
+GRID_POINTS = 23
+"""Output voltages of the pulse tables, uniform from 0 V to the top [1]: steps of 12.5 V at
+a 220 V target. Linear interpolation on it errs by up to ~2 % of a pulse's charge where
+the curve bends most (at 0-25 V and near the avalanche onset)."""
+
+ON_TIME_FRACTIONS = (0.25, 0.5, 0.75)
+"""Shortened on-times measured besides the full one, as fractions of it [1]: the comparator
+can cut a pulse or start it inside its on-time. Measured for isolated pulses at the middle
+rail voltage; linear interpolation in the on-time between them (and 0 at zero on-time)."""
+
+RAIL_SPAN_CURRENT_A = 0.04
+"""Flyback draw that sets the span of the rail voltages of the tables [A] (estimate: an
+upper bound of the average primary current under continuous pulsing, V·t_on²/(2 L_p T)
+= 42 mA at 3.7 V, 0.8 µs, 4 µs; the 2N7002K's current limit keeps it lower). The tables
+are measured at V_idle and V_idle − {0.5, 1} × R_int × this current; outside, the rail
+correction is extrapolated linearly."""
+
+CHAR_MAX_STEP_PER_PWM = 1 / 100
+"""TMAX of the pulse deck as a fraction of the PWM period [1]."""
+
+Q2_VDS_GRID_V = (
+    0.0,
+    1e-4,
+    3e-4,
+    1e-3,
+    3e-3,
+    0.01,
+    0.03,
+    0.1,
+    0.3,
+    1.0,
+    2.0,
+    5.0,
+    10.0,
+    20.0,
+    40.0,
+    60.0,
+    80.0,
+    100.0,
+    125.0,
+    150.0,
+    175.0,
+    200.0,
+    225.0,
+    250.0,
+    275.0,
+    300.0,
+    350.0,
+)
+"""Drain voltages of the Q2 and D1 DC tables [V]: dense near 0, where the subthreshold
+current of the BSS127S-7 model collapses within the first 10 mV, then every 20-25 V."""
+
+# Modelling estimates ----------------------------------------------------------------------
+OUT_PARASITIC_F = 3.5e-12
+"""Capacitance of the output node besides C1 [F] (estimate from the models at ~220 V: Q2's
+Cgd floor 2 pF, its body-diode junction 0.3 pF and D1's junction 1.3 pF; uncertainty
+±1.5 pF, it varies with the voltage). It adds to C1 in the jump of V_out per pulse charge
+and in the output time constant."""
+
+DISCHARGE_SAMPLES = 240
+"""Samples of the discharge window in the waveforms [1]."""
+
+CURRENT_STEP_S = 1e-9
+"""Width of the step between two PWM periods' average primary currents in the sampled
+waveform [s]: the integral of the piecewise-constant current errs by this over the PWM
+period (2.5e-4 at 250 kHz)."""
+
+MAX_SKIP_POWER = 12
+"""Quiet stretches (no pulse while the comparator holds) are stepped in jumps of up to
+2**this PWM periods [1]."""
+
+
+# Characterisation ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Characterisation:
+    """Device-level tables of one channel of a scene (SI units).
+
+    Pulse tables are on a uniform grid of the output voltage at the pulse's start,
+    ``v0_step_V * k`` for k = 0..n-1.
+
+    Attributes
+    ----------
+    key : str
+        Hash of the characterisation decks (the cache key).
+    on_time_s, pwm_period_s : float
+        The scene's PWM on-time and period [s].
+    v0_step_V : float
+        Step of the output-voltage grid [V].
+    rails_V : tuple of float
+        Rail voltages of the isolated-pulse tables, increasing [V]; the middle one is the
+        reference of the other tables.
+    q_iso_C, qr_iso_C : tuple of tuple of float
+        Per rail: charge through D1 into ``out`` and charge drawn from the rail by an
+        isolated pulse [C].
+    q_follow_C, qr_follow_C : tuple of float
+        The same for a pulse one PWM period after another, at the middle rail [C].
+    q_partial_C, qr_partial_C : tuple of tuple of float
+        Per :data:`ON_TIME_FRACTIONS`: isolated pulses of a shortened on-time, middle rail [C].
+    t_inject_s : float
+        Median charge centroid of a pulse after its start [s].
+    vds_V, i_q2_on_A, i_q2_off_A, i_d1_A : tuple of float
+        Q2 drain current at the scene's discharge gate drive and with the gate low, and D1's
+        reverse current, against the voltage of ``out`` [V], [A].
+    q2_gate_V : float
+        Q2's gate voltage in the discharge window (after the pin and gate resistors) [V].
+    cost_s : float
+        Wall time of the ngspice runs that made it [s].
+    """
+
+    key: str
+    on_time_s: float
+    pwm_period_s: float
+    v0_step_V: float
+    rails_V: tuple[float, ...]
+    q_iso_C: tuple[tuple[float, ...], ...]
+    qr_iso_C: tuple[tuple[float, ...], ...]
+    q_follow_C: tuple[float, ...]
+    qr_follow_C: tuple[float, ...]
+    q_partial_C: tuple[tuple[float, ...], ...]
+    qr_partial_C: tuple[tuple[float, ...], ...]
+    t_inject_s: float
+    vds_V: tuple[float, ...]
+    i_q2_on_A: tuple[float, ...]
+    i_q2_off_A: tuple[float, ...]
+    i_d1_A: tuple[float, ...]
+    q2_gate_V: float
+    cost_s: float = 0.0
+    cached: bool = False
+
+    @property
+    def points(self) -> int:
+        """Points of the output-voltage grid [1]."""
+        return len(self.q_follow_C)
+
+    def as_json(self) -> str:
+        """JSON text of the tables (the cache file's content)."""
+        data = dataclasses.asdict(self)
+        data.pop("cached")
+        data["format"] = FORMAT_VERSION
+        return json.dumps(data)
+
+    @classmethod
+    def from_json(cls, text: str) -> Characterisation:
+        """Read :meth:`as_json` back (raises ValueError on a different format)."""
+        data = json.loads(text)
+        if data.pop("format", None) != FORMAT_VERSION:
+            raise ValueError("characterisation cache of another format")
+
+        def tup(v: Any) -> Any:
+            return tuple(tup(x) for x in v) if isinstance(v, list) else v
+
+        return cls(**{k: tup(v) for k, v in data.items()}, cached=True)
+
+
+def cache_dir() -> Path:
+    """Folder of the cached characterisations: ``$XDG_CACHE_HOME/drive-sim/reduced``, or
+    ``~/.cache/drive-sim/reduced``."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "drive-sim" / "reduced"
+
+
+def _channel_params(scene: Scene) -> dict[str, float]:
+    """The ``flyback_channel`` parameters of the scene (defaults of channel.lib, with the
+    scene's overrides), as :func:`drive.circuit.build_circuit` passes them."""
+    params = parts.subckt_defaults("channel.lib", "flyback_channel")
+    mcu = scene.mcu
+    load = scene.load
+    # the gate-resistor topology as drive.circuit.build_circuit maps it
+    if mcu.gate_resistor_topology == "pulldown":
+        params.update(rgser=1e-3, rgpd=10e3)
+    else:
+        params.update(rgser=10e3, rgpd=1e12)
+    params.update(
+        rout=mcu.output_resistance_ohm,
+        r_dea=load.resistance_ohm,
+        c_dea=load.capacitance_F,
+        rleak=load.leakage_ohm if load.leakage_ohm is not None else 1e15,
+    )
+    params.update(scene.parts.channel_params())
+    return params
+
+
+def _supply_params() -> dict[str, float]:
+    return parts.subckt_defaults("lpc1102.lib", "mcu_supply_regulated")
+
+
+def gate_supply_V(scene: Scene, rail_V: float) -> float:
+    """The MCU supply (the gate drivers' high level) at a rail voltage [V], as
+    ``lpc1102.lib`` computes it: the regulator's output with its dropout, or the cell."""
+    if scene.mcu.supply == "cell":
+        return rail_V
+    dropout = _supply_params()["dropout"]
+    return min(scene.mcu.regulator_voltage_V, max(rail_V - dropout, 0.0))
+
+
+def _pin_current_A(scene: Scene, vdd_V: float) -> float:
+    """DC current of one gate pin held high into its gate resistors [A]."""
+    p = _channel_params(scene)
+    return vdd_V / (p["rout"] + p["rgser"] + p["rgpd"])
+
+
+def rail_idle_V(scene: Scene, discharging: bool) -> float:
+    """Rail voltage with no flyback draw [V]: the EMF less the MCU's own current and, in
+    the discharge window, the Q2 pin's current into its gate resistors."""
+    cell = scene.cell
+    v = cell.open_circuit_voltage_V - cell.internal_resistance_ohm * scene.mcu.supply_current_A
+    if discharging:
+        for _ in range(3):
+            i = scene.mcu.supply_current_A + _pin_current_A(scene, gate_supply_V(scene, v))
+            v = cell.open_circuit_voltage_V - cell.internal_resistance_ohm * i
+    return v
+
+
+def _rails(scene: Scene) -> tuple[float, float, float]:
+    top = rail_idle_V(scene, discharging=False)
+    span = scene.cell.internal_resistance_ohm * RAIL_SPAN_CURRENT_A
+    return (top - span, top - 0.5 * span, top)
+
+
+def _libraries(*keys: str) -> str:
+    return "\n".join(
+        f"* ---- {circuit.LIBRARIES[k]} ----\n{(parts.SPICE_DIR / circuit.LIBRARIES[k]).read_text()}"
+        for k in keys
+    )
+
+
+def _grid(scene: Scene) -> tuple[float, int]:
+    top = GRID_TOP_FRACTION * scene.target_voltage_V
+    return top / (GRID_POINTS - 1), GRID_POINTS
+
+
+@dataclass(frozen=True)
+class _PulseInstance:
+    name: str
+    v0_V: float
+    pwm: str
+    pulses: int
+    rail: int
+    fraction: float
+
+
+def _pulse_deck(scene: Scene, channel: Channel) -> tuple[str, list[_PulseInstance], float]:
+    """The transient deck of isolated pulses and pulse pairs from precharged outputs."""
+    ch = channel.charge
+    period = 1.0 / ch.pwm_frequency_Hz
+    step, n = _grid(scene)
+    rails = _rails(scene)
+    edge = circuit.EDGE_TIME_S
+    offset = circuit.PWM_OFFSET_S
+    params = _channel_params(scene)
+    keep = ("rout", "rgser", "rgpd", "r_dea", "c_dea", "rleak", "q1_vto", "q2_vto")
+    keep += ("lp", "llk", "cw", "c1", "rp", "rs")
+    plist = " ".join(f"{k}={params[k]:.9g}" for k in keep)
+    lines = [
+        f"* drive-sim reduced model: pulse characterisation of {scene.name} channel {channel.id}",
+        _libraries("q1", "q2", "t1", "d1", "mcu", "dea", "channel"),
+        "Vone one 0 1",
+        "Vzero zero 0 0",
+    ]
+    for r, v in enumerate(rails):
+        lines.append(f"Vbus{r} vbus{r} 0 {v:.9g}")
+        lines.append(f"Vdd{r} vdd{r} 0 {gate_supply_V(scene, v):.9g}")
+    fractions = (*ON_TIME_FRACTIONS, 1.0)
+    for f in fractions:
+        width = max(f * ch.on_time_s - edge, edge)
+        tag = f"{round(f * 1000)}"
+        lines.append(
+            f"Vpw1_{tag} pw1_{tag} 0 PULSE(0 1 {offset:.9g} {edge:g} {edge:g} {width:.9g} "
+            f"{period:.9g} 1)"
+        )
+    width = max(ch.on_time_s - edge, edge)
+    lines.append(f"Vpw2 pw2 0 PULSE(0 1 {offset:.9g} {edge:g} {edge:g} {width:.9g} {period:.9g} 2)")
+    instances: list[_PulseInstance] = []
+    for k in range(n):
+        v0 = k * step
+        instances.append(_PulseInstance(f"p{k}", v0, "pw2", 2, 1, 1.0))
+        for r in (0, 2):
+            instances.append(_PulseInstance(f"r{r}_{k}", v0, "pw1_1000", 1, r, 1.0))
+        for f in ON_TIME_FRACTIONS:
+            tag = f"{round(f * 1000)}"
+            instances.append(_PulseInstance(f"f{tag}_{k}", v0, f"pw1_{tag}", 1, 1, f))
+    saves = []
+    ics = []
+    for inst in instances:
+        i = inst.name
+        lines.append(
+            f"X{i} vbus{inst.rail} 0 vdd{inst.rail} {inst.pwm} one zero o{i} c{i} "
+            f"flyback_channel regulate=0 {plist}"
+        )
+        ics.append(f"v(o{i})={inst.v0_V:.9g} v(c{i})={inst.v0_V:.9g}")
+        saves += [f"v(o{i})", f"i(v.x{i}.vid)", f"i(v.x{i}.vip)"]
+    preset = circuit.PRESETS[scene.preset]
+    tmax = period * CHAR_MAX_STEP_PER_PWM
+    stop = 2 * period + offset
+    lines += [
+        (
+            f".options reltol={preset.reltol:g} abstol={preset.abstol_A:g} "
+            f"vntol={preset.vntol_V:g} method={preset.method}"
+        ),
+        ".save " + " ".join(saves),
+        f".tran {tmax:.6g} {stop:.9g} 0 {tmax:.6g}",
+        ".ic " + " ".join(ics),
+        ".end",
+    ]
+    return "\n".join(lines) + "\n", instances, stop
+
+
+def _dc_deck(scene: Scene) -> tuple[str, float]:
+    """The operating-point deck of Q2 (on at the discharge gate drive, and off) and of D1's
+    reverse leakage, one instance per drain voltage."""
+    p = _channel_params(scene)
+    vdd = gate_supply_V(scene, rail_idle_V(scene, discharging=True))
+    lines = [
+        f"* drive-sim reduced model: Q2 and D1 DC characterisation of {scene.name}",
+        _libraries("q2", "d1", "mcu"),
+        f"Vdd vdd 0 {vdd:.9g}",
+        "Vhi hi 0 1",
+        "Vlo lo 0 0",
+    ]
+    for j, v in enumerate(Q2_VDS_GRID_V):
+        for state, logic in (("on", "hi"), ("off", "lo")):
+            i = f"{state}{j}"
+            lines += [
+                f"Vq{i} q{i} 0 {v:.9g}",
+                f"Xpin{i} {logic} vdd pin{i} 0 lpc1102_pin rout={p['rout']:.9g}",
+                f"Rgs{i} pin{i} g{i} {p['rgser']:.9g}",
+                f"Rgp{i} g{i} 0 {p['rgpd']:.9g}",
+                f"XQ{i} q{i} g{i} 0 bss127s vto={p['q2_vto']:.9g}",
+            ]
+        lines += [f"Vd{j} d{j} 0 {v:.9g}", f"XD{j} 0 d{j} cmsd2004s"]
+    saves = ["v(gon0)"]
+    for j in range(len(Q2_VDS_GRID_V)):
+        saves += [f"i(vqon{j})", f"i(vqoff{j})", f"i(vd{j})"]
+    lines += [".save " + " ".join(saves), ".op", ".end"]
+    return "\n".join(lines) + "\n", vdd
+
+
+def _integral(t: np.ndarray, y: np.ndarray, a: float, b: float) -> float:
+    inner = (t > a) & (t < b)
+    tt = np.concatenate([[a], t[inner], [b]])
+    yy = np.concatenate([[np.interp(a, t, y)], y[inner], [np.interp(b, t, y)]])
+    return float(np.sum(0.5 * (yy[1:] + yy[:-1]) * np.diff(tt)))
+
+
+def _measure(
+    scene: Scene,
+    channel: Channel,
+    pulse: engine.RunOutput,
+    instances: list[_PulseInstance],
+    dc: engine.RunOutput,
+    key: str,
+    cost: float,
+) -> Characterisation:
+    ch = channel.charge
+    period = 1.0 / ch.pwm_frequency_Hz
+    offset = circuit.PWM_OFFSET_S
+    step, n = _grid(scene)
+    d = pulse.raw.data
+    t = d["time"]
+    by_name = {inst.name: inst for inst in instances}
+
+    def pulse_of(name: str, k: int) -> tuple[float, float, float, float]:
+        a, b = offset + k * period, offset + (k + 1) * period
+        i_d = d[f"i(v.x{name}.vid)"]
+        q = _integral(t, i_d, a, b)
+        qr = _integral(t, d[f"i(v.x{name}.vip)"], a, b)
+        tc = _integral(t, i_d * (t - a), a, b) / q if q > 0 else math.nan
+        return float(np.interp(a, t, d[f"v(o{name})"])), q, qr, tc
+
+    q_iso: list[list[float]] = [[0.0] * n for _ in range(3)]
+    qr_iso: list[list[float]] = [[0.0] * n for _ in range(3)]
+    q_part: list[list[float]] = [[0.0] * n for _ in ON_TIME_FRACTIONS]
+    qr_part: list[list[float]] = [[0.0] * n for _ in ON_TIME_FRACTIONS]
+    follow_v, follow_q, follow_qr, centroids = [], [], [], []
+    for k in range(n):
+        _, q, qr, tc = pulse_of(f"p{k}", 0)
+        q_iso[1][k], qr_iso[1][k] = q, qr
+        if math.isfinite(tc) and q > 0:
+            centroids.append(tc)
+        v, q, qr, _ = pulse_of(f"p{k}", 1)
+        follow_v.append(v)
+        follow_q.append(q)
+        follow_qr.append(qr)
+        for r in (0, 2):
+            _, q_iso[r][k], qr_iso[r][k], _ = pulse_of(f"r{r}_{k}", 0)
+        for m, f in enumerate(ON_TIME_FRACTIONS):
+            name = f"f{round(f * 1000)}_{k}"
+            assert by_name[name].fraction == f
+            _, q_part[m][k], qr_part[m][k], _ = pulse_of(name, 0)
+    # the follow-on pulses start where the first one left the output: resample them onto
+    # the grid, and below the lowest (0 V cannot follow a pulse) take the isolated pulse
+    # scaled by the ratio at the lowest follow-on point
+    order = np.argsort(follow_v)
+    fv = np.asarray(follow_v)[order]
+    grid = np.arange(n) * step
+    fq = np.interp(grid, fv, np.asarray(follow_q)[order])
+    fqr = np.interp(grid, fv, np.asarray(follow_qr)[order])
+    below = grid < fv[0]
+    if below.any():
+        iso_at = float(np.interp(fv[0], grid, q_iso[1]))
+        isor_at = float(np.interp(fv[0], grid, qr_iso[1]))
+        first_q = float(np.asarray(follow_q)[order][0])
+        first_qr = float(np.asarray(follow_qr)[order][0])
+        ratio = first_q / iso_at if iso_at > 0 else 1.0
+        ratio_r = first_qr / isor_at if isor_at > 0 else 1.0
+        fq[below] = np.asarray(q_iso[1])[below] * ratio
+        fqr[below] = np.asarray(qr_iso[1])[below] * ratio_r
+
+    dd = dc.raw.data
+    m = len(Q2_VDS_GRID_V)
+    # ngspice's source current flows into the + terminal: the device current is its negative
+    i_on = tuple(max(-float(dd[f"i(vqon{j})"][0]), 0.0) for j in range(m))
+    i_off = tuple(max(-float(dd[f"i(vqoff{j})"][0]), 0.0) for j in range(m))
+    i_d1 = tuple(max(-float(dd[f"i(vd{j})"][0]), 0.0) for j in range(m))
+    i_on = (0.0, *i_on[1:])
+    i_off = (0.0, *i_off[1:])
+    i_d1 = (0.0, *i_d1[1:])
+    return Characterisation(
+        key=key,
+        on_time_s=ch.on_time_s,
+        pwm_period_s=period,
+        v0_step_V=step,
+        rails_V=_rails(scene),
+        q_iso_C=tuple(tuple(row) for row in q_iso),
+        qr_iso_C=tuple(tuple(row) for row in qr_iso),
+        q_follow_C=tuple(float(x) for x in fq),
+        qr_follow_C=tuple(float(x) for x in fqr),
+        q_partial_C=tuple(tuple(row) for row in q_part),
+        qr_partial_C=tuple(tuple(row) for row in qr_part),
+        t_inject_s=float(np.median(centroids)) if centroids else 1e-6,
+        vds_V=tuple(float(v) for v in Q2_VDS_GRID_V),
+        i_q2_on_A=i_on,
+        i_q2_off_A=i_off,
+        i_d1_A=i_d1,
+        q2_gate_V=float(dd["v(gon0)"][0]),
+        cost_s=cost,
+    )
+
+
+_LOCK = threading.Lock()
+
+
+def characterise(
+    scene: Scene, channel: Channel, *, progress: Progress | None = None, timeout_s: float = 900.0
+) -> Characterisation:
+    """The device-level tables of one channel, from the cache or from ngspice (cached).
+
+    Two decks run in parallel: the pulse deck (one pulse or a pair from each precharged
+    output voltage, three rail voltages, three shortened on-times) and the DC deck (Q2 on
+    and off, D1 reverse). The cache key is a hash of both deck texts, so a change in a
+    model file, in the scene's part values or in the tables' grid makes a new entry.
+    """
+    pulse_deck, instances, _ = _pulse_deck(scene, channel)
+    dc_deck, _ = _dc_deck(scene)
+    digest = hashlib.sha256(
+        f"format {FORMAT_VERSION}\n{pulse_deck}\n----\n{dc_deck}".encode()
+    ).hexdigest()
+    path = cache_dir() / f"{digest[:32]}.json"
+    with _LOCK:
+        if path.exists():
+            try:
+                return Characterisation.from_json(path.read_text())
+            except (ValueError, TypeError, KeyError):
+                pass  # unreadable or of another format: make it again
+        if progress:
+            progress(
+                f"reduced model: characterising channel {channel.id} with ngspice "
+                f"({len(instances)} pulse instances, {3 * len(Q2_VDS_GRID_V)} DC points)"
+            )
+        start = time.perf_counter()
+        results: dict[str, engine.RunOutput] = {}
+        errors: list[BaseException] = []
+
+        def run(name: str, deck: str) -> None:
+            try:
+                results[name] = engine.run_deck(deck, timeout_s=timeout_s)
+            except BaseException as err:  # noqa: BLE001 - re-raised below
+                errors.append(err)
+
+        worker = threading.Thread(target=run, args=("dc", dc_deck))
+        worker.start()
+        run("pulse", pulse_deck)
+        worker.join()
+        if errors:
+            raise errors[0]
+        cost = time.perf_counter() - start
+        result = _measure(scene, channel, results["pulse"], instances, results["dc"], digest, cost)
+        io.write_text_atomic(path, result.as_json())
+        if progress:
+            progress(f"  characterised in {cost:.1f} s, cached in {path}")
+        return result
+
+
+# The reduced run ----------------------------------------------------------------------------
+@dataclass
+class _State:
+    v_out: float
+    v_c: float
+    v_sn: float
+    v_bus: float
+    enabled: bool
+
+
+class _Linear:
+    """Exact stepping of (V_out, V_C, V_sn) with no pulse and Q2 off, and of the rail."""
+
+    def __init__(self, scene: Scene, chz: Characterisation, c_out: float) -> None:
+        p = _channel_params(scene)
+        r = p["r_dea"]
+        c = p["c_dea"]
+        g_off = self.off_conductance(scene, chz)
+        tau_s = p.get("tsense", 1e-06)
+        self.a = np.array(
+            [
+                [-(1 / r + g_off) / c_out, 1 / (r * c_out), 0.0],
+                [1 / (r * c), -(1 / r + 1 / p["rleak"]) / c, 0.0],
+                [1 / tau_s, 0.0, -1 / tau_s],
+            ]
+        )
+        self.tau_rail = scene.cell.internal_resistance_ohm * scene.cell.bus_capacitance_F
+        self._cache: dict[float, tuple[float, ...]] = {}
+
+    @staticmethod
+    def off_conductance(scene: Scene, chz: Characterisation) -> float:
+        """Q2 off plus D1 reverse, linearised at the target voltage [S]."""
+        v = scene.target_voltage_V
+        i = float(np.interp(v, chz.vds_V, chz.i_q2_off_A)) + float(
+            np.interp(v, chz.vds_V, chz.i_d1_A)
+        )
+        return i / v
+
+    def phi(self, h: float) -> tuple[float, ...]:
+        """The 3×3 transition matrix over ``h`` (row-major) and the rail's decay factor."""
+        got = self._cache.get(h)
+        if got is None:
+            m = scipy.linalg.expm(self.a * h)
+            got = (*(float(x) for x in m.ravel()), math.exp(-h / self.tau_rail))
+            self._cache[h] = got
+        return got
+
+
+def _interp_table(table: tuple[float, ...], x: float) -> float:
+    n = len(table)
+    if x <= 0.0:
+        return table[0]
+    i = int(x)
+    if i >= n - 1:
+        return table[-1]
+    f = x - i
+    return table[i] + f * (table[i + 1] - table[i])
+
+
+class _Channel:
+    """One channel's reduced run: cycles of charge pulses, hold and discharge."""
+
+    def __init__(self, scene: Scene, ch: Channel, chz: Characterisation) -> None:
+        self.scene = scene
+        self.ch = ch
+        self.chz = chz
+        p = _channel_params(scene)
+        p["tsense"] = ch.charge.sense_delay_s
+        self.params = p
+        self.c_out = p["c1"] + OUT_PARASITIC_F
+        self.lin = _Linear(scene, chz, self.c_out)
+        self.lin.a[2, 0] = 1 / ch.charge.sense_delay_s
+        self.lin.a[2, 2] = -1 / ch.charge.sense_delay_s
+        self.timing = circuit.channel_timing(scene, ch)
+        self.slots = circuit.pwm_pulses_per_window(scene, ch)
+        cell = scene.cell
+        self.v_emf = cell.open_circuit_voltage_V
+        self.r_int = cell.internal_resistance_ohm
+        self.c_bus = cell.bus_capacitance_F
+        self.v_idle_charge = rail_idle_V(scene, discharging=False)
+        self.v_idle_dis = rail_idle_V(scene, discharging=True)
+        self.steps = 0
+        self._discharge_table()
+
+    # discharge --------------------------------------------------------------------------
+    def _discharge_table(self) -> None:
+        """t(V_C) = ∫ C_eff dV / I over the quasi-static discharge path, tabulated."""
+        chz = self.chz
+        p = self.params
+        r = p["r_dea"]
+        c = p["c_dea"]
+        top = min(1.5 * self.scene.target_voltage_V, chz.vds_V[-1])
+        u = np.geomspace(1e-5, top, 3000)
+        i_dis = np.interp(u, chz.vds_V, chz.i_q2_on_A) + np.interp(u, chz.vds_V, chz.i_d1_A)
+        vc = u + r * i_dis
+        i_tot = i_dis + vc / p["rleak"]
+        dudv = np.gradient(u, vc)
+        integrand = (c + self.c_out * dudv) / np.maximum(i_tot, 1e-30)
+        # F(V_C) = ∫_{vc[0]}^{V_C} integrand dV, from the smallest point (10 µV at the drain)
+        f = np.concatenate([[0.0], np.cumsum(0.5 * (integrand[1:] + integrand[:-1]) * np.diff(vc))])
+        self.dis_vc = vc
+        self.dis_u = u
+        self.dis_f = f
+        self.dis_g = np.gradient(i_dis, u)
+
+    def _quasi_static(self, v_out: float, v_c: float) -> float:
+        """V_C once the output node has settled on the quasi-static path after Q2 turns on.
+
+        The output's excess over the path, V_out - u(V_C), drains from C1 in a few µs
+        through the electrode resistance (into the DEA) and through Q2 (to ground), in the
+        ratio of their conductances (Q2's is its incremental dI/dV at u): a weak Q2 leaves
+        C1's excess charge to the DEA, a strong one takes it.
+        """
+        p = self.params
+        u = float(np.interp(v_c, self.dis_vc, self.dis_u))
+        g = float(np.interp(u, self.dis_u, self.dis_g))
+        share = (1.0 / p["r_dea"]) / (1.0 / p["r_dea"] + max(g, 0.0))
+        return v_c + share * self.c_out * (v_out - u) / p["c_dea"]
+
+    # one cycle ----------------------------------------------------------------------------
+    def run_cycle(self, st: _State, t0: float, out: dict[str, list[float]]) -> tuple[_State, float]:
+        """Advance ``st`` from the cycle start ``t0`` to the next one, appending samples.
+        Returns the state and the rail's lowest value in the charge window."""
+        scene = self.scene
+        chz = self.chz
+        ch = self.ch
+        tm = self.timing
+        period = chz.pwm_period_s
+        t_on = ch.charge.on_time_s
+        t_inj = min(max(chz.t_inject_s, t_on), period - 2 * CURRENT_STEP_S)
+        ts, vout, vc, vbus, ip = out["t"], out["out"], out["vc"], out["vbus"], out["ip"]
+        vsn = out["sn"]
+        lin = self.lin
+
+        def sample(
+            t: float, s_out: float, s_c: float, s_sn: float, s_bus: float, s_ip: float
+        ) -> None:
+            if ts and t <= ts[-1]:  # the same instant twice: keep the later values
+                ts.pop()
+                vout.pop()
+                vc.pop()
+                vsn.pop()
+                vbus.pop()
+                ip.pop()
+            ts.append(t)
+            vsn.append(s_sn)
+            vout.append(s_out)
+            vc.append(s_c)
+            vbus.append(s_bus)
+            ip.append(s_ip)
+
+        x0, x1, x2, vb = st.v_out, st.v_c, st.v_sn, st.v_bus
+        en = st.enabled
+        if not ts or ts[-1] < t0:
+            sample(t0, x0, x1, x2, vb, 0.0)
+        rail_min = vb
+        # to the first slot
+        m = lin.phi(circuit.PWM_OFFSET_S)
+        vinf = self.v_idle_charge
+        x0, x1, x2 = (
+            m[0] * x0 + m[1] * x1 + m[2] * x2,
+            m[3] * x0 + m[4] * x1 + m[5] * x2,
+            m[6] * x0 + m[7] * x1 + m[8] * x2,
+        )
+        vb = vinf + (vb - vinf) * m[9]
+        pa = lin.phi(t_on)
+        pb = lin.phi(t_inj - t_on)
+        pc = lin.phi(period - t_inj)
+        skips = [lin.phi(period * 2**k) for k in range(MAX_SKIP_POWER + 1)]
+        vt = scene.target_voltage_V
+        vlow = vt - ch.charge.hysteresis_V
+        regulate = ch.charge.mode == "regulate"
+        n_slots = self.slots if regulate else min(self.slots, ch.charge.burst_pulses or 0)
+        if not regulate:
+            en = True
+        step = chz.v0_step_V
+        rails = chz.rails_V
+        rail_step = rails[1] - rails[0]
+        q_iso0, q_iso1, q_iso2 = chz.q_iso_C
+        qr_iso0, qr_iso1, qr_iso2 = chz.qr_iso_C
+        q_fol, qr_fol = chz.q_follow_C, chz.qr_follow_C
+        fracs = ON_TIME_FRACTIONS
+        c_out = self.c_out
+        c_bus = self.c_bus
+        s0 = t0 + circuit.PWM_OFFSET_S
+        last_fired = -10
+        j = 0
+        steps = 0
+        total_slots = self.slots
+        delta = CURRENT_STEP_S
+
+        def zero_current(t: float) -> None:
+            if ip[-1] != 0.0:
+                sample(t, x0, x1, x2, vb, 0.0)
+
+        while j < total_slots:
+            s = s0 + j * period
+            steps += 1
+            # the comparator, from what the sense node did over the last gap
+            if regulate:
+                if en and x2 > vt:
+                    en = False
+                elif not en and x2 < vlow:
+                    en = True
+            # a quiet stretch: no pulse can fire until the sense node falls below vlow
+            if (regulate and not en and x2 >= x0) or j >= n_slots:
+                k = MAX_SKIP_POWER
+                jumped = 0
+                while k >= 0:
+                    span = 2**k
+                    if j + jumped + span <= total_slots:
+                        m = skips[k]
+                        y2 = m[6] * x0 + m[7] * x1 + m[8] * x2
+                        if j >= n_slots or y2 >= vlow:
+                            if not jumped:
+                                zero_current(s)
+                            x0, x1, x2 = (
+                                m[0] * x0 + m[1] * x1 + m[2] * x2,
+                                m[3] * x0 + m[4] * x1 + m[5] * x2,
+                                y2,
+                            )
+                            vb = vinf + (vb - vinf) * m[9]
+                            jumped += span
+                            sample(s + jumped * period, x0, x1, x2, vb, 0.0)
+                            continue
+                    k -= 1
+                if jumped:
+                    j += jumped
+                    continue
+            # the on-time: where does the sense node go?
+            y0 = pa[0] * x0 + pa[1] * x1 + pa[2] * x2
+            y1 = pa[3] * x0 + pa[4] * x1 + pa[5] * x2
+            y2 = pa[6] * x0 + pa[7] * x1 + pa[8] * x2
+            fraction = 0.0
+            if not regulate:
+                fraction = 1.0
+            elif en:
+                if y2 > vt and y2 > x2:
+                    fraction = max(0.0, min(1.0, (vt - x2) / (y2 - x2)))
+                    en = False
+                else:
+                    fraction = 1.0
+            elif y2 < vlow and y2 < x2:
+                fraction = max(0.0, min(1.0, 1.0 - (x2 - vlow) / (x2 - y2)))
+                en = True
+            q = qr = 0.0
+            if fraction > 0.0:
+                xg = x0 / step
+                if fraction >= 1.0:
+                    rr = (vb - rails[0]) / rail_step
+                    if rr < 1.0:
+                        lo, hi, lor, hir, w = q_iso0, q_iso1, qr_iso0, qr_iso1, rr
+                    else:
+                        lo, hi, lor, hir, w = q_iso1, q_iso2, qr_iso1, qr_iso2, rr - 1.0
+                    w = -1.0 if w < -1.0 else (min(w, 2.0))
+                    a_lo = _interp_table(lo, xg)
+                    ar_lo = _interp_table(lor, xg)
+                    q = a_lo + w * (_interp_table(hi, xg) - a_lo)
+                    qr = ar_lo + w * (_interp_table(hir, xg) - ar_lo)
+                    if last_fired == j - 1:
+                        q += _interp_table(q_fol, xg) - _interp_table(q_iso1, xg)
+                        qr += _interp_table(qr_fol, xg) - _interp_table(qr_iso1, xg)
+                else:
+                    q, qr = self._partial(xg, fraction, fracs)
+                last_fired = j
+                i_avg = qr / period
+                if ip[-1] == 0.0:
+                    sample(s - delta, x0, x1, x2, vb, 0.0)
+                sample(s, x0, x1, x2, vb, i_avg)
+                # the rail gives the pulse's charge during the on-time
+                vb -= qr / c_bus
+            else:
+                i_avg = 0.0
+                zero_current(s)
+            # to the charge centroid, the jump, to the end of the slot
+            m = pb
+            x0, x1, x2 = (
+                m[0] * y0 + m[1] * y1 + m[2] * y2,
+                m[3] * y0 + m[4] * y1 + m[5] * y2,
+                m[6] * y0 + m[7] * y1 + m[8] * y2,
+            )
+            vb = vinf + (vb - vinf) * pa[9] * m[9]
+            if fraction > 0.0:
+                x0 += q / c_out
+                rail_min = min(rail_min, vb)
+                sample(s + t_inj, x0, x1, x2, vb, i_avg)
+            m = pc
+            x0, x1, x2 = (
+                m[0] * x0 + m[1] * x1 + m[2] * x2,
+                m[3] * x0 + m[4] * x1 + m[5] * x2,
+                m[6] * x0 + m[7] * x1 + m[8] * x2,
+            )
+            vb = vinf + (vb - vinf) * m[9]
+            if fraction > 0.0:
+                sample(s + period - delta, x0, x1, x2, vb, i_avg)
+            j += 1
+        zero_current(s0 + total_slots * period)
+        self.steps += steps
+        # end of the window: the last slot ended at s0 + slots * period
+        t = s0 + total_slots * period
+        t_q2 = tm.discharge_start_s - tm.start_s + t0
+        if t_q2 > t:
+            m = lin.phi(t_q2 - t)
+            x0, x1, x2 = (
+                m[0] * x0 + m[1] * x1 + m[2] * x2,
+                m[3] * x0 + m[4] * x1 + m[5] * x2,
+                m[6] * x0 + m[7] * x1 + m[8] * x2,
+            )
+            vinf_d = self.v_idle_charge
+            vb = vinf_d + (vb - vinf_d) * m[9]
+        if regulate and en and x2 > vt:
+            en = False
+        sample(t_q2, x0, x1, x2, vb, 0.0)
+        # discharge: quasi-static V_out, V_C from the tabulated t(V_C)
+        on = tm.discharge_on_s
+        vq = self._quasi_static(x0, x1)
+        f_start = float(np.interp(vq, self.dis_vc, self.dis_f))
+        tt = np.linspace(0.0, on, DISCHARGE_SAMPLES + 1)[1:]
+        vcs = np.interp(f_start - tt, self.dis_f, self.dis_vc)
+        us = np.interp(vcs, self.dis_vc, self.dis_u)
+        vinf_d = self.v_idle_dis
+        buses = vinf_d + (vb - vinf_d) * np.exp(-tt / lin.tau_rail)
+        ts.extend((t_q2 + tt).tolist())
+        vout.extend(us.tolist())
+        vc.extend(vcs.tolist())
+        vbus.extend(buses.tolist())
+        ip.extend([0.0] * tt.size)
+        vsn.extend(us.tolist())
+        x1 = float(vcs[-1])
+        x0 = float(us[-1])
+        x2 = x0
+        vb = float(buses[-1])
+        if regulate and x2 < vlow:
+            en = True
+        # Q2 off to the next cycle's start
+        t_next = t0 + scene.period_s
+        t_off = t_q2 + on
+        if t_next > t_off:
+            m = lin.phi(t_next - t_off)
+            x0, x1, x2 = (
+                m[0] * x0 + m[1] * x1 + m[2] * x2,
+                m[3] * x0 + m[4] * x1 + m[5] * x2,
+                m[6] * x0 + m[7] * x1 + m[8] * x2,
+            )
+            vb = self.v_idle_charge + (vb - self.v_idle_charge) * m[9]
+        sample(t_next, x0, x1, x2, vb, 0.0)
+        return _State(x0, x1, x2, vb, en), rail_min
+
+    def _partial(self, xg: float, fraction: float, fracs: tuple[float, ...]) -> tuple[float, float]:
+        """An isolated pulse of a shortened on-time (middle rail) [C]."""
+        chz = self.chz
+        pts = (0.0, *fracs, 1.0)
+        qs = (None, *chz.q_partial_C, chz.q_iso_C[1])
+        qrs = (None, *chz.qr_partial_C, chz.qr_iso_C[1])
+        k = max(1, min(bisect.bisect_left(pts, fraction), len(pts) - 1))
+        lo, hi = pts[k - 1], pts[k]
+        w = (fraction - lo) / (hi - lo)
+        q_lo = 0.0 if qs[k - 1] is None else _interp_table(qs[k - 1], xg)  # type: ignore[arg-type]
+        qr_lo = 0.0 if qrs[k - 1] is None else _interp_table(qrs[k - 1], xg)  # type: ignore[arg-type]
+        q_hi = _interp_table(qs[k], xg)  # type: ignore[arg-type]
+        qr_hi = _interp_table(qrs[k], xg)  # type: ignore[arg-type]
+        return q_lo + w * (q_hi - q_lo), qr_lo + w * (qr_hi - qr_lo)
+
+
+# Public entry points ---------------------------------------------------------------------
+@dataclass
+class _Run:
+    """What the cycle loop of :func:`_run` produces."""
+
+    channels: dict[int, _Channel]
+    samples: dict[int, dict[str, list[float]]]
+    metrics: dict[int, list[CycleMetrics]]
+    states: dict[int, _State]
+    steady: bool
+    change: float | None
+    wall_s: float
+    characterisation_s: float
+    characterised_now: bool
+
+
+def _rest_state(model: _Channel) -> _State:
+    return _State(0.0, 0.0, 0.0, model.v_idle_charge, True)
+
+
+def _run(
+    scene: Scene,
+    progress: Progress | None,
+    initial: dict[str, float] | None = None,
+) -> _Run:
+    chz_cost = 0.0
+    fresh = False
+    models: dict[int, _Channel] = {}
+    for ch in scene.active_channels:
+        chz = characterise(scene, ch, progress=progress)
+        if not chz.cached:
+            chz_cost += chz.cost_s
+            fresh = True
+        models[ch.id] = _Channel(scene, ch, chz)
+    start = time.perf_counter()
+    states: dict[int, _State] = {}
+    for k, model in models.items():
+        st = _rest_state(model)
+        if initial:
+            v_c = initial.get(f"vc{k}", 0.0)
+            v_out = initial.get(f"out{k}", v_c)
+            st = _State(v_out, v_c, initial.get(f"x{k}.sn", v_out), st.v_bus, True)
+            vt = scene.target_voltage_V
+            st.enabled = st.v_sn < vt - model.ch.charge.hysteresis_V
+        states[k] = st
+    samples = {k: {"t": [], "out": [], "vc": [], "sn": [], "vbus": [], "ip": []} for k in models}
+    metrics: dict[int, list[CycleMetrics]] = {k: [] for k in models}
+    duration = scene.duration
+    if duration.mode == "fixed":
+        limit = duration.cycles
+    else:
+        # from rest the first cycle is the start-up (the full run's warm-up cycle)
+        limit = duration.max_cycles + (0 if initial else 1)
+    steady = False
+    change: float | None = None
+    period = scene.period_s
+    for j in range(limit):
+        for k, model in models.items():
+            out = samples[k]
+            t0 = model.timing.start_s + j * period
+            first = len(out["t"])
+            if first and out["t"][-1] >= t0:
+                first -= 1
+            states[k], _ = model.run_cycle(states[k], t0, out)
+            wave = Waveforms(
+                np.asarray(out["t"][first:]),
+                {
+                    f"v(vc{k})": np.asarray(out["vc"][first:]),
+                    f"v(out{k})": np.asarray(out["out"][first:]),
+                    "v(vbus)": np.asarray(out["vbus"][first:]),
+                    f"i(v.x{k}.vip)": np.asarray(out["ip"][first:]),
+                },
+            )
+            metrics[k].append(
+                analysis.cycle_metrics(
+                    wave,
+                    k,
+                    t0,
+                    period,
+                    j,
+                    scene.target_voltage_V,
+                    scene.load.capacitance_F,
+                    model.timing.charge_window_s,
+                )
+            )
+        if j >= 1:
+            change = max(
+                analysis.cycle_change(m[-1], m[-2], scene.target_voltage_V)
+                for m in metrics.values()
+            )
+            if duration.mode == "steady_state" and change <= duration.tolerance:
+                steady = True
+                break
+    wall = time.perf_counter() - start
+    return _Run(models, samples, metrics, states, steady, change, wall, chz_cost, fresh)
+
+
+def _waveforms(scene: Scene, run: _Run) -> Waveforms:
+    """All channels on one time axis; the rail sags of the channels add."""
+    cell = scene.cell
+    ids = list(run.samples)
+    if len(ids) == 1:
+        k = ids[0]
+        out = run.samples[k]
+        t = np.asarray(out["t"])
+        vbus = np.asarray(out["vbus"])
+        signals = {
+            f"v(vc{k})": np.asarray(out["vc"]),
+            f"v(out{k})": np.asarray(out["out"]),
+            f"i(v.x{k}.vip)": np.asarray(out["ip"]),
+            f"v(x{k}.sn)": np.asarray(out["sn"]),
+        }
+    else:
+        t = np.unique(np.concatenate([np.asarray(run.samples[k]["t"]) for k in ids]))
+        idle = rail_idle_V(scene, discharging=False)
+        vbus = np.full(t.shape, idle)
+        signals = {}
+        for k in ids:
+            out = run.samples[k]
+            tk = np.asarray(out["t"])
+            signals[f"v(vc{k})"] = np.interp(t, tk, np.asarray(out["vc"]))
+            signals[f"v(out{k})"] = np.interp(t, tk, np.asarray(out["out"]))
+            signals[f"i(v.x{k}.vip)"] = np.interp(t, tk, np.asarray(out["ip"]))
+            signals[f"v(x{k}.sn)"] = np.interp(t, tk, np.asarray(out["sn"]))
+            vbus -= idle - np.interp(t, tk, np.asarray(out["vbus"]))
+    signals["v(vbus)"] = vbus
+    signals["i(vcs)"] = (cell.open_circuit_voltage_V - vbus) / cell.internal_resistance_ohm
+    return Waveforms(t, signals)
+
+
+def describe(scene: Scene) -> str:
+    """The short text that stands for the deck of a reduced run."""
+    lines = [
+        f"* drive-sim reduced model of scene {scene.name} (no ngspice deck at this level)",
+        "* per-PWM-pulse map: exact linear stepping of C1 + DEA + sense lag + rail between",
+        "* pulses, pulse charge tables from device-level ngspice characterisation decks,",
+        "* quasi-static Q2 discharge from its DC I(Vds) at the scene's gate drive.",
+    ]
+    for ch in scene.active_channels:
+        chz = characterise(scene, ch)
+        lines.append(
+            f"* channel {ch.id}: characterisation {chz.key[:16]}, Q2 gate "
+            f"{chz.q2_gate_V:.4f} V, rails {', '.join(f'{v:.4f}' for v in chz.rails_V)} V"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def simulate(
+    scene: Scene,
+    *,
+    quality_factor: float = dynamics.QUALITY_FACTOR,
+    progress: Progress | None = None,
+    initial_V: dict[str, float] | None = None,
+) -> Any:
+    """Run a scene with the reduced model until its duration is met; a
+    :class:`drive.pipeline.Result` comparable with the full run's.
+
+    Parameters
+    ----------
+    scene : Scene
+        A validated scene.
+    quality_factor : float
+        Q of the TS-DEA's first mode for the stroke [1].
+    progress : callable, optional
+        Receives one-line progress messages.
+    initial_V : dict, optional
+        Start state in the form of :func:`periodic_state` (default: from rest).
+
+    Returns
+    -------
+    drive.pipeline.Result
+        ``attempts[-1]`` is the reduced run (``wall_s`` its Python time, ``accepted_points``
+        its PWM slots and jumps, ``ngspice_version`` ``"reduced model"``); when the
+        characterisation ran in this call (not from the cache), an attempt of 0 cycles,
+        preset ``"characterisation"``, ``warm_up`` true, carries its ngspice cost before it.
+        ``wall_s`` of the result is the reduced run's alone. No stress checks.
+    """
+    from drive import pipeline
+
+    dynamics.check_quality_factor(quality_factor)
+    run = _run(scene, progress, initial_V)
+    post = time.perf_counter()
+    wave = _waveforms(scene, run)
+    channels = []
+    for ch in scene.active_channels:
+        metrics = run.metrics[ch.id]
+        result = pipeline.ChannelResult(ch.id, metrics, scene.target_voltage_V)
+        result.warm = initial_V is not None
+        if scene.outputs.stroke:
+            params = pipeline.dea_parameters(scene)
+            vmax = max(1.5 * scene.target_voltage_V, float(wave[f"v(vc{ch.id})"].max()) * 1.01)
+            osc = dynamics.oscillator(params, quality_factor=quality_factor, max_voltage_V=vmax)
+            last = metrics[-1]
+            w = wave.window(last.start_s, last.start_s + scene.period_s)
+            result.stroke_pp_m = osc.steady_stroke(
+                w.time_s, w[f"v(vc{ch.id})"], scene.actuation_frequency_Hz
+            )
+            result.reference_stroke_pp_m = dynamics.reference_stroke(
+                params, osc, scene.target_voltage_V, scene.actuation_frequency_Hz
+            )
+        channels.append(result)
+    n_cycles = len(next(iter(run.metrics.values())))
+    stop = circuit.stop_time(scene, n_cycles)
+    w = wave.window(stop - scene.period_s, stop)
+    cell_energy = scene.cell.open_circuit_voltage_V * analysis.integrate(w.time_s, w["i(vcs)"])
+    wall = run.wall_s + (time.perf_counter() - post)
+    attempts = []
+    if run.characterised_now:
+        attempts.append(
+            pipeline.Attempt(
+                0,
+                engine.RunStats(wall_s=run.characterisation_s, ngspice_version="characterisation"),
+                None,
+                "characterisation",
+                warm_up=True,
+            )
+        )
+    steps = sum(m.steps for m in run.channels.values())
+    attempts.append(
+        pipeline.Attempt(
+            n_cycles,
+            engine.RunStats(wall_s=wall, accepted_points=steps, ngspice_version="reduced model"),
+            run.change,
+            "reduced",
+        )
+    )
+    vbus = wave["v(vbus)"]
+    return pipeline.Result(
+        scene=scene,
+        channels=channels,
+        attempts=attempts,
+        steady_state=run.steady,
+        cell_energy_per_cycle_J=cell_energy,
+        vbus_min_V=float(vbus.min()),
+        vbus_max_V=float(vbus.max()),
+        wall_s=wall,
+        deck=describe(scene),
+        waveforms=wave,
+        quality_factor=quality_factor,
+    )
+
+
+def periodic_state(scene: Scene, *, progress: Progress | None = None) -> dict[str, float]:
+    """Node voltages at the start of a periodic cycle, from a reduced run to steady state,
+    in the form of ``Simulation._end_state`` (``vcK``, ``outK``, ``xK.sn`` [V]): the
+    initial condition of a warm-started ngspice run."""
+    run = _run(scene, progress)
+    state: dict[str, float] = {}
+    for k, st in run.states.items():
+        state[f"vc{k}"] = st.v_c
+        state[f"out{k}"] = st.v_out
+        state[f"x{k}.sn"] = st.v_sn
+    return state

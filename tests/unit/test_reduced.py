@@ -1,0 +1,311 @@
+"""The reduced model without ngspice: exact linear stepping, regulation, the cache.
+
+A synthetic characterisation (made-up but plausible tables) stands in for the device-level
+one, so these tests run in milliseconds and test the stepping and the logic, not the
+tables' numbers (the integration test compares against ngspice).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drive import reduced, scene
+
+SHORT = {
+    "name": "short-reduced",
+    "actuation_frequency_Hz": 400.0,
+    "channels": [{"id": 1, "charge": {"on_time_s": 0.8e-6, "sense_delay_s": 2.5e-6}}],
+    "load": {"capacitance_F": 0.5e-9},
+    "duration": {"mode": "fixed", "cycles": 3},
+    "outputs": {"stress": False, "plots": False},
+}
+
+
+def _synthetic(
+    sc: scene.Scene, q_scale: float = 1.0, q2_A: float = 0.0
+) -> reduced.Characterisation:
+    """Tables of a made-up flyback: the pulse charge falls linearly from 8 nC at 0 V to 0 at
+    1.2 x the target; the rail gives 0.12 uC per pulse; Q2 a constant current above 10 mV."""
+    ch = sc.active_channels[0]
+    step, n = reduced._grid(sc)
+    top = 1.2 * sc.target_voltage_V
+    q = tuple(q_scale * 8e-9 * max(0.0, 1.0 - k * step / top) for k in range(n))
+    qr = tuple(0.12e-6 for _ in range(n))
+    vds = reduced.Q2_VDS_GRID_V
+    on = tuple(0.0 if v == 0.0 else q2_A * min(1.0, v / 0.01) for v in vds)
+    return reduced.Characterisation(
+        key="synthetic",
+        on_time_s=ch.charge.on_time_s,
+        pwm_period_s=1 / ch.charge.pwm_frequency_Hz,
+        v0_step_V=step,
+        rails_V=reduced._rails(sc),
+        q_iso_C=(q, q, q),
+        qr_iso_C=(qr, qr, qr),
+        q_follow_C=q,
+        qr_follow_C=qr,
+        q_partial_C=tuple(tuple(f * x for x in q) for f in reduced.ON_TIME_FRACTIONS),
+        qr_partial_C=tuple(tuple(f * x for x in qr) for f in reduced.ON_TIME_FRACTIONS),
+        t_inject_s=1e-6,
+        vds_V=tuple(vds),
+        i_q2_on_A=on,
+        i_q2_off_A=tuple(0.0 for _ in vds),
+        i_d1_A=tuple(0.0 for _ in vds),
+        q2_gate_V=3.3,
+    )
+
+
+@pytest.fixture
+def short() -> scene.Scene:
+    return scene.from_dict(SHORT)
+
+
+def _model(sc: scene.Scene, **kw: float) -> reduced._Channel:
+    return reduced._Channel(sc, sc.active_channels[0], _synthetic(sc, **kw))
+
+
+def _step(model: reduced._Channel, x: tuple[float, float, float], h: float) -> list[float]:
+    m = model.lin.phi(h)
+    return [sum(m[3 * r + c] * x[c] for c in range(3)) for r in range(3)]
+
+
+# exact linear stepping -------------------------------------------------------------------
+def test_rc_charging_matches_the_analytic_exponential(short: scene.Scene) -> None:
+    """C1 precharged to V0 into a DEA at 0 V behind R: both relax to the shared voltage
+    with tau = R C1 C/(C1 + C)."""
+    model = _model(short)
+    c1, c = model.c_out, short.load.capacitance_F
+    r = short.load.resistance_ohm
+    tau = r * c1 * c / (c1 + c)
+    v0 = 200.0
+    v_inf = v0 * c1 / (c1 + c)
+    for h in (1e-6, 10e-6, 40e-6, 200e-6):
+        v_out, v_c, _ = _step(model, (v0, 0.0, 0.0), h)
+        expect_out = v_inf + (v0 - v_inf) * math.exp(-h / tau)
+        expect_c = v_inf - v_inf * math.exp(-h / tau)
+        # the only other path is the off-state leakage (~2 nS here, zero in the tables)
+        assert v_out == pytest.approx(expect_out, rel=1e-9, abs=1e-9)
+        assert v_c == pytest.approx(expect_c, rel=1e-9, abs=1e-9)
+
+
+def test_stepping_conserves_charge_between_c1_and_the_dea(short: scene.Scene) -> None:
+    model = _model(short)
+    c1, c = model.c_out, short.load.capacitance_F
+    x = (250.0, 100.0, 0.0)
+    q0 = c1 * x[0] + c * x[1]
+    for h in (0.3e-6, 4e-6, 1e-3):
+        v_out, v_c, _ = _step(model, x, h)
+        assert c1 * v_out + c * v_c == pytest.approx(q0, rel=1e-12)
+
+
+def test_energy_lost_in_the_resistor_is_half_c_v_squared_of_the_shared_charge(
+    short: scene.Scene,
+) -> None:
+    """From (V0, 0) to the common voltage the resistor takes ½·C1·C/(C1+C)·V0², whatever R."""
+    model = _model(short)
+    c1, c = model.c_out, short.load.capacitance_F
+    v0 = 220.0
+    v_out, v_c, _ = _step(model, (v0, 0.0, 0.0), 5e-3)  # 150 time constants
+    e0 = 0.5 * c1 * v0**2
+    e1 = 0.5 * c1 * v_out**2 + 0.5 * c * v_c**2
+    assert e0 - e1 == pytest.approx(0.5 * c1 * c / (c1 + c) * v0**2, rel=1e-9)
+
+
+def test_sense_node_is_a_first_order_lag(short: scene.Scene) -> None:
+    """With V_out held (C1 and the DEA at the same voltage, nothing flows), the sense node
+    follows it with the scene's time constant."""
+    model = _model(short)
+    tau = short.channels[0].charge.sense_delay_s
+    for h in (1e-6, 2.5e-6, 10e-6):
+        _, _, v_sn = _step(model, (200.0, 200.0, 0.0), h)
+        assert v_sn == pytest.approx(200.0 * (1 - math.exp(-h / tau)), rel=1e-6)
+
+
+def test_discharge_at_constant_current_is_a_linear_ramp(short: scene.Scene) -> None:
+    """A 5 uA sink (the synthetic Q2) takes V_C down at I/(C + C1) per second."""
+    model = _model(short, q2_A=5e-6)
+    c_total = short.load.capacitance_F + model.c_out
+    f100 = float(np.interp(100.0, model.dis_vc, model.dis_f))
+    f50 = float(np.interp(50.0, model.dis_vc, model.dis_f))
+    assert f100 - f50 == pytest.approx(50.0 * c_total / 5e-6, rel=0.01)
+
+
+# regulation ------------------------------------------------------------------------------
+def _cycle(sc: scene.Scene, **kw: float) -> tuple[reduced._Channel, dict[str, list[float]]]:
+    model = _model(sc, **kw)
+    out: dict[str, list[float]] = {"t": [], "out": [], "vc": [], "sn": [], "vbus": [], "ip": []}
+    st = reduced._rest_state(model)
+    for j in range(2):
+        st, _ = model.run_cycle(st, j * sc.period_s, out)
+    return model, out
+
+
+def _pulse_starts(out: dict[str, list[float]]) -> np.ndarray:
+    """Indices of the samples at the start of a fired PWM slot (current steps up there)."""
+    ip = np.asarray(out["ip"])
+    t = np.asarray(out["t"])
+    step_up = (ip[1:] > 0) & (np.diff(t) <= 1.5 * reduced.CURRENT_STEP_S)
+    return np.nonzero(step_up)[0] + 1
+
+
+def test_regulation_stops_pulses_at_the_target(short: scene.Scene) -> None:
+    _, out = _cycle(short)
+    vc = np.asarray(out["vc"])
+    sn = np.asarray(out["sn"])
+    # one synthetic pulse at 220 V adds ~1.3 nC: 2.2 V on 0.6 nF; the sense lag adds some
+    assert vc.max() == pytest.approx(220.0, abs=3.0)
+    starts = _pulse_starts(out)
+    assert starts.size > 20
+    # no pulse starts with the sensed output above the target (a pulse may start just
+    # below it and be cut inside its on-time)
+    assert float(sn[starts].max()) < 220.0
+
+
+def test_hysteresis_holds_pulses_until_the_lower_threshold(short: scene.Scene) -> None:
+    """With a 20 V hysteresis, a pulse after a pause starts only once the sensed output
+    has fallen ~20 V below the target."""
+    wide = dataclasses.replace(
+        short,
+        channels=(
+            dataclasses.replace(
+                short.channels[0],
+                charge=dataclasses.replace(short.channels[0].charge, hysteresis_V=20.0),
+            ),
+        ),
+        load=dataclasses.replace(short.load, leakage_ohm=2e8),  # V_C droops while held
+    )
+    _, out = _cycle(wide)
+    t = np.asarray(out["t"])
+    sn = np.asarray(out["sn"])
+    period = 1 / wide.channels[0].charge.pwm_frequency_Hz
+    starts = _pulse_starts(out)
+    gaps = np.diff(t[starts])
+    after_pause = starts[1:][gaps > 1.5 * period]
+    # in the hold (V_C near the target) the sense node moves by mV per PWM period, so a
+    # pulse resumes at the first slot after it crosses 200 V (or is started inside it)
+    vc = np.asarray(out["vc"])
+    hold = after_pause[vc[after_pause] > 190.0]
+    assert hold.size >= 1, "the held output never drooped to the lower threshold"
+    assert float(sn[hold].max()) < 200.0 + 0.5
+    assert float(sn[hold].min()) > 200.0 - 0.5
+    # while charging up from 0 V (big pulses, fast sense) it can fall a PWM period's
+    # worth below before the next slot: still well above the target - 2 x hysteresis
+    assert float(sn[after_pause].min()) > 180.0
+
+
+def test_burst_fires_its_pulse_count(short: scene.Scene) -> None:
+    burst = dataclasses.replace(
+        short,
+        channels=(
+            dataclasses.replace(
+                short.channels[0],
+                charge=dataclasses.replace(short.channels[0].charge, mode="burst", burst_pulses=25),
+            ),
+        ),
+    )
+    model = _model(burst)
+    out: dict[str, list[float]] = {"t": [], "out": [], "vc": [], "sn": [], "vbus": [], "ip": []}
+    model.run_cycle(reduced._rest_state(model), 0.0, out)
+    t = np.asarray(out["t"])
+    ip = np.asarray(out["ip"])
+    period = 1 / burst.channels[0].charge.pwm_frequency_Hz
+    # each fired slot is a constant current over one PWM period
+    charge = float(np.sum(0.5 * (ip[1:] + ip[:-1]) * np.diff(t)))
+    assert charge == pytest.approx(25 * 0.12e-6, rel=1e-3)
+    assert t[ip > 0].max() < 26 * period
+
+
+def test_primary_current_integrates_to_the_tabulated_charge(short: scene.Scene) -> None:
+    model, out = _cycle(short)
+    t = np.asarray(out["t"])
+    ip = np.asarray(out["ip"])
+    fired = model.steps  # slots stepped one by one (skips are counted once)
+    charge = float(np.sum(0.5 * (ip[1:] + ip[:-1]) * np.diff(t)))
+    # every fired pulse draws 0.12 uC (partial ones less): a whole number of pulses
+    pulses = charge / 0.12e-6
+    assert 10 < pulses <= fired
+    assert np.all(np.diff(t) > 0)
+
+
+# the cache ---------------------------------------------------------------------------------
+def test_cache_is_written_atomically_and_reused(
+    short: scene.Scene, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    calls: list[str] = []
+    fake = _synthetic(short)
+
+    def fake_measure(*args: object, **kw: object) -> reduced.Characterisation:
+        calls.append("measure")
+        return dataclasses.replace(fake, key=str(args[5]), cost_s=1.5)
+
+    class Out:
+        pass
+
+    monkeypatch.setattr(reduced, "_measure", fake_measure)
+    monkeypatch.setattr(reduced.engine, "run_deck", lambda deck, timeout_s: Out())
+    written: list[Path] = []
+    real_write = reduced.io.write_text_atomic
+
+    def spy(path: Path, text: str) -> None:
+        written.append(Path(path))
+        real_write(path, text)
+
+    monkeypatch.setattr(reduced.io, "write_text_atomic", spy)
+    first = reduced.characterise(short, short.active_channels[0])
+    assert not first.cached and first.cost_s == 1.5
+    assert len(written) == 1 and written[0].parent == tmp_path / "drive-sim" / "reduced"
+    # no temporary file left beside it
+    assert sorted(p.name for p in written[0].parent.iterdir()) == [written[0].name]
+    second = reduced.characterise(short, short.active_channels[0])
+    assert calls == ["measure"] and second.cached
+    assert second.q_follow_C == pytest.approx(first.q_follow_C)
+    assert second.key == first.key
+    # another part value is another deck, so another entry
+    other = dataclasses.replace(short, parts=dataclasses.replace(short.parts, q2_vto_V=3.2))
+    reduced.characterise(other, other.active_channels[0])
+    assert calls == ["measure", "measure"]
+    # a corrupt file is made again, not trusted
+    written[0].write_text("{not json")
+    reduced.characterise(short, short.active_channels[0])
+    assert len(calls) == 3
+    assert os.path.getsize(written[0]) > 100
+
+
+def test_characterisation_json_round_trip(short: scene.Scene) -> None:
+    chz = _synthetic(short)
+    back = reduced.Characterisation.from_json(chz.as_json())
+    assert back.cached
+    assert dataclasses.replace(back, cached=False) == chz
+    with pytest.raises(ValueError):
+        reduced.Characterisation.from_json(chz.as_json().replace('"format": 1', '"format": 0'))
+
+
+def test_simulate_returns_a_comparable_result(
+    short: scene.Scene, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    fake = _synthetic(short, q2_A=20e-6)
+    monkeypatch.setattr(
+        reduced, "characterise", lambda *a, **k: dataclasses.replace(fake, cached=True)
+    )
+    result = reduced.simulate(short)
+    assert len(result.channels[0].cycles) == 3
+    assert result.attempts[-1].stats.ngspice_version == "reduced model"
+    assert result.attempts[-1].stats.accepted_points > 0
+    wave = result.waveforms
+    assert wave is not None
+    for name in ("v(vc1)", "v(out1)", "v(vbus)", "i(vcs)", "i(v.x1.vip)"):
+        assert wave[name].shape == wave.time_s.shape
+    assert result.channels[0].stress == []
+    assert result.channels[0].stroke_pp_m is not None and result.channels[0].stroke_pp_m > 0
+    # the rail sags below the idle voltage while charging and the cell current is positive
+    assert result.vbus_min_V < reduced.rail_idle_V(short, discharging=False)
+    assert float(wave["i(vcs)"].min()) > 0
+    state = reduced.periodic_state(short)
+    assert set(state) == {"vc1", "out1", "x1.sn"}
+    assert state["vc1"] == pytest.approx(result.channels[0].cycles[-1].v_c_start_V, abs=2.0)
