@@ -336,8 +336,8 @@ def calibrate(scenes: dict[str, Scene], progress: Progress) -> dict[str, float]:
         try:
             for ch in sc.active_channels:
                 reduced.characterise(sc, ch)
-        except DriveError as err:
-            progress(f"reduced model: characterisation of {name} failed: {err}")
+        except Exception as err:  # noqa: BLE001 (the bench reports a failed level, goes on)
+            progress(f"reduced model: characterisation of {name} failed: {err!r}")
             continue
         times[name] = time.perf_counter() - start
         progress(f"reduced model characterised for {name} in {times[name]:.1f} s")
