@@ -63,7 +63,7 @@ from drive.scene import Channel, Scene
 
 Progress = Callable[[str], None]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 """Version of the cached characterisation's layout; part of the cache key [1]."""
 
 # Characterisation grid ------------------------------------------------------------------
@@ -327,7 +327,8 @@ def _pulse_deck(scene: Scene, channel: Channel) -> tuple[str, list[_PulseInstanc
     keep += ("lp", "llk", "cw", "c1", "rp", "rs")
     plist = " ".join(f"{k}={params[k]:.9g}" for k in keep)
     lines = [
-        f"* drive-sim reduced model: pulse characterisation of {scene.name} channel {channel.id}",
+        # no scene or channel name: scenes with the same parts and drive share the entry
+        "* drive-sim reduced model: pulse characterisation of one flyback channel",
         _libraries("q1", "q2", "t1", "d1", "mcu", "dea", "channel"),
         "Vone one 0 1",
         "Vzero zero 0 0",
@@ -363,7 +364,7 @@ def _pulse_deck(scene: Scene, channel: Channel) -> tuple[str, list[_PulseInstanc
             f"flyback_channel regulate=0 {plist}"
         )
         ics.append(f"v(o{i})={inst.v0_V:.9g} v(c{i})={inst.v0_V:.9g}")
-        saves += [f"v(o{i})", f"i(v.x{i}.vid)", f"i(v.x{i}.vip)"]
+        saves += [f"v(o{i})", f"i(v.x{i}.vid)", f"i(v.x{i}.vip)", f"v(x{i}.s2)"]
     preset = circuit.PRESETS[scene.preset]
     tmax = period * CHAR_MAX_STEP_PER_PWM
     stop = 2 * period + offset
@@ -386,7 +387,7 @@ def _dc_deck(scene: Scene) -> tuple[str, float]:
     p = _channel_params(scene)
     vdd = gate_supply_V(scene, rail_idle_V(scene, discharging=True))
     lines = [
-        f"* drive-sim reduced model: Q2 and D1 DC characterisation of {scene.name}",
+        "* drive-sim reduced model: Q2 and D1 DC characterisation",
         _libraries("q2", "d1", "mcu"),
         f"Vdd vdd 0 {vdd:.9g}",
         "Vhi hi 0 1",
@@ -408,6 +409,37 @@ def _dc_deck(scene: Scene) -> tuple[str, float]:
         saves += [f"i(vqon{j})", f"i(vqoff{j})", f"i(vd{j})"]
     lines += [".save " + " ".join(saves), ".op", ".end"]
     return "\n".join(lines) + "\n", vdd
+
+
+def d1_junction() -> dict[str, float]:
+    """D1's junction-capacitance parameters (CJO [F], VJ [V], M [1], FC [1]) as the
+    ``cmsd2004s.lib`` card gives them."""
+    import re
+
+    text = (parts.SPICE_DIR / circuit.LIBRARIES["d1"]).read_text()
+    card = " ".join(
+        ln.lstrip("+") for ln in text.splitlines() if ln.startswith((".model", "+"))
+    ).lower()
+    out = {}
+    for name in ("cjo", "vj", "m", "fc"):
+        match = re.search(rf"\b{name}=([0-9.e+-]+[a-z]*)", card)
+        if match is None:
+            raise ValueError(f"no {name.upper()} in the D1 card")
+        out[name] = parts.spice_number(match.group(1))
+    return out
+
+
+def junction_charge_C(v_ak: float, card: dict[str, float]) -> float:
+    """Depletion charge of a SPICE junction at a voltage (anode to cathode) [C], the
+    integral of CJO/(1 - V/VJ)^M (linearised above FC·VJ, as SPICE does)."""
+    cjo, vj, m, fc = card["cjo"], card["vj"], card["m"], card["fc"]
+    if v_ak < fc * vj:
+        return cjo * vj / (1 - m) * (1 - (1 - v_ak / vj) ** (1 - m))
+    f1 = vj / (1 - m) * (1 - (1 - fc) ** (1 - m))
+    f2 = (1 - fc) ** (1 + m)
+    f3 = 1 - fc * (1 + m)
+    dv = v_ak - fc * vj
+    return cjo * (f1 + (f3 * dv + m / (2 * vj) * (v_ak**2 - (fc * vj) ** 2)) / f2)
 
 
 def _integral(t: np.ndarray, y: np.ndarray, a: float, b: float) -> float:
@@ -434,10 +466,19 @@ def _measure(
     t = d["time"]
     by_name = {inst.name: inst for inst in instances}
 
+    card = d1_junction()
+
     def pulse_of(name: str, k: int) -> tuple[float, float, float, float]:
         a, b = offset + k * period, offset + (k + 1) * period
         i_d = d[f"i(v.x{name}.vid)"]
-        q = _integral(t, i_d, a, b)
+        v_ak = d[f"v(x{name}.s2)"] - d[f"v(o{name})"]
+        # D1's current includes the displacement current of its junction: the secondary
+        # still rings at the window's end, so take out the change of the junction's charge
+        # (it flows back as the ring decays) and keep the conducted charge
+        displaced = junction_charge_C(float(np.interp(b, t, v_ak)), card) - junction_charge_C(
+            float(np.interp(a, t, v_ak)), card
+        )
+        q = _integral(t, i_d, a, b) - displaced
         qr = _integral(t, d[f"i(v.x{name}.vip)"], a, b)
         tc = _integral(t, i_d * (t - a), a, b) / q if q > 0 else math.nan
         return float(np.interp(a, t, d[f"v(o{name})"])), q, qr, tc
