@@ -323,24 +323,32 @@ def run_case(case: Case) -> dict[str, Any]:
     return row
 
 
-def calibrate(scenes: dict[str, Scene], progress: Progress) -> dict[str, float]:
-    """Characterise every scene for the reduced model (cached on disk), timed apart [s]."""
-    try:
-        from drive import reduced
-    except ImportError as err:  # pragma: no cover (the module ships with the package)
-        progress(f"reduced model unavailable: {err}")
-        return {}
+def _characterise(sc: Scene) -> tuple[float, bool]:
+    """The reduced model's tables of a scene (worker process): their ngspice cost [s] and
+    whether they came from the cache."""
+    from drive import reduced
+
+    costs = [reduced.characterise(sc, ch) for ch in sc.active_channels]
+    return sum(c.cost_s for c in costs), all(c.cached for c in costs)
+
+
+def calibrate(scenes: dict[str, Scene], jobs: int, progress: Progress) -> dict[str, float]:
+    """Characterise every scene for the reduced model first (cached on disk, so the warm
+    starts of the ngspice runs reuse it), ``jobs`` at once. Returns each scene's
+    characterisation cost [s]: the ngspice time it took when it was made, cached or not."""
     times = {}
-    for name, sc in scenes.items():
-        start = time.perf_counter()
-        try:
-            for ch in sc.active_channels:
-                reduced.characterise(sc, ch)
-        except Exception as err:  # noqa: BLE001 (the bench reports a failed level, goes on)
-            progress(f"reduced model: characterisation of {name} failed: {err!r}")
-            continue
-        times[name] = time.perf_counter() - start
-        progress(f"reduced model characterised for {name} in {times[name]:.1f} s")
+    with cf.ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(_characterise, sc): name for name, sc in scenes.items()}
+        for fut in cf.as_completed(futures):
+            name = futures[fut]
+            try:
+                cost, cached = fut.result()
+            except Exception as err:  # noqa: BLE001 (the bench reports a failed level, goes on)
+                progress(f"reduced model: characterisation of {name} failed: {err!r}")
+                continue
+            times[name] = cost
+            how = "read from the cache (made in" if cached else "made in"
+            progress(f"reduced model tables for {name}: {how} {cost:.1f} s{')' if cached else ''}")
     return times
 
 
@@ -608,7 +616,7 @@ def run_bench(
     scenes, cases = plan(quick)
     progress(f"bench: {len(cases)} runs on {len(scenes)} scenes, {jobs} at once")
     start = time.perf_counter()
-    calibration = calibrate(scenes, progress)
+    calibration = calibrate(scenes, jobs, progress)
     rows = execute(cases, jobs, progress)
     for row in rows:
         if row["fidelity"] == "reduced" and row["group"] == "grid":

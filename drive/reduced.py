@@ -93,6 +93,17 @@ correction is extrapolated linearly."""
 CHAR_MAX_STEP_PER_PWM = 1 / 100
 """TMAX of the pulse deck as a fraction of the PWM period [1]."""
 
+CHAR_PRESET = "accurate"
+"""ngspice tolerances of the characterisation decks, whatever the scene's preset: one table
+per set of parts and drive (a reference run's warm start reuses it; at reltol 1e-4 a
+prototype's pulses differed by up to 10 % from these, which the bench's reduced-model
+errors against the reference include)."""
+
+SHIPPED_DIR = Path(__file__).resolve().parent / "data" / "reduced"
+"""Characterisations shipped with the package for the built-in scenes (written by
+``python -m drive.reduced``; a test fails when one is stale), read when the user's cache
+has no entry, so a fresh install's first warm start costs no ngspice run."""
+
 Q2_VDS_GRID_V = (
     0.0,
     1e-4,
@@ -365,7 +376,7 @@ def _pulse_deck(scene: Scene, channel: Channel) -> tuple[str, list[_PulseInstanc
         )
         ics.append(f"v(o{i})={inst.v0_V:.9g} v(c{i})={inst.v0_V:.9g}")
         saves += [f"v(o{i})", f"i(v.x{i}.vid)", f"i(v.x{i}.vip)", f"v(x{i}.s2)"]
-    preset = circuit.PRESETS[scene.preset]
+    preset = circuit.PRESETS[CHAR_PRESET]
     tmax = period * CHAR_MAX_STEP_PER_PWM
     stop = 2 * period + offset
     lines += [
@@ -556,6 +567,34 @@ def _measure(
 _LOCK = threading.Lock()
 
 
+def _digest(pulse_deck: str, dc_deck: str) -> str:
+    return hashlib.sha256(
+        f"format {FORMAT_VERSION}\n{pulse_deck}\n----\n{dc_deck}".encode()
+    ).hexdigest()
+
+
+def cache_name(scene: Scene, channel: Channel) -> str:
+    """File name of a channel's characterisation in the cache (a hash of its decks)."""
+    return f"{_digest(_pulse_deck(scene, channel)[0], _dc_deck(scene)[0])[:32]}.json"
+
+
+def ship_builtin(progress: Progress | None = None) -> list[Path]:
+    """Characterise every channel of every built-in scene and write the tables into
+    :data:`SHIPPED_DIR` (what ``python -m drive.reduced`` does; the files are committed)."""
+    from drive import io as dio
+    from drive import scene as scene_mod
+
+    written = []
+    for name in scene_mod.builtin_names():
+        sc = scene_mod.resolve(name)
+        for ch in sc.active_channels:
+            result = characterise(sc, ch, progress=progress)
+            target = SHIPPED_DIR / cache_name(sc, ch)
+            dio.write_text_atomic(target, result.as_json())
+            written.append(target)
+    return sorted(set(written))
+
+
 def characterise(
     scene: Scene, channel: Channel, *, progress: Progress | None = None, timeout_s: float = 900.0
 ) -> Characterisation:
@@ -568,16 +607,15 @@ def characterise(
     """
     pulse_deck, instances, _ = _pulse_deck(scene, channel)
     dc_deck, _ = _dc_deck(scene)
-    digest = hashlib.sha256(
-        f"format {FORMAT_VERSION}\n{pulse_deck}\n----\n{dc_deck}".encode()
-    ).hexdigest()
+    digest = _digest(pulse_deck, dc_deck)
     path = cache_dir() / f"{digest[:32]}.json"
     with _LOCK:
-        if path.exists():
-            try:
-                return Characterisation.from_json(path.read_text())
-            except (ValueError, TypeError, KeyError):
-                pass  # unreadable or of another format: make it again
+        for known in (path, SHIPPED_DIR / path.name):
+            if known.exists():
+                try:
+                    return Characterisation.from_json(known.read_text())
+                except (ValueError, TypeError, KeyError):
+                    pass  # unreadable or of another format: make it again
         if progress:
             progress(
                 f"reduced model: characterising channel {channel.id} with ngspice "
@@ -1224,3 +1262,8 @@ def periodic_state(scene: Scene, *, progress: Progress | None = None) -> dict[st
         state[f"out{k}"] = st.v_out
         state[f"x{k}.sn"] = st.v_sn
     return state
+
+
+if __name__ == "__main__":  # pragma: no cover (a maintenance command)
+    for shipped in ship_builtin(progress=print):
+        print(f"wrote {shipped}")

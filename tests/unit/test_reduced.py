@@ -309,3 +309,29 @@ def test_simulate_returns_a_comparable_result(
     state = reduced.periodic_state(short)
     assert set(state) == {"vc1", "out1", "x1.sn"}
     assert state["vc1"] == pytest.approx(result.channels[0].cycles[-1].v_c_start_V, abs=2.0)
+
+
+def test_built_in_scenes_ship_fresh_characterisations() -> None:
+    # a change in a model file, the channel or the tables' grid changes the key: then
+    # `python -m drive.reduced` must be rerun and its files committed
+    for name in scene.builtin_names():
+        sc = scene.resolve(name)
+        for ch in sc.active_channels:
+            shipped = reduced.SHIPPED_DIR / reduced.cache_name(sc, ch)
+            assert shipped.exists(), f"{name} channel {ch.id}: stale; run python -m drive.reduced"
+            tables = reduced.Characterisation.from_json(shipped.read_text())
+            assert tables.on_time_s == pytest.approx(ch.charge.on_time_s)
+
+
+def test_shipped_tables_are_used_when_the_users_cache_is_empty(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+
+    def no_ngspice(*args: object, **kw: object) -> None:
+        raise AssertionError("the shipped tables should have been read")
+
+    monkeypatch.setattr(reduced.engine, "run_deck", no_ngspice)
+    demo = scene.resolve("paper-demo")
+    tables = reduced.characterise(demo, demo.active_channels[0])
+    assert tables.cached and tables.cost_s > 0  # the cost of making them, when they were made
