@@ -5,7 +5,16 @@ The TS-DEA model of the UTS-Robot paper lives in :mod:`drive.dea`.
 
 from __future__ import annotations
 
+import os
 from importlib.metadata import PackageNotFoundError, version
+
+BLAS_THREADS_DEFAULT = "1"
+"""Threads of numpy's BLAS, unless the user set them: drive-sim's matrices are 2x2 to 4x4,
+where a threaded BLAS only spins. Measured: two bench workers running the reduced model at
+once took 0.16-0.19 s a run with OpenBLAS's default threads, 0.01 s with one thread each.
+Takes effect only when drive is imported before numpy."""
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, BLAS_THREADS_DEFAULT)
 
 try:
     __version__ = version("drive-sim")
@@ -24,6 +33,18 @@ def __getattr__(name: str) -> object:
         from drive.pipeline import Simulation
 
         return Simulation
-    if name in {"scene", "pipeline", "circuit", "engine", "analysis", "dea", "parts", "report"}:
+    if name in {
+        "scene",
+        "pipeline",
+        "circuit",
+        "engine",
+        "analysis",
+        "dea",
+        "parts",
+        "report",
+        "reduced",
+        "ladder",
+        "bench",
+    }:
         return importlib.import_module(f"drive.{name}")
     raise AttributeError(f"module 'drive' has no attribute {name!r}")

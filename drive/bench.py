@@ -60,6 +60,11 @@ SPEED_TARGETS = {
 }
 """Speed targets: (what the wall time is compared with, the least ratio)."""
 
+NUDGE_V = 1e-3
+"""Change of the warm start's V_C for the dither probe [V]: a millionth of the target, far
+below any tolerance. How far the reference's metrics move for it is the floor set by the
+regulation's pulse skipping (a pulse fires or not), below which no preset can converge."""
+
 ERROR_COLUMNS = ("err_charge_deficit_pp", "err_v_c_peak_rel", "err_stroke_rel")
 
 COLUMNS = [
@@ -120,16 +125,16 @@ def bench_scenes(quick: bool) -> dict[str, Scene]:
     if quick:
         short = _variant(
             base,
-            "short-400Hz",
-            "paper-demo at 400 Hz with a 0.5 nF DEA (quick bench)",
-            actuation_frequency_Hz=400.0,
+            "short-250Hz",
+            "paper-demo at 250 Hz with a 0.5 nF DEA (quick bench)",
+            actuation_frequency_Hz=250.0,
             **{"load.capacitance_F": 0.5e-9},
         )
         return {
-            "short-400Hz": short,
-            "short-400Hz-mcu-on-cell": _variant(
+            "short-250Hz": short,
+            "short-250Hz-mcu-on-cell": _variant(
                 short,
-                "short-400Hz-mcu-on-cell",
+                "short-250Hz-mcu-on-cell",
                 "the quick scene with the MCU on the raw cell (Q2 gate at 3.7 V)",
                 **{"mcu.supply": "cell"},
             ),
@@ -206,6 +211,7 @@ def grid_cases(scenes: dict[str, Scene], quick: bool) -> list[Case]:
         s = _steady(sc)
         cases.append(Case("grid", s, "device", "reference"))
         cases.append(Case("grid", s, "device", "reference/2"))
+        cases.append(Case("grid", s, "device", "reference+1mV", "V_C of the warm start +1 mV"))
         cases.append(Case("grid", _naive(sc), "device", "naive", "defaults, save all, 5 periods"))
         for preset in ("accurate", "fast"):
             cases.append(Case("grid", s, "device", preset))
@@ -284,6 +290,7 @@ def run_case(case: Case) -> dict[str, Any]:
         "variant": case.variant,
     }
     preset: circuit.AccuracyPreset | None = None
+    nudge = 0.0
     sc = dataclasses.replace(case.scene, fidelity=case.fidelity)  # type: ignore[arg-type]
     if case.preset == "naive":
         preset = circuit.NAIVE
@@ -292,13 +299,18 @@ def run_case(case: Case) -> dict[str, Any]:
         preset = circuit.PRESETS["reference"].halved()
         sc = dataclasses.replace(sc, preset="reference")
         options = dict(case.options)
+    elif case.preset == "reference+1mV":
+        sc = dataclasses.replace(sc, preset="reference")
+        options = dict(case.options)
+        nudge = NUDGE_V
     else:
         if case.preset in circuit.PRESETS:
             sc = dataclasses.replace(sc, preset=case.preset)  # type: ignore[arg-type]
         options = dict(case.options)
     start = time.perf_counter()
     try:
-        result = Simulation(sc, preset=preset, deck_options=options, timeout_s=3600).run()
+        sim = Simulation(sc, preset=preset, deck_options=options, timeout_s=3600, nudge_V=nudge)
+        result = sim.run()
     except DriveError as err:
         row["error"] = f"{type(err).__name__}: {err}"
         row["wall_s"] = time.perf_counter() - start
@@ -357,7 +369,7 @@ def execute(cases: list[Case], jobs: int, progress: Progress) -> list[dict[str, 
     order = sorted(range(len(cases)), key=lambda i: -_cost_guess(cases[i]))
     rows: list[dict[str, Any] | None] = [None] * len(cases)
     start = time.perf_counter()
-    with cf.ProcessPoolExecutor(max_workers=jobs) as pool:
+    with cf.ProcessPoolExecutor(max_workers=jobs, initializer=_warm_worker) as pool:
         futures = {pool.submit(run_case, cases[i]): i for i in order}
         for n, fut in enumerate(cf.as_completed(futures), 1):
             i = futures[fut]
@@ -383,9 +395,19 @@ def execute(cases: list[Case], jobs: int, progress: Progress) -> list[dict[str, 
     return [r for r in rows if r is not None]
 
 
+def _warm_worker() -> None:
+    """Import what a run needs before any run is timed: a user's process pays this once
+    (about half a second), not per run, so the bench's times leave it out."""
+    from drive import engine, ladder, pipeline, reduced  # noqa: F401
+
+    engine.ngspice_version()
+
+
 def _cost_guess(case: Case) -> float:
     """A rough cost for scheduling the longest cases first [s]."""
-    cost = {"reference/2": 200.0, "reference": 80.0, "naive": 45.0}.get(case.preset, 5.0)
+    cost = {"reference/2": 200.0, "reference": 80.0, "reference+1mV": 80.0, "naive": 45.0}.get(
+        case.preset, 5.0
+    )
     if case.fidelity == "reduced":
         cost = 0.1
     if case.options.get("mcu_clock"):
@@ -426,7 +448,7 @@ def rungs(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     keys = sorted({(r["fidelity"], r["preset"]) for r in rows if r["group"] == "grid"})
     scenes = {r["scene"] for r in rows if r["group"] == "grid"}
     for fidelity, preset in keys:
-        if preset in ("reference", "reference/2", "naive"):
+        if preset in ("reference", "reference/2", "reference+1mV", "naive"):
             continue
         mine = [
             r
@@ -511,11 +533,14 @@ def convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             continue
         tenth = {c: BUDGETS["accurate"][c] / 10 for c in ERROR_COLUMNS}
         values = {c: row.get(c) for c in ERROR_COLUMNS}
+        nudged = _find(rows, group="grid", scene=row["scene"], preset="reference+1mV")
+        floor = {c: None if nudged is None else nudged.get(c) for c in ERROR_COLUMNS}
         out.append(
             {
                 "scene": row["scene"],
                 "values": values,
                 "limits": tenth,
+                "floor": floor,
                 "ok": all(v is not None and v <= tenth[c] for c, v in values.items()),
             }
         )
@@ -722,20 +747,29 @@ def readme_text(
         "## Has the reference converged?",
         "",
         (
-            "The reference rerun with its step cap and tolerances halved (`reference/2`), against "
-            "a tenth of the `accurate` budgets:"
+            "The reference rerun with its step cap and tolerances halved (`reference/2`), "
+            "against a tenth of the `accurate` budgets; beside it, how far the same reference "
+            f"moves when only the warm start's V_C is raised by {NUDGE_V * 1e3:g} mV "
+            "(`reference+1mV`): the floor that pulse-skipping regulation sets (a pulse fires "
+            "or it does not), which no step or tolerance can go below."
         ),
         "",
-        "| scene | charge deficit [pp] | V_C peak [%] | stroke [%] | converged |",
-        "|---|---|---|---|---|",
+        (
+            "| scene | charge deficit [pp] | V_C peak [%] | stroke [%] | converged | "
+            "+1 mV moves deficit / V_C peak / stroke by |"
+        ),
+        "|---|---|---|---|---|---|",
     ]
     for c in conv:
-        v, lim = c["values"], c["limits"]
+        v, lim, fl = c["values"], c["limits"], c["floor"]
         lines.append(
             f"| {c['scene']} | {_pct(v['err_charge_deficit_pp'], 1.0, '.4f')} "
             f"(≤ {lim['err_charge_deficit_pp']:g}) | {_pct(v['err_v_c_peak_rel'], 100, '.4f')} "
             f"(≤ {lim['err_v_c_peak_rel'] * 100:g}) | {_pct(v['err_stroke_rel'], 100, '.4f')} "
-            f"(≤ {lim['err_stroke_rel'] * 100:g}) | {'yes' if c['ok'] else 'NO'} |"
+            f"(≤ {lim['err_stroke_rel'] * 100:g}) | {'yes' if c['ok'] else 'NO'} | "
+            f"{_pct(fl['err_charge_deficit_pp'], 1.0, '.4f')} pp / "
+            f"{_pct(fl['err_v_c_peak_rel'], 100, '.4f')} % / "
+            f"{_pct(fl['err_stroke_rel'], 100, '.4f')} % |"
         )
     lines += ["", "## Grid, per scene", ""]
     lines += _row_table(

@@ -271,6 +271,7 @@ class Simulation:
         preset: circuit.AccuracyPreset | None = None,
         deck_options: dict[str, bool] | None = None,
         keep_preset: bool = False,
+        nudge_V: float = 0.0,
     ) -> None:
         self.scene = scene
         self.quality_factor = quality_factor
@@ -279,6 +280,9 @@ class Simulation:
         self.preset = preset
         """Settings that replace the scene's preset (the bench's ``naive`` baseline and the
         halved reference); None: ``circuit.PRESETS[scene.preset]``."""
+        self.nudge_V = nudge_V
+        """Added to each V_C of the warm-start state [V]: the bench's probe of how much a
+        run's metrics move for a change far below any tolerance (pulse-skipping dither)."""
         self.keep_preset = keep_preset
         """``fidelity = "auto"`` keeps ``scene.preset`` (the user named it) instead of
         choosing one."""
@@ -357,6 +361,10 @@ class Simulation:
         warm = scene.duration.mode == "steady_state" and scene.duration.warm_start
         if warm:
             initial = self._warm_up(attempts)
+            if self.nudge_V:
+                initial = {
+                    k: v + (self.nudge_V if k.startswith("vc") else 0.0) for k, v in initial.items()
+                }
         done_cycles = 0
         while True:
             deck, out = self._run_once(cycles, initial_V=initial)
