@@ -60,6 +60,9 @@ SPEED_TARGETS = {
 }
 """Speed targets: (what the wall time is compared with, the least ratio)."""
 
+RUN_TIMEOUT_S = 1800.0
+"""Wall-time budget of each ngspice run of the bench [s]; a run over it is a failed row."""
+
 NUDGE_V = 1e-3
 """Change of the warm start's V_C for the dither probe [V]: a millionth of the target, far
 below any tolerance. How far the reference's metrics move for it is the floor set by the
@@ -309,7 +312,9 @@ def run_case(case: Case) -> dict[str, Any]:
         options = dict(case.options)
     start = time.perf_counter()
     try:
-        sim = Simulation(sc, preset=preset, deck_options=options, timeout_s=3600, nudge_V=nudge)
+        sim = Simulation(
+            sc, preset=preset, deck_options=options, timeout_s=RUN_TIMEOUT_S, nudge_V=nudge
+        )
         result = sim.run()
     except DriveError as err:
         row["error"] = f"{type(err).__name__}: {err}"
