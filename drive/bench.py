@@ -60,6 +60,12 @@ SPEED_TARGETS = {
 }
 """Speed targets: (what the wall time is compared with, the least ratio)."""
 
+REFERENCE_TOLERANCE = 2e-4
+"""Periodicity tolerance of the reference runs [1 of the target] (scenes use 2e-3): a
+cycle whose V_C ends within 0.044 V of where it began at 220 V. At 2e-3 the start of the
+"periodic" cycle may sit 0.44 V off, which moved a 0.4 nF scene's stroke by 0.4 %: more
+than the convergence check resolves."""
+
 RUN_TIMEOUT_S = 1800.0
 """Wall-time budget of each ngspice run of the bench [s]; a run over it is a failed row."""
 
@@ -187,9 +193,11 @@ class Case:
         return self.label or self.scene.name
 
 
-def _steady(scene: Scene, cycles: int | None = None) -> Scene:
+def _steady(scene: Scene, cycles: int | None = None, tolerance: float | None = None) -> Scene:
     """A warm, steady-state run; ``cycles`` fixes the count (cycles = max_cycles)."""
     d = scene.duration
+    if tolerance is not None:
+        d = dataclasses.replace(d, tolerance=tolerance)
     if cycles is None:
         duration = dataclasses.replace(d, mode="steady_state", warm_start=True)
     else:
@@ -212,9 +220,10 @@ def grid_cases(scenes: dict[str, Scene], quick: bool) -> list[Case]:
     cases = []
     for sc in scenes.values():
         s = _steady(sc)
-        cases.append(Case("grid", s, "device", "reference"))
-        cases.append(Case("grid", s, "device", "reference/2"))
-        cases.append(Case("grid", s, "device", "reference+1mV", "V_C of the warm start +1 mV"))
+        tight = _steady(sc, tolerance=REFERENCE_TOLERANCE)
+        cases.append(Case("grid", tight, "device", "reference"))
+        cases.append(Case("grid", tight, "device", "reference/2"))
+        cases.append(Case("grid", tight, "device", "reference+1mV", "V_C of the warm start +1 mV"))
         cases.append(Case("grid", _naive(sc), "device", "naive", "defaults, save all, 5 periods"))
         for preset in ("accurate", "fast"):
             cases.append(Case("grid", s, "device", preset))

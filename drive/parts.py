@@ -9,6 +9,7 @@ the file and this module agree).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -163,6 +164,12 @@ if __name__ == "__main__":  # pragma: no cover
 
 
 def subckt_defaults(library: str, name: str) -> dict[str, float]:
+    """A copy of :func:`_subckt_defaults` (parsed once per process)."""
+    return dict(_subckt_defaults(library, name))
+
+
+@functools.lru_cache(maxsize=64)
+def _subckt_defaults(library: str, name: str) -> dict[str, float]:
     """Default parameters of a subcircuit in ``spice/<library>``, parsed from its
     ``.subckt ... params:`` line and continuation lines [SI units].
 

@@ -565,6 +565,9 @@ def _measure(
 
 
 _LOCK = threading.Lock()
+_MEMO: dict[tuple[Scene, Channel], Characterisation] = {}
+"""Tables this process has read or made, by (scene, channel): building the decks to hash
+them costs ~3 ms, a quarter of a reduced run."""
 
 
 def _digest(pulse_deck: str, dc_deck: str) -> str:
@@ -605,17 +608,22 @@ def characterise(
     and off, D1 reverse). The cache key is a hash of both deck texts, so a change in a
     model file, in the scene's part values or in the tables' grid makes a new entry.
     """
+    known = _MEMO.get((scene, channel))
+    if known is not None:  # this process has read or made it already
+        return known
     pulse_deck, instances, _ = _pulse_deck(scene, channel)
     dc_deck, _ = _dc_deck(scene)
     digest = _digest(pulse_deck, dc_deck)
     path = cache_dir() / f"{digest[:32]}.json"
     with _LOCK:
-        for known in (path, SHIPPED_DIR / path.name):
-            if known.exists():
+        for stored in (path, SHIPPED_DIR / path.name):
+            if stored.exists():
                 try:
-                    return Characterisation.from_json(known.read_text())
+                    tables = Characterisation.from_json(stored.read_text())
                 except (ValueError, TypeError, KeyError):
-                    pass  # unreadable or of another format: make it again
+                    continue  # unreadable or of another format: make it again
+                _MEMO[(scene, channel)] = tables
+                return tables
         if progress:
             progress(
                 f"reduced model: characterising channel {channel.id} with ngspice "

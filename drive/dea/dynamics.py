@@ -18,6 +18,7 @@ Damping is the quality factor Q, a named estimate: :data:`QUALITY_FACTOR`.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -208,6 +209,19 @@ def oscillator(
     check_quality_factor(quality_factor)
     if not (math.isfinite(max_voltage_V) and 0.0 < max_voltage_V <= 10_000.0):
         raise InputError("max_voltage_V", max_voltage_V, "must lie in (0, 10000] V")
+    return _oscillator(params, mode, calibration, quality_factor, max_voltage_V)
+
+
+@functools.lru_cache(maxsize=64)
+def _oscillator(
+    params: TSDEAParameters,
+    mode: Mode,
+    calibration: Calibration,
+    quality_factor: float,
+    max_voltage_V: float,
+) -> Oscillator:
+    """:func:`oscillator` after its checks, memoised (its static table takes ~65 root
+    solves, 6 ms, while a reduced-model run takes about as long; inputs are frozen)."""
     # uniform in U², so linear interpolation in U² is exact for a pure U² law
     volts = np.sqrt(np.linspace(0.0, max_voltage_V**2, _GRID_POINTS))
     free = statics.free_length(params, mode, calibration)

@@ -237,6 +237,7 @@ def test_cache_is_written_atomically_and_reused(
     short: scene.Scene, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(reduced, "_MEMO", {})
     calls: list[str] = []
     fake = _synthetic(short)
 
@@ -270,7 +271,8 @@ def test_cache_is_written_atomically_and_reused(
     other = dataclasses.replace(short, parts=dataclasses.replace(short.parts, q2_vto_V=3.2))
     reduced.characterise(other, other.active_channels[0])
     assert calls == ["measure", "measure"]
-    # a corrupt file is made again, not trusted
+    # a corrupt file is made again, not trusted (by a process that has not read it yet)
+    reduced._MEMO.clear()
     written[0].write_text("{not json")
     reduced.characterise(short, short.active_channels[0])
     assert len(calls) == 3
@@ -327,6 +329,7 @@ def test_shipped_tables_are_used_when_the_users_cache_is_empty(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(reduced, "_MEMO", {})
 
     def no_ngspice(*args: object, **kw: object) -> None:
         raise AssertionError("the shipped tables should have been read")
