@@ -409,6 +409,40 @@ def execute(cases: list[Case], jobs: int, progress: Progress) -> list[dict[str, 
     return [r for r in rows if r is not None]
 
 
+PARALLEL_PROBE_RUNS = 4
+"""Runs of the parallel-processes probe: the same case, one after another, then in two
+worker processes."""
+
+
+def parallel_probe(base: Scene, progress: Progress) -> list[dict[str, Any]]:
+    """The "parallel runs are separate processes" skip, measured: the same
+    :data:`PARALLEL_PROBE_RUNS` runs (device models, ``fast``, one warm cycle of the first
+    scene) one after another in one worker, then in two, each total timed [s]."""
+    case = Case("skip", _steady(base, 1), "device", "fast")
+    out = []
+    for jobs in (1, 2):
+        start = time.perf_counter()
+        rows = execute([case] * PARALLEL_PROBE_RUNS, jobs, progress)
+        ok = [r for r in rows if not r.get("error")]
+        how = "one after another" if jobs == 1 else f"in {jobs} processes at once"
+        out.append(
+            {
+                "group": "skip",
+                "scene": case.scene_label,
+                "fidelity": "device",
+                "preset": "fast",
+                "variant": f"{PARALLEL_PROBE_RUNS} runs {how} (total)",
+                "wall_s": time.perf_counter() - start,
+                "cycles": sum(r.get("cycles") or 0 for r in ok),
+                "accepted_points": sum(r.get("accepted_points") or 0 for r in ok),
+                "raw_bytes": sum(r.get("raw_bytes") or 0 for r in ok),
+                "v_c_peak_V": ok[0]["v_c_peak_V"] if ok else None,
+                "error": "" if len(ok) == len(rows) else "a probe run failed",
+            }
+        )
+    return out
+
+
 def _warm_worker() -> None:
     """Import what a run needs before any run is timed: a user's process pays this once
     (about half a second), not per run, so the bench's times leave it out."""
@@ -657,6 +691,7 @@ def run_bench(
     start = time.perf_counter()
     calibration = calibrate(scenes, jobs, progress)
     rows = execute(cases, jobs, progress)
+    rows += parallel_probe(next(iter(scenes.values())), progress)
     for row in rows:
         if row["fidelity"] == "reduced" and row["group"] == "grid":
             row["calibration_s"] = calibration.get(row["scene"])
@@ -815,9 +850,10 @@ def readme_text(
     lines += [
         "",
         (
-            "Parallel runs are separate processes: the bench itself runs its cases in "
-            f"{jobs} worker processes (ngspice in batch mode, one subprocess per run), never "
-            "threads in one ngspice."
+            "Parallel runs are separate processes (ngspice in batch mode, one subprocess per "
+            f"run, never threads in one ngspice): the bench runs its cases in {jobs} worker "
+            "processes, and the last two rows time the same runs one after another and two "
+            "at once."
         ),
         "",
         "## Scaling (device models at `accurate`, warm start, a fixed count of cycles)",
