@@ -26,10 +26,15 @@ from drive.scene import Scene
 
 METRICS = {
     "charge_deficit": ("err_charge_deficit_pp", "charge_deficit_pp", "pp"),
-    "v_c_peak": ("err_v_c_peak_rel", "v_c_peak_rel", ""),
-    "stroke": ("err_stroke_rel", "stroke_rel", ""),
+    "v_c_peak": ("err_v_c_peak_rel", "v_c_peak_rel", "%"),
+    "stroke": ("err_stroke_rel", "stroke_rel", "%"),
 }
 """metric → (column of the bench's error table, field of Tolerance, unit shown)."""
+
+
+def _shown(metric: str, value: float) -> str:
+    unit = METRICS[metric][2]
+    return f"{metric} {value * (100 if unit == '%' else 1):.3g} {unit}"
 
 
 @dataclass(frozen=True)
@@ -117,13 +122,13 @@ def choose(scene: Scene, rungs: list[Rung] | None = None, *, keep_preset: bool =
             if measured is None or not measured <= limit:
                 misses.append(metric)
         if not misses:
-            shown = ", ".join(
-                f"{m} {rung.errors[METRICS[m][0]]:.3g}{METRICS[m][2]}" for m in wanted
-            )
+            shown = ", ".join(_shown(m, rung.errors[METRICS[m][0]]) for m in wanted)
+            label = "reduced" if rung.fidelity == "reduced" else f"{rung.fidelity}/{rung.preset}"
             return Choice(
                 rung.fidelity,
-                rung.preset,
-                f"{rung.fidelity}/{rung.preset}: the cheapest level whose worst benchmarked "
+                # the reduced model has no ngspice preset: the scene keeps its own
+                scene.preset if rung.fidelity == "reduced" else rung.preset,
+                f"{label}: the cheapest level whose worst benchmarked "
                 f"error over {rung.scenes} scenes ({shown}) meets the scene's tolerance, "
                 f"{rung.speedup_vs_accurate:.3g}x the speed of device/accurate",
             )

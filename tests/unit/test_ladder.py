@@ -86,3 +86,19 @@ def test_an_explicit_level_is_kept_and_a_named_preset_limits_the_choice() -> Non
 def test_no_benchmark_data_falls_back_to_device_models() -> None:
     choice = ladder.choose(quiet(), [])
     assert choice.fidelity == "device" and "no benchmark data" in choice.reason
+
+
+def test_shipped_ladder_is_the_committed_full_bench_result() -> None:
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    shipped = json.loads((root / "drive" / "data" / "ladder.json").read_text())
+    bench = json.loads((root / "reports" / "bench" / "ladder.json").read_text())
+    assert shipped == bench
+    assert shipped["source"] == "drive-sim bench"  # a full run, not --quick
+    assert {(r["fidelity"], r["preset"]) for r in shipped["rungs"]} >= {
+        ("device", "accurate"),
+        ("switch", "fast"),
+        ("reduced", "-"),
+    }
