@@ -614,27 +614,25 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
-def machine() -> dict[str, str]:
-    """What the bench ran on."""
-    from drive import __version__, engine
-
+def _git(*args: str) -> str:
+    """Output of a git command in the package's folder ("" without git)."""
     try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=False,
-            cwd=Path(__file__).resolve().parent,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+        return subprocess.run(
+            ["git", *args],
             capture_output=True,
             text=True,
             check=False,
             cwd=Path(__file__).resolve().parent,
         ).stdout.strip()
     except OSError:
-        commit, dirty = "", ""
+        return ""
+
+
+def machine() -> dict[str, str]:
+    """What the bench ran on."""
+    from drive import __version__, engine
+
+    commit, dirty = _git("rev-parse", "--short", "HEAD"), _git("status", "--porcelain", "-uno")
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():

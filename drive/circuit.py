@@ -231,6 +231,12 @@ def pwm_carrier_lines(scene: Scene, channel: Channel, cycles: int) -> list[str]:
     return lines
 
 
+def _channel_instance(c: Circuit, k: int, **params: float) -> None:
+    """One ``flyback_channel`` on the top-level nets of channel ``k``."""
+    nets = ("vbus", c.gnd, "vdd", f"pwm{k}", f"chg{k}", f"dis{k}", f"out{k}", f"vc{k}")
+    c.X(str(k), "flyback_channel", *nets, **params)
+
+
 MCU_CLOCK_HZ = 50e6
 """The LPC1102's core clock [Hz] (datasheet: up to 50 MHz), for the benchmark's
 "MCU as a device" comparison only."""
@@ -281,19 +287,7 @@ def build_circuit(
         c.V(f"pwm{k}", f"pwm{k}", c.gnd, 0)
         c.V(f"chg{k}", f"chg{k}", c.gnd, 0)
         c.V(f"dis{k}", f"dis{k}", c.gnd, 0)
-        c.X(
-            str(k),
-            "flyback_channel",
-            "vbus",
-            c.gnd,
-            "vdd",
-            f"pwm{k}",
-            f"chg{k}",
-            f"dis{k}",
-            f"out{k}",
-            f"vc{k}",
-            **scene.parts.channel_params(),
-        )
+        _channel_instance(c, k, **scene.parts.channel_params())
     for ch in scene.active_channels:
         k = ch.id
         tm = channel_timing(scene, ch)
@@ -307,17 +301,9 @@ def build_circuit(
         else:
             gates = {"rgser": 10e3, "rgpd": 1e12}
         load = scene.load
-        c.X(
-            str(k),
-            "flyback_channel",
-            "vbus",
-            c.gnd,
-            "vdd",
-            f"pwm{k}",
-            f"chg{k}",
-            f"dis{k}",
-            f"out{k}",
-            f"vc{k}",
+        _channel_instance(
+            c,
+            k,
             regulate=1 if ch.charge.mode == "regulate" else 0,
             vtarget=scene.target_voltage_V,
             tsense=ch.charge.sense_delay_s,
