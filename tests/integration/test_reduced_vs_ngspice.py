@@ -23,6 +23,7 @@ BASE = {
     "load": {"capacitance_F": 0.5e-9},
     "duration": {"mode": "fixed", "cycles": 2},
     "outputs": {"stress": False, "plots": False, "waveforms": False},
+    "fidelity": "device",  # the full run, whatever --fidelity auto would pick
 }
 SCENES = {
     # (at 400 Hz, far above the 86 Hz resonance, the tiny stroke came out 2.2 % low: the

@@ -22,6 +22,9 @@ BASE = {
     "actuation_frequency_Hz": 100.0,
     "channels": [{"id": 1, "charge": {"on_time_s": 0.8e-6}}],
     "outputs": {"stroke": False, "stress": False, "plots": False, "waveforms": False},
+    # explicit: under "auto", the shipped bench figures would send this scene (no stress,
+    # no stroke) to the reduced model
+    "fidelity": "device",
 }
 
 
