@@ -341,6 +341,16 @@ class Simulation:
         if choice.fidelity != self.scene.fidelity or choice.preset != self.scene.preset:
             self.progress(f"fidelity auto: {choice.reason}")
         self.scene = dataclasses.replace(self.scene, fidelity=choice.fidelity, preset=choice.preset)
+        if self.scene.outputs.stress and choice.fidelity != "device":
+            self.progress(
+                "note: part stress needs device models; "
+                + (
+                    "the reduced model reports none"
+                    if choice.fidelity == "reduced"
+                    else "at the switch level the Q1 drain spike and D1's reverse current "
+                    "read low (damped leakage ring, linear capacitances)"
+                )
+            )
         if choice.fidelity == "reduced":
             from drive import reduced
 
