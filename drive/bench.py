@@ -109,7 +109,7 @@ them; stress needs device models whatever the bench says)."""
 def _variant(base: Scene, name: str, description: str, **changes: Any) -> Scene:
     data = dataclasses.asdict(base)
     for path, value in changes.items():
-        target = data
+        target: Any = data
         keys = path.split(".")
         for key in keys[:-1]:
             target = target[int(key)] if key.isdigit() else target[key]

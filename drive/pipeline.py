@@ -340,7 +340,11 @@ class Simulation:
         choice = ladder.choose(self.scene, keep_preset=self.keep_preset)
         if choice.fidelity != self.scene.fidelity or choice.preset != self.scene.preset:
             self.progress(f"fidelity auto: {choice.reason}")
-        self.scene = dataclasses.replace(self.scene, fidelity=choice.fidelity, preset=choice.preset)
+        self.scene = dataclasses.replace(
+            self.scene,
+            fidelity=choice.fidelity,  # type: ignore[arg-type]
+            preset=choice.preset,  # type: ignore[arg-type]
+        )
         if self.scene.outputs.stress and choice.fidelity != "device":
             self.progress(
                 "note: part stress needs device models; "

@@ -334,8 +334,8 @@ def _pulse_deck(scene: Scene, channel: Channel) -> tuple[str, list[_PulseInstanc
     edge = circuit.EDGE_TIME_S
     offset = circuit.PWM_OFFSET_S
     params = _channel_params(scene)
-    keep = ("rout", "rgser", "rgpd", "r_dea", "c_dea", "rleak", "q1_vto", "q2_vto")
-    keep += ("lp", "llk", "cw", "c1", "rp", "rs")
+    keep: tuple[str, ...] = ("rout", "rgser", "rgpd", "r_dea", "c_dea", "rleak", "q1_vto")
+    keep += ("q2_vto", "lp", "llk", "cw", "c1", "rp", "rs")
     plist = " ".join(f"{k}={params[k]:.9g}" for k in keep)
     lines = [
         # no scene or channel name: scenes with the same parts and drive share the entry
@@ -1062,7 +1062,9 @@ def _run(
             vt = scene.target_voltage_V
             st.enabled = st.v_sn < vt - model.ch.charge.hysteresis_V
         states[k] = st
-    samples = {k: {"t": [], "out": [], "vc": [], "sn": [], "vbus": [], "ip": []} for k in models}
+    samples: dict[int, dict[str, list[float]]] = {
+        k: {"t": [], "out": [], "vc": [], "sn": [], "vbus": [], "ip": []} for k in models
+    }
     metrics: dict[int, list[CycleMetrics]] = {k: [] for k in models}
     duration = scene.duration
     if duration.mode == "fixed":
