@@ -11,8 +11,10 @@ What runs (full grid; ``--quick`` runs a small one, see :func:`plan`):
   its time and raw-file size beside the normal run.
 * **scaling**: wall time against simulated periods, active channels and PWM frequency.
 
-Every case runs in its own process (``--jobs`` at once), so one ngspice run cannot grow
-another's memory and a crash takes one case down, not the bench. Ratios are taken within
+Every case runs in a worker process (``--jobs`` at once), so one ngspice run cannot grow
+another's memory and an error in one case is that case's row, not the bench's end (a worker
+process that dies outright, e.g. out of memory, breaks the pool: the cases still pending are
+then recorded as failed). Ratios are taken within
 one bench run. Results: ``results.csv`` (one row per run), ``pareto.png``, ``README.md``
 and ``ladder.json`` (the worst error of each rung, which ``--fidelity auto`` reads from the
 package's copy, ``drive/data/ladder.json``).
@@ -215,7 +217,7 @@ def _naive(scene: Scene) -> Scene:
     return dataclasses.replace(scene, duration=duration)
 
 
-def grid_cases(scenes: dict[str, Scene], quick: bool) -> list[Case]:
+def grid_cases(scenes: dict[str, Scene]) -> list[Case]:
     """Every (fidelity, preset) on every scene, the naive baseline and the reference."""
     cases = []
     for sc in scenes.values():
@@ -285,7 +287,7 @@ def plan(quick: bool) -> tuple[dict[str, Scene], list[Case]]:
     """The bench's scenes and cases."""
     scenes = bench_scenes(quick)
     base = next(iter(scenes.values()))
-    cases = grid_cases(scenes, quick) + skip_cases(base, quick) + scaling_cases(base, quick)
+    cases = grid_cases(scenes) + skip_cases(base, quick) + scaling_cases(base, quick)
     return scenes, cases
 
 
@@ -688,6 +690,10 @@ def run_bench(
     progress(f"bench: {len(cases)} runs on {len(scenes)} scenes, {jobs} at once")
     start = time.perf_counter()
     calibration = calibrate(scenes, jobs, progress)
+    # the skip and scaling cases' scenes too (another PWM frequency is another table), so no
+    # timed run builds tables in its warm start; their cost is not reported
+    extra = {f"{c.scene_label} {c.variant}": c.scene for c in cases if c.group != "grid"}
+    calibrate(extra, jobs, lambda _: None)
     rows = execute(cases, jobs, progress)
     rows += parallel_probe(next(iter(scenes.values())), progress)
     for row in rows:

@@ -290,14 +290,15 @@ def run(
 @click.option(
     "--quick",
     is_flag=True,
-    help="A small grid (two short scenes, a few skips, two scaling points): a few minutes.",
+    help="A small grid (two short scenes, a few skips, two scaling points): under 2 minutes.",
 )
 @click.option(
     "--out",
     type=click.Path(path_type=Path),
-    default=Path("reports/bench"),
-    show_default=True,
-    help="Folder for results.csv, pareto.png, README.md and ladder.json (written whole).",
+    default=None,
+    help="Folder for results.csv, pareto.png, README.md and ladder.json, replaced whole "
+    "[default: reports/bench, or build/bench-quick with --quick, so a quick run never "
+    "replaces the committed full results].",
 )
 @click.option(
     "--jobs",
@@ -311,9 +312,12 @@ def run(
     is_flag=True,
     help="Exit 1 when a target of the targets table is missed (not only when a run fails).",
 )
-def bench(quick: bool, out: Path, jobs: int, strict: bool) -> None:
+def bench(quick: bool, out: Path | None, jobs: int, strict: bool) -> None:
     """Run time against error for every fidelity level and preset (reports/bench/)."""
     from drive import bench as bench_mod
+
+    if out is None:
+        out = Path("build/bench-quick") if quick else Path("reports/bench")
 
     def progress(message: str) -> None:
         click.echo(message, err=True)

@@ -103,6 +103,15 @@ def choose(scene: Scene, rungs: list[Rung] | None = None, *, keep_preset: bool =
             scene.preset,
             f"the scene asks for {asked}: device models at preset {scene.preset}",
         )
+    unlike = _unlike_the_bench(scene)
+    if unlike:
+        return Choice(
+            "device",
+            scene.preset,
+            f"the bench measured no level on {unlike}: device models at preset {scene.preset}",
+        )
+    if scene.preset == "reference":
+        return Choice("device", "reference", "the scene asks for the reference preset")
     rungs = load_rungs() if rungs is None else rungs
     if not rungs:
         return Choice(
@@ -132,8 +141,27 @@ def choose(scene: Scene, rungs: list[Rung] | None = None, *, keep_preset: bool =
                 f"error over {rung.scenes} scenes ({shown}) meets the scene's tolerance, "
                 f"{rung.speedup_vs_accurate:.3g}x the speed of device/accurate",
             )
+    if keep_preset and not rungs:
+        return Choice(
+            "device",
+            scene.preset,
+            f"no level was benchmarked at preset {scene.preset}: device models at it",
+        )
     return Choice(
         "device",
         scene.preset,
-        f"no benchmarked level meets the scene's tolerance: device models at preset {scene.preset}",
+        "no cheaper level is benchmarked within the scene's tolerance: device models at "
+        f"preset {scene.preset} (their own benchmarked error is in reports/bench/README.md)",
     )
+
+
+def _unlike_the_bench(scene: Scene) -> str:
+    """What puts a scene outside what the bench measured ("" when nothing does): its scenes
+    are single regulated channels run to periodic steady state from a warm start."""
+    if any(c.charge.mode != "regulate" for c in scene.active_channels):
+        return "open-loop bursts"
+    if len(scene.active_channels) > 1:
+        return "several channels at once"
+    if scene.duration.mode != "steady_state" or not scene.duration.warm_start:
+        return "runs from rest"
+    return ""

@@ -24,7 +24,6 @@ from drive import __version__, analysis, circuit, engine
 from drive.analysis import CycleMetrics, StressCheck, Waveforms
 from drive.dea import dynamics
 from drive.dea.params import PAPER, TSDEAParameters, with_overrides
-from drive.errors import DriveError
 from drive.scene import Scene
 
 Progress = Callable[[str], None]
@@ -435,9 +434,9 @@ class Simulation:
         try:
             from drive import reduced
 
-            state = reduced.periodic_state(self.scene)
-        except (ImportError, DriveError) as why:
-            self.progress(f"warm start: the reduced model cannot run this scene ({why})")
+            state = reduced.periodic_state(self.scene, progress=self.progress)
+        except Exception as why:  # noqa: BLE001 (a warm start is only a shortcut: fall back)
+            self.progress(f"warm start: the reduced model cannot run this scene ({why!r})")
         else:
             wall = time.perf_counter() - began
             attempts.append(

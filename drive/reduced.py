@@ -1234,6 +1234,7 @@ def simulate(
                 None,
                 "characterisation",
                 warm_up=True,
+                fidelity="device",  # device-model ngspice decks
             )
         )
     steps = sum(m.steps for m in run.channels.values())
@@ -1243,6 +1244,7 @@ def simulate(
             engine.RunStats(wall_s=wall, accepted_points=steps, ngspice_version="reduced model"),
             run.change,
             "reduced",
+            fidelity="reduced",
         )
     )
     vbus = wave["v(vbus)"]

@@ -67,7 +67,7 @@ def test_default_tolerance_gets_device_accurate_and_nothing_meets_a_tighter_one(
     assert ladder.choose(quiet(), RUNGS).fidelity == "device"
     tight = quiet(charge_deficit_pp=0.01)
     choice = ladder.choose(tight, RUNGS)
-    assert choice.fidelity == "device" and "no benchmarked level" in choice.reason
+    assert choice.fidelity == "device" and "no cheaper level" in choice.reason
 
 
 def test_an_explicit_level_is_kept_and_a_named_preset_limits_the_choice() -> None:
@@ -102,3 +102,26 @@ def test_shipped_ladder_is_the_committed_full_bench_result() -> None:
         ("switch", "fast"),
         ("reduced", "-"),
     }
+
+
+def test_scenes_unlike_the_benchs_get_device_models() -> None:
+    loose = quiet(charge_deficit_pp=1.0, v_c_peak_rel=0.02, stroke_rel=0.05)
+    ch = loose.channels[0]
+    burst = dataclasses.replace(
+        loose,
+        channels=(
+            dataclasses.replace(
+                ch, charge=dataclasses.replace(ch.charge, mode="burst", burst_pulses=20)
+            ),
+            *loose.channels[1:],
+        ),
+    )
+    choice = ladder.choose(burst, RUNGS)
+    assert choice.fidelity == "device" and "open-loop bursts" in choice.reason
+    cold = dataclasses.replace(
+        loose, duration=dataclasses.replace(loose.duration, mode="fixed", warm_start=False)
+    )
+    assert "from rest" in ladder.choose(cold, RUNGS).reason
+    reference = dataclasses.replace(loose, preset="reference")
+    choice = ladder.choose(reference, RUNGS)
+    assert (choice.fidelity, choice.preset) == ("device", "reference")

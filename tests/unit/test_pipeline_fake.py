@@ -107,7 +107,7 @@ def test_warm_start_begins_at_the_reduced_models_periodic_state(
 
     monkeypatch.setattr(engine, "run_deck", recording)
     # the synthetic waveform starts each cycle at V_C = 0: a periodic state of 0 V
-    fake_reduced(monkeypatch, lambda sc: {"vc1": 0.0, "out1": 0.0, "x1.sn": 0.0})
+    fake_reduced(monkeypatch, lambda sc, **kw: {"vc1": 0.0, "out1": 0.0, "x1.sn": 0.0})
     s = scene.from_dict({**BASE, "duration": {"mode": "steady_state", "cycles": 1}})
     result = Simulation(s).run()
     assert len(decks) == 1  # no warm-up cycle in ngspice
@@ -135,7 +135,7 @@ def test_one_cycle_that_does_not_close_is_continued_from_its_end(
         return engine.RunOutput(raw, engine.RunStats(wall_s=0.0, ngspice_version="fake"), "")
 
     monkeypatch.setattr(engine, "run_deck", drifting)
-    fake_reduced(monkeypatch, lambda sc: {"vc1": 50.0, "out1": 50.0, "x1.sn": 50.0})
+    fake_reduced(monkeypatch, lambda sc, **kw: {"vc1": 50.0, "out1": 50.0, "x1.sn": 50.0})
     s = scene.from_dict(
         {**BASE, "duration": {"mode": "steady_state", "cycles": 1, "max_cycles": 3}}
     )
@@ -156,7 +156,7 @@ def test_warm_start_falls_back_to_a_fast_cycle_when_the_reduced_model_cannot_run
         decks.append(deck)
         return fake(deck, timeout_s)
 
-    def unsupported(sc: object) -> dict[str, float]:
+    def unsupported(sc: object, **kw: object) -> dict[str, float]:
         raise DriveError("not supported here")
 
     monkeypatch.setattr(engine, "run_deck", recording)
