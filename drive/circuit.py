@@ -296,11 +296,6 @@ def build_circuit(
         c.raw_spice += "\n".join(pwm_carrier_lines(scene, ch, cycles)) + "\n"
         _pulse(c, f"chg{k}", f"chg{k}", tm.start_s, tm.charge_window_s, period)
         _pulse(c, f"dis{k}", f"dis{k}", tm.discharge_start_s, tm.discharge_on_s, period)
-        if mcu.gate_resistor_topology == "pulldown":
-            gates = {"rgser": 1e-3, "rgpd": 10e3}
-        else:
-            gates = {"rgser": 10e3, "rgpd": 1e12}
-        load = scene.load
         _channel_instance(
             c,
             k,
@@ -308,14 +303,28 @@ def build_circuit(
             vtarget=scene.target_voltage_V,
             tsense=ch.charge.sense_delay_s,
             vhyst=ch.charge.hysteresis_V,
-            rout=mcu.output_resistance_ohm,
-            r_dea=load.resistance_ohm,
-            c_dea=load.capacitance_F,
-            rleak=load.leakage_ohm if load.leakage_ohm is not None else 1e15,
-            **gates,
-            **scene.parts.channel_params(),
+            **channel_parameters(scene),
         )
     return c
+
+
+def channel_parameters(scene: Scene) -> dict[str, float]:
+    """The ``flyback_channel`` parameters a scene sets besides its regulation: the MCU pin,
+    the gate-resistor topology, the DEA load and the parts overrides (the reduced model's
+    characterisation decks use the same)."""
+    mcu, load = scene.mcu, scene.load
+    if mcu.gate_resistor_topology == "pulldown":
+        gates = {"rgser": 1e-3, "rgpd": 10e3}
+    else:
+        gates = {"rgser": 10e3, "rgpd": 1e12}
+    return {
+        "rout": mcu.output_resistance_ohm,
+        "r_dea": load.resistance_ohm,
+        "c_dea": load.capacitance_F,
+        "rleak": load.leakage_ohm if load.leakage_ohm is not None else 1e15,
+        **gates,
+        **scene.parts.channel_params(),
+    }
 
 
 def libraries_for(fidelity: str) -> dict[str, str]:

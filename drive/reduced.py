@@ -249,20 +249,7 @@ def _channel_params(scene: Scene) -> dict[str, float]:
     """The ``flyback_channel`` parameters of the scene (defaults of channel.lib, with the
     scene's overrides), as :func:`drive.circuit.build_circuit` passes them."""
     params = parts.subckt_defaults("channel.lib", "flyback_channel")
-    mcu = scene.mcu
-    load = scene.load
-    # the gate-resistor topology as drive.circuit.build_circuit maps it
-    if mcu.gate_resistor_topology == "pulldown":
-        params.update(rgser=1e-3, rgpd=10e3)
-    else:
-        params.update(rgser=10e3, rgpd=1e12)
-    params.update(
-        rout=mcu.output_resistance_ohm,
-        r_dea=load.resistance_ohm,
-        c_dea=load.capacitance_F,
-        rleak=load.leakage_ohm if load.leakage_ohm is not None else 1e15,
-    )
-    params.update(scene.parts.channel_params())
+    params.update(circuit.channel_parameters(scene))
     return params
 
 

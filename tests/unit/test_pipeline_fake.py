@@ -49,8 +49,10 @@ def synthetic(stop_s: float, period_s: float) -> dict[str, np.ndarray]:
 class FakeEngine:
     def __init__(self) -> None:
         self.cycles_run: list[float] = []
+        self.decks: list[str] = []
 
     def __call__(self, deck: str, timeout_s: float = 0.0) -> engine.RunOutput:
+        self.decks.append(deck)
         tran = next(ln for ln in deck.splitlines() if ln.startswith(".tran"))
         stop = float(tran.split()[2])
         self.cycles_run.append(stop)
@@ -99,13 +101,9 @@ def test_warm_start_begins_at_the_reduced_models_periodic_state(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     fake = FakeEngine()
-    decks: list[str] = []
+    decks = fake.decks
 
-    def recording(deck: str, timeout_s: float = 0.0) -> engine.RunOutput:
-        decks.append(deck)
-        return fake(deck, timeout_s)
-
-    monkeypatch.setattr(engine, "run_deck", recording)
+    monkeypatch.setattr(engine, "run_deck", fake)
     # the synthetic waveform starts each cycle at V_C = 0: a periodic state of 0 V
     fake_reduced(monkeypatch, lambda sc, **kw: {"vc1": 0.0, "out1": 0.0, "x1.sn": 0.0})
     s = scene.from_dict({**BASE, "duration": {"mode": "steady_state", "cycles": 1}})
@@ -150,16 +148,12 @@ def test_warm_start_falls_back_to_a_fast_cycle_when_the_reduced_model_cannot_run
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     fake = FakeEngine()
-    decks: list[str] = []
-
-    def recording(deck: str, timeout_s: float = 0.0) -> engine.RunOutput:
-        decks.append(deck)
-        return fake(deck, timeout_s)
+    decks = fake.decks
 
     def unsupported(sc: object, **kw: object) -> dict[str, float]:
         raise DriveError("not supported here")
 
-    monkeypatch.setattr(engine, "run_deck", recording)
+    monkeypatch.setattr(engine, "run_deck", fake)
     fake_reduced(monkeypatch, unsupported)
     s = scene.from_dict({**BASE, "duration": {"mode": "steady_state", "cycles": 2}})
     result = Simulation(s).run()
