@@ -45,13 +45,21 @@ from drive.scene import Scene
 Progress = Callable[[str], None]
 
 BUDGETS: dict[str, dict[str, float]] = {
-    "accurate": {"err_charge_deficit_pp": 0.2, "err_v_c_peak_rel": 3e-3, "err_stroke_rel": 5e-3},
+    "accurate": {
+        "err_charge_deficit_pp": 0.2,
+        "err_v_c_peak_rel": 3e-3,
+        "err_stroke_floored": 5e-3,
+    },
     "fastest ngspice": {
         "err_charge_deficit_pp": 1.0,
         "err_v_c_peak_rel": 1e-2,
-        "err_stroke_rel": 2e-2,
+        "err_stroke_floored": 2e-2,
     },
-    "reduced": {"err_charge_deficit_pp": 1.0, "err_v_c_peak_rel": 2e-2, "err_stroke_rel": 2e-2},
+    "reduced": {
+        "err_charge_deficit_pp": 1.0,
+        "err_v_c_peak_rel": 2e-2,
+        "err_stroke_floored": 2e-2,
+    },
 }
 """Error budgets of issue 4's targets table (deficit in pp, the others relative)."""
 
@@ -73,10 +81,24 @@ RUN_TIMEOUT_S = 1800.0
 
 NUDGE_V = 1e-3
 """Change of the warm start's V_C for the dither probe [V]: a millionth of the target, far
-below any tolerance. How far the reference's metrics move for it is the floor set by the
-regulation's pulse skipping (a pulse fires or not), below which no preset can converge."""
+below any tolerance. The reference is run three times, with the warm start's V_C as it is,
+1 mV higher and 1 mV lower; the scene's reference value of each metric is the mean of the
+three, and half their range is the reference's dither: the spread that the regulation's
+pulse skipping (a pulse fires or not) puts on one run, which no step or tolerance removes."""
 
-ERROR_COLUMNS = ("err_charge_deficit_pp", "err_v_c_peak_rel", "err_stroke_rel")
+ENSEMBLE = {"reference": 0.0, "reference+1mV": NUDGE_V, "reference-1mV": -NUDGE_V}
+"""The reference runs (preset label → change of the warm start's V_C [V])."""
+
+STROKE_FLOOR_UM = 1.0
+"""Least stroke a stroke error is taken relative to [µm]: ``err_stroke_floored`` is
+|stroke − reference| / max(reference, 1 µm). The paper gives its strokes to the micrometre
+(82 µm); below 1 µm an actuator is stalled (the 3.0 V cell's scene: 0.11 µm, V_C stuck
+near 125 V) and a relative error of its residual ripple says nothing a user can act on,
+so there the error counts in micrometres. ``err_stroke_rel`` (no floor) and
+``err_stroke_um`` are reported beside it; above 1 µm all agree."""
+
+ERROR_COLUMNS = ("err_charge_deficit_pp", "err_v_c_peak_rel", "err_stroke_floored")
+"""The scored errors: budgets, verdicts, the ladder and the Pareto plot use these."""
 
 COLUMNS = [
     "group",
@@ -97,6 +119,8 @@ COLUMNS = [
     "charge_deficit_pp",
     "stroke_um",
     *ERROR_COLUMNS,
+    "err_stroke_rel",
+    "err_stroke_um",
     "speedup_vs_accurate",
     "speedup_vs_naive",
     "error",
@@ -225,7 +249,10 @@ def grid_cases(scenes: dict[str, Scene]) -> list[Case]:
         tight = _steady(sc, tolerance=REFERENCE_TOLERANCE)
         cases.append(Case("grid", tight, "device", "reference"))
         cases.append(Case("grid", tight, "device", "reference/2"))
-        cases.append(Case("grid", tight, "device", "reference+1mV", "V_C of the warm start +1 mV"))
+        for label, nudge in ENSEMBLE.items():
+            if nudge:
+                what = f"V_C of the warm start {nudge * 1e3:+g} mV"
+                cases.append(Case("grid", tight, "device", label, what))
         cases.append(Case("grid", _naive(sc), "device", "naive", "defaults, save all, 5 periods"))
         for preset in ("accurate", "fast"):
             cases.append(Case("grid", s, "device", preset))
@@ -313,10 +340,10 @@ def run_case(case: Case) -> dict[str, Any]:
         preset = circuit.PRESETS["reference"].halved()
         sc = dataclasses.replace(sc, preset="reference")
         options = dict(case.options)
-    elif case.preset == "reference+1mV":
+    elif case.preset in ENSEMBLE:
         sc = dataclasses.replace(sc, preset="reference")
         options = dict(case.options)
-        nudge = NUDGE_V
+        nudge = ENSEMBLE[case.preset]
     else:
         if case.preset in circuit.PRESETS:
             sc = dataclasses.replace(sc, preset=case.preset)  # type: ignore[arg-type]
@@ -455,7 +482,7 @@ def _warm_worker() -> None:
 
 def _cost_guess(case: Case) -> float:
     """A rough cost for scheduling the longest cases first [s]."""
-    cost = {"reference/2": 200.0, "reference": 80.0, "reference+1mV": 80.0, "naive": 45.0}.get(
+    cost = {"reference/2": 200.0, **dict.fromkeys(ENSEMBLE, 80.0), "naive": 45.0}.get(
         case.preset, 5.0
     )
     if case.fidelity == "reduced":
@@ -472,20 +499,73 @@ def _find(rows: list[dict[str, Any]], **match: str) -> dict[str, Any] | None:
     return None
 
 
+REFERENCE_METRICS = ("charge_deficit_pp", "v_c_peak_V", "stroke_um")
+
+
+def _members(rows: list[dict[str, Any]], scene: str) -> list[dict[str, Any]]:
+    """The reference runs of a scene that succeeded."""
+    found = (_find(rows, group="grid", scene=scene, fidelity="device", preset=p) for p in ENSEMBLE)
+    return [r for r in found if r is not None]
+
+
+def reference_values(rows: list[dict[str, Any]], scene: str) -> dict[str, float] | None:
+    """A scene's reference: the mean of each metric over its reference runs (the warm start
+    as it is and nudged by ±1 mV, :data:`ENSEMBLE`), with ``members`` their count; None
+    when none ran."""
+    members = _members(rows, scene)
+    if not members:
+        return None
+    out: dict[str, float] = {"members": float(len(members))}
+    for key in REFERENCE_METRICS:
+        values = [r[key] for r in members if r.get(key) is not None]
+        if len(values) == len(members):
+            out[key] = sum(values) / len(values)
+    return out
+
+
+def _errors(row: dict[str, Any], ref: dict[str, float]) -> dict[str, float]:
+    """The error columns of a row against reference values (a dict with the metrics)."""
+    out = {
+        "err_charge_deficit_pp": abs(row["charge_deficit_pp"] - ref["charge_deficit_pp"]),
+        "err_v_c_peak_rel": abs(row["v_c_peak_V"] / ref["v_c_peak_V"] - 1.0),
+    }
+    if row.get("stroke_um") is not None and ref.get("stroke_um"):
+        diff = abs(row["stroke_um"] - ref["stroke_um"])
+        out["err_stroke_um"] = diff
+        out["err_stroke_rel"] = diff / abs(ref["stroke_um"])
+        out["err_stroke_floored"] = diff / max(abs(ref["stroke_um"]), STROKE_FLOOR_UM)
+    return out
+
+
+def dither(rows: list[dict[str, Any]], scene: str) -> dict[str, float] | None:
+    """Half the range of the error columns over a scene's reference runs: how far one run
+    of the reference may sit from the ensemble's mean by the regulation's pulse skipping
+    alone; None with fewer than two members."""
+    ref = reference_values(rows, scene)
+    members = _members(rows, scene)
+    if ref is None or len(members) < 2 or not all(k in ref for k in REFERENCE_METRICS[:2]):
+        return None
+    half = {
+        k: ref[k] + (max(r[k] for r in members) - min(r[k] for r in members)) / 2
+        for k in REFERENCE_METRICS
+        if k in ref
+    }
+    return _errors(half, ref)
+
+
 def fill_errors(rows: list[dict[str, Any]]) -> None:
-    """Errors against each scene's reference, and the speed ratios, in place."""
+    """Errors against each scene's reference (the ensemble's mean), and the speed ratios,
+    in place."""
+    refs = {r["scene"]: reference_values(rows, r["scene"]) for r in rows if r["group"] == "grid"}
     for row in rows:
         if row["group"] != "grid" or row.get("error"):
             continue
         match = {"group": "grid", "scene": row["scene"], "fidelity": "device"}
-        ref = _find(rows, **match, preset="reference")
+        ref = refs.get(row["scene"])
         acc = _find(rows, **match, preset="accurate")
         naive = _find(rows, **match, preset="naive")
-        if ref is not None:
-            row["err_charge_deficit_pp"] = abs(row["charge_deficit_pp"] - ref["charge_deficit_pp"])
-            row["err_v_c_peak_rel"] = abs(row["v_c_peak_V"] / ref["v_c_peak_V"] - 1.0)
-            if row.get("stroke_um") is not None and ref.get("stroke_um"):
-                row["err_stroke_rel"] = abs(row["stroke_um"] / ref["stroke_um"] - 1.0)
+        if ref is not None and "v_c_peak_V" in ref:
+            row.update(_errors(row, ref))
         if acc is not None and row.get("wall_s"):
             row["speedup_vs_accurate"] = acc["wall_s"] / row["wall_s"]
         if naive is not None and row.get("wall_s"):
@@ -498,7 +578,7 @@ def rungs(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     keys = sorted({(r["fidelity"], r["preset"]) for r in rows if r["group"] == "grid"})
     scenes = {r["scene"] for r in rows if r["group"] == "grid"}
     for fidelity, preset in keys:
-        if preset in ("reference", "reference/2", "reference+1mV", "naive"):
+        if preset in ("reference/2", "naive", *ENSEMBLE):
             continue
         mine = [
             r
@@ -531,7 +611,7 @@ def rungs(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def targets(rows: list[dict[str, Any]], rung_list: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The issue's targets table against what this bench measured."""
-    ngspice = [r for r in rung_list if r["fidelity"] in ("device", "switch") and r["scenes"]]
+    ngspice = [r for r in rung_list if r["fidelity"] != "reduced" and r["scenes"]]
     fastest = max(ngspice, key=lambda r: r["speedup_vs_accurate"], default=None)
     chosen = {
         "accurate": next(
@@ -575,23 +655,38 @@ def targets(rows: list[dict[str, Any]], rung_list: list[dict[str, Any]]) -> list
 
 
 def convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Reference against the halved reference, per scene, against a tenth of the accurate
-    budgets (the issue's convergence criterion)."""
+    """The halved reference against the reference from the same warm start, per scene,
+    against a tenth of the accurate budgets (the issue's convergence criterion), and against
+    the reference's dither (:func:`dither`).
+
+    ``verdict`` is ``yes`` when every change is within a tenth of the budget, ``within
+    dither`` when each is within the larger of that and the dither (halving the step moves
+    the result no more than a 1 mV change of the start does: the step's error is below what
+    the regulation lets any run resolve), else ``NO``."""
     out = []
     for row in rows:
         if row["group"] != "grid" or row["preset"] != "reference/2" or row.get("error"):
             continue
+        same = _find(rows, group="grid", scene=row["scene"], preset="reference")
+        if same is None:
+            continue
         tenth = {c: BUDGETS["accurate"][c] / 10 for c in ERROR_COLUMNS}
-        values = {c: row.get(c) for c in ERROR_COLUMNS}
-        nudged = _find(rows, group="grid", scene=row["scene"], preset="reference+1mV")
-        floor = {c: None if nudged is None else nudged.get(c) for c in ERROR_COLUMNS}
+        changes = _errors(row, same)
+        values = {c: changes.get(c) for c in ERROR_COLUMNS}
+        spread = dither(rows, row["scene"]) or {}
+        floor = {c: spread.get(c) for c in ERROR_COLUMNS}
+        ok = all(v is not None and v <= tenth[c] for c, v in values.items())
+        loose = all(
+            v is not None and v <= max(tenth[c], floor[c] or 0.0) for c, v in values.items()
+        )
         out.append(
             {
                 "scene": row["scene"],
                 "values": values,
                 "limits": tenth,
                 "floor": floor,
-                "ok": all(v is not None and v <= tenth[c] for c, v in values.items()),
+                "ok": ok,
+                "verdict": "yes" if ok else "within dither" if loose else "NO",
             }
         )
     return out
@@ -746,10 +841,16 @@ def readme_text(
         ),
         "",
         (
-            "Errors are against each scene's reference (device models, preset `reference`): charge "
-            "deficit absolute in percentage points of the target, V_C peak and stroke relative. "
-            "The reduced model's one-time characterisation (ngspice runs of the device models, "
-            "cached on disk) is in `calibration_s`, not in its `wall_s`."
+            "Errors are against each scene's reference: the mean of three runs of the device "
+            "models at preset `reference` (the warm start's V_C as it is and "
+            f"±{NUDGE_V * 1e3:g} mV: regulation by pulse skipping makes one run a sample of a "
+            "spread, shown below as the dither). Charge deficit absolute in percentage points "
+            "of the target, V_C peak relative; stroke relative to the reference stroke or "
+            f"{STROKE_FLOOR_UM:g} µm, whichever is larger (`err_stroke_floored`; the strictly "
+            "relative `err_stroke_rel` and the absolute `err_stroke_um` are in results.csv: "
+            "they differ only on a stalled actuator). The reduced model's one-time "
+            "characterisation (ngspice runs of the device models, cached on disk) is in "
+            "`calibration_s`, not in its `wall_s`."
         ),
         "",
         f"Scenes: {', '.join(scenes)}.",
@@ -767,7 +868,7 @@ def readme_text(
         cells = [
             f"{_pct(e['err_charge_deficit_pp'], 1.0)} (≤ {b['err_charge_deficit_pp']:g})",
             f"{_pct(e['err_v_c_peak_rel'])} (≤ {b['err_v_c_peak_rel'] * 100:g})",
-            f"{_pct(e['err_stroke_rel'])} (≤ {b['err_stroke_rel'] * 100:g})",
+            f"{_pct(e['err_stroke_floored'])} (≤ {b['err_stroke_floored'] * 100:g})",
             (
                 f"{t['speed_worst']:.1f}x vs {t['speed_versus']} (≥ {t['speed_least']:g}x; "
                 f"median {t['speed_median']:.1f}x)"
@@ -792,7 +893,7 @@ def readme_text(
         e = r["errors"]
         lines.append(
             f"| {r['fidelity']} | {r['preset']} | {_pct(e['err_charge_deficit_pp'], 1.0)} | "
-            f"{_pct(e['err_v_c_peak_rel'])} | {_pct(e['err_stroke_rel'])} | "
+            f"{_pct(e['err_v_c_peak_rel'])} | {_pct(e['err_stroke_floored'])} | "
             f"{r['speedup_vs_accurate']:.1f}x | {r['scenes']} | {r['failed']} |"
         )
     lines += [
@@ -800,16 +901,18 @@ def readme_text(
         "## Has the reference converged?",
         "",
         (
-            "The reference rerun with its step cap and tolerances halved (`reference/2`), "
-            "against a tenth of the `accurate` budgets; beside it, how far the same reference "
-            f"moves when only the warm start's V_C is raised by {NUDGE_V * 1e3:g} mV "
-            "(`reference+1mV`): the floor that pulse-skipping regulation sets (a pulse fires "
-            "or it does not), which no step or tolerance can go below."
+            "How far the reference moves when its step cap and tolerances are halved "
+            "(`reference/2` against `reference`, the same warm start), against a tenth of the "
+            "`accurate` budgets; beside it, the reference's dither: half the range of its three "
+            f"runs whose warm starts differ by ±{NUDGE_V * 1e3:g} mV in V_C, the spread "
+            "that pulse-skipping regulation (a pulse fires or it does not) puts on any one "
+            "run, which no step or tolerance can go below. `within dither`: halving moved "
+            "the result no more than that."
         ),
         "",
         (
             "| scene | charge deficit [pp] | V_C peak [%] | stroke [%] | converged | "
-            "+1 mV moves deficit / V_C peak / stroke by |"
+            "dither of deficit / V_C peak / stroke |"
         ),
         "|---|---|---|---|---|---|",
     ]
@@ -818,11 +921,12 @@ def readme_text(
         lines.append(
             f"| {c['scene']} | {_pct(v['err_charge_deficit_pp'], 1.0, '.4f')} "
             f"(≤ {lim['err_charge_deficit_pp']:g}) | {_pct(v['err_v_c_peak_rel'], 100, '.4f')} "
-            f"(≤ {lim['err_v_c_peak_rel'] * 100:g}) | {_pct(v['err_stroke_rel'], 100, '.4f')} "
-            f"(≤ {lim['err_stroke_rel'] * 100:g}) | {'yes' if c['ok'] else 'NO'} | "
+            f"(≤ {lim['err_v_c_peak_rel'] * 100:g}) | "
+            f"{_pct(v['err_stroke_floored'], 100, '.4f')} "
+            f"(≤ {lim['err_stroke_floored'] * 100:g}) | {c['verdict']} | "
             f"{_pct(fl['err_charge_deficit_pp'], 1.0, '.4f')} pp / "
             f"{_pct(fl['err_v_c_peak_rel'], 100, '.4f')} % / "
-            f"{_pct(fl['err_stroke_rel'], 100, '.4f')} % |"
+            f"{_pct(fl['err_stroke_floored'], 100, '.4f')} % |"
         )
     lines += ["", "## Grid, per scene", ""]
     lines += _row_table(
@@ -839,6 +943,7 @@ def readme_text(
             "charge_deficit_pp",
             "stroke_um",
             *ERROR_COLUMNS,
+            "err_stroke_rel",
             "speedup_vs_accurate",
         ],
     )

@@ -226,19 +226,21 @@ def pareto_png(rows: list[dict[str, object]]) -> bytes:
     panels = [
         ("err_charge_deficit_pp", "charge deficit error [pp]", 1.0),
         ("err_v_c_peak_rel", "V_C peak error [%]", 100.0),
-        ("err_stroke_rel", "stroke error [%]", 100.0),
+        ("err_stroke_floored", "stroke error [% of max(stroke, 1 µm)]", 100.0),
     ]
     budgets = {
         "err_charge_deficit_pp": (0.2, 1.0),
         "err_v_c_peak_rel": (0.3, 1.0, 2.0),
-        "err_stroke_rel": (0.5, 2.0),
+        "err_stroke_floored": (0.5, 2.0),
     }
     grid = [r for r in rows if r.get("group") == "grid" and not r.get("error")]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.8), constrained_layout=True)
-    markers = {"device": "o", "switch": "s", "reduced": "^"}
+    markers = {"device": "o", "switch": "s", "averaged": "D", "reduced": "^"}
     colours = {
         "reference": "black",
         "reference/2": "tab:gray",
+        "reference+1mV": "dimgray",
+        "reference-1mV": "dimgray",
         "naive": "tab:red",
         "accurate": "tab:blue",
         "fast": "tab:orange",

@@ -41,6 +41,9 @@ def grid() -> list[dict[str, object]]:
     for scene, shift in (("a", 0.0), ("b", 1.0)):
         rows += [
             row(scene, "device", "reference", 100.0, 220.0, 0.0, 100.0),
+            # the nudged runs straddle it: the ensemble's mean is the plain reference's
+            row(scene, "device", "reference+1mV", 100.0, 220.2, -0.09, 100.3),
+            row(scene, "device", "reference-1mV", 100.0, 219.8, 0.09, 99.7),
             row(scene, "device", "reference/2", 200.0, 220.01, -0.0045, 100.01),
             row(scene, "device", "naive", 60.0, 219.0, 0.45, 99.0),
             row(
@@ -108,6 +111,56 @@ def test_convergence_compares_the_halved_reference_with_a_tenth_of_the_budgets()
     # 0.0045 pp <= 0.02, 0.01/220 = 0.0045 % <= 0.03 %, 0.01 % <= 0.05 %
     assert all(c["ok"] for c in conv)
     assert conv[0]["limits"]["err_charge_deficit_pp"] == pytest.approx(0.02)
+    assert all(c["verdict"] == "yes" for c in conv)
+
+
+def test_the_reference_is_the_mean_of_its_nudged_runs_and_their_spread_is_the_dither() -> None:
+    rows = grid()
+    plain = next(r for r in rows if r["scene"] == "a" and r["preset"] == "reference")
+    plain["v_c_peak_V"] = 220.3  # the plain run off centre: mean (220.3 + 220.2 + 219.8)/3
+    bench.fill_errors(rows)
+    ref = bench.reference_values(rows, "a")
+    assert ref is not None and ref["members"] == 3
+    assert ref["v_c_peak_V"] == pytest.approx(660.3 / 3)
+    acc = next(r for r in rows if r["scene"] == "a" and r["preset"] == "accurate")
+    assert acc["err_v_c_peak_rel"] == pytest.approx(abs(219.8 / (660.3 / 3) - 1))
+    spread = bench.dither(rows, "a")
+    assert spread is not None
+    assert spread["err_v_c_peak_rel"] == pytest.approx(0.25 / (660.3 / 3))  # half of 0.5 V
+    assert spread["err_charge_deficit_pp"] == pytest.approx(0.09)
+    # a scene with one reference run has no dither, and the run is its own reference
+    lone = [r for r in grid() if r["scene"] == "b" and "1mV" not in str(r["preset"])]
+    assert bench.dither(lone, "b") is None
+    assert bench.reference_values(lone, "b")["members"] == 1  # type: ignore[index]
+
+
+def test_halving_within_the_dither_is_converged_within_dither_not_converged() -> None:
+    rows = grid()
+    half = next(r for r in rows if r["scene"] == "a" and r["preset"] == "reference/2")
+    half["v_c_peak_V"] = 220.1  # 0.045 % moved: over a tenth of 0.3 %, under the 0.09 % dither
+    half["charge_deficit_pp"] = -0.045
+    bench.fill_errors(rows)
+    conv = {c["scene"]: c for c in bench.convergence(rows)}
+    assert conv["a"]["verdict"] == "within dither" and not conv["a"]["ok"]
+    half["v_c_peak_V"] = 220.5  # 0.23 %: more than the dither
+    half["charge_deficit_pp"] = -0.23
+    bench.fill_errors(rows)
+    conv = {c["scene"]: c for c in bench.convergence(rows)}
+    assert conv["a"]["verdict"] == "NO"
+
+
+def test_a_stalled_stroke_counts_in_micrometres_below_the_floor() -> None:
+    rows = grid()
+    for r in rows:
+        if r["scene"] == "a":
+            r["stroke_um"] = 0.10 if str(r["preset"]).startswith("reference") else 0.12
+    bench.fill_errors(rows)
+    acc = next(r for r in rows if r["scene"] == "a" and r["preset"] == "accurate")
+    assert acc["err_stroke_rel"] == pytest.approx(0.2)  # 20 % of a 0.1 µm ripple
+    assert acc["err_stroke_um"] == pytest.approx(0.02)
+    assert acc["err_stroke_floored"] == pytest.approx(0.02 / bench.STROKE_FLOOR_UM)
+    big = next(r for r in rows if r["scene"] == "b" and r["preset"] == "accurate")
+    assert big["err_stroke_floored"] == pytest.approx(big["err_stroke_rel"])  # 100 µm stroke
 
 
 def test_results_csv_has_the_required_columns_and_one_row_per_run() -> None:
@@ -123,10 +176,12 @@ def test_results_csv_has_the_required_columns_and_one_row_per_run() -> None:
         "err_charge_deficit_pp",
         "err_v_c_peak_rel",
         "err_stroke_rel",
+        "err_stroke_floored",
+        "err_stroke_um",
         "speedup_vs_accurate",
     ):
         assert column in parsed[0]
-    assert float(parsed[3]["speedup_vs_accurate"]) == pytest.approx(1.0)
+    assert float(parsed[5]["speedup_vs_accurate"]) == pytest.approx(1.0)
 
 
 def test_ladder_json_round_trips_into_rungs_for_auto() -> None:
