@@ -660,9 +660,10 @@ def convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     the reference's dither (:func:`dither`).
 
     ``verdict`` is ``yes`` when every change is within a tenth of the budget, ``within
-    dither`` when each is within the larger of that and the dither (halving the step moves
-    the result no more than a 1 mV change of the start does: the step's error is below what
-    the regulation lets any run resolve), else ``NO``."""
+    dither`` when each is within the larger of that and the full range of the reference's
+    three runs (twice the dither: halving the step moves the result no more than a 1 mV
+    change of the start does, so the step's error is below what the regulation lets any
+    run resolve), else ``NO``."""
     out = []
     for row in rows:
         if row["group"] != "grid" or row["preset"] != "reference/2" or row.get("error"):
@@ -677,7 +678,7 @@ def convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         floor = {c: spread.get(c) for c in ERROR_COLUMNS}
         ok = all(v is not None and v <= tenth[c] for c, v in values.items())
         loose = all(
-            v is not None and v <= max(tenth[c], floor[c] or 0.0) for c, v in values.items()
+            v is not None and v <= max(tenth[c], 2.0 * (floor[c] or 0.0)) for c, v in values.items()
         )
         out.append(
             {
@@ -907,7 +908,7 @@ def readme_text(
             f"runs whose warm starts differ by ±{NUDGE_V * 1e3:g} mV in V_C, the spread "
             "that pulse-skipping regulation (a pulse fires or it does not) puts on any one "
             "run, which no step or tolerance can go below. `within dither`: halving moved "
-            "the result no more than that."
+            "the result no more than the full range of those three runs (twice the dither)."
         ),
         "",
         (

@@ -137,8 +137,8 @@ def test_the_reference_is_the_mean_of_its_nudged_runs_and_their_spread_is_the_di
 def test_halving_within_the_dither_is_converged_within_dither_not_converged() -> None:
     rows = grid()
     half = next(r for r in rows if r["scene"] == "a" and r["preset"] == "reference/2")
-    half["v_c_peak_V"] = 220.1  # 0.045 % moved: over a tenth of 0.3 %, under the 0.09 % dither
-    half["charge_deficit_pp"] = -0.045
+    half["v_c_peak_V"] = 220.3  # 0.14 %: over a tenth of 0.3 %, within the 0.18 % range
+    half["charge_deficit_pp"] = -0.14
     bench.fill_errors(rows)
     conv = {c["scene"]: c for c in bench.convergence(rows)}
     assert conv["a"]["verdict"] == "within dither" and not conv["a"]["ok"]
