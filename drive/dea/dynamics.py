@@ -287,7 +287,9 @@ def reference_drive(
     v_c = np.where(
         high,
         amplitude_V + (v_lo - amplitude_V) * np.exp(-phase / tau),
-        v_hi * np.exp(-(phase - t_high) / tau),
+        # clipped: np.where evaluates both branches, and with τ of nanoseconds the
+        # unclipped exponent of the charging half overflows
+        v_hi * np.exp(-np.maximum(phase - t_high, 0.0) / tau),
     )
     v_term = np.where(high, amplitude_V, 0.0)
     current = (v_term - v_c) / params.electrode_resistance_ohm

@@ -125,3 +125,15 @@ def test_steady_stroke_takes_one_period_sampled_without_its_endpoint(
     assert stroke == pytest.approx(dynamics.reference_stroke(PAPER, paper_oscillator), rel=1e-3)
     with pytest.raises(InputError, match="at least one period"):
         paper_oscillator.steady_stroke(t[: len(t) // 2], v_c[: len(t) // 2], 86.0)
+
+
+def test_reference_drive_of_a_nanosecond_rc_is_a_square_wave_without_overflow() -> None:
+    # 1 kΩ x 0.1 nF: tau = 100 ns, 58,000 tau per half period (the stress grid's corner);
+    # pytest turns numpy's overflow warning into an error
+    import dataclasses
+
+    fast = dataclasses.replace(PAPER, electrode_resistance_ohm=1e3, capacitance_F=0.1e-9)
+    period = 1 / 86.0
+    t = np.array([5e-6, period / 4, period / 2 + 5e-6, 3 * period / 4])  # 50 tau past edges
+    _, v_c, _ = dynamics.reference_drive(fast, t)
+    assert v_c == pytest.approx([220.0, 220.0, 0.0, 0.0], abs=1e-6)
