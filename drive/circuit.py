@@ -242,13 +242,10 @@ MCU_CLOCK_HZ = 50e6
 "MCU as a device" comparison only."""
 
 
-def build_circuit(
-    scene: Scene, cycles: int = 1, *, idle_channels: bool = False, mcu_clock: bool = False
-) -> Circuit:
-    """The PySpice top level of a scene (without the inlined libraries), for ``cycles``
-    actuation cycles (the PWM carrier has one source per cycle). See :func:`build_deck`
-    for the keyword switches."""
-    c = Circuit(f"drive-sim {scene.name}")
+def add_supply(c: Circuit, scene: Scene) -> None:
+    """The shared rail of a scene on ``c``: the cell (``XB``, EMF behind its internal
+    resistance), the sense source ``Vcs`` (the cell current, ``i(vcs)``), the 10 µF
+    capacitor with its ESR on ``vbus``, and the MCU supply ``Xsup`` onto ``vdd``."""
     cell = scene.cell
     c.X(
         "B",
@@ -274,7 +271,25 @@ def build_circuit(
         )
     else:
         c.X("sup", "mcu_supply_cell", "vbus", "vdd", c.gnd, imcu=mcu.supply_current_A)
-    period = scene.period_s
+
+
+def add_timing(c: Circuit, scene: Scene, channel: Channel) -> None:
+    """A channel's charge window ``chgk`` and discharge window ``disk`` (0/1 PULSE
+    sources, one period each)."""
+    k = channel.id
+    tm = channel_timing(scene, channel)
+    _pulse(c, f"chg{k}", f"chg{k}", tm.start_s, tm.charge_window_s, scene.period_s)
+    _pulse(c, f"dis{k}", f"dis{k}", tm.discharge_start_s, tm.discharge_on_s, scene.period_s)
+
+
+def build_circuit(
+    scene: Scene, cycles: int = 1, *, idle_channels: bool = False, mcu_clock: bool = False
+) -> Circuit:
+    """The PySpice top level of a scene (without the inlined libraries), for ``cycles``
+    actuation cycles (the PWM carrier has one source per cycle). See :func:`build_deck`
+    for the keyword switches."""
+    c = Circuit(f"drive-sim {scene.name}")
+    add_supply(c, scene)
     if mcu_clock:
         half = 0.5 / MCU_CLOCK_HZ
         c.raw_spice += (
@@ -290,12 +305,10 @@ def build_circuit(
         _channel_instance(c, k, **scene.parts.channel_params())
     for ch in scene.active_channels:
         k = ch.id
-        tm = channel_timing(scene, ch)
         # the carrier starts PWM_OFFSET_S after the window opens, so its edges never
         # coincide with the window's
         c.raw_spice += "\n".join(pwm_carrier_lines(scene, ch, cycles)) + "\n"
-        _pulse(c, f"chg{k}", f"chg{k}", tm.start_s, tm.charge_window_s, period)
-        _pulse(c, f"dis{k}", f"dis{k}", tm.discharge_start_s, tm.discharge_on_s, period)
+        add_timing(c, scene, ch)
         _channel_instance(
             c,
             k,
