@@ -1,8 +1,9 @@
 """The fidelity ladder: which level and preset a scene runs at under ``fidelity = "auto"``.
 
-Levels, cheapest first:
+Levels, cheapest first (:data:`LEVELS`):
 
 * ``reduced``: the per-pulse energy map in Python (:mod:`drive.reduced`);
+* ``averaged``: ngspice with each flyback averaged over its PWM period (:mod:`drive.averaged`);
 * ``switch``: ngspice with simplified switches and diodes (``spice/switch/``);
 * ``device``: ngspice with the full device models (``spice/``).
 
@@ -12,7 +13,9 @@ within the scene's :class:`~drive.scene.Tolerance` for the outputs the scene ask
 measured errors ship with the package (``drive/data/ladder.json``, written by a full bench
 run: ``drive-sim bench`` writes ``reports/bench/ladder.json``, which is copied here). A scene
 that asks for part stress or an energy audit always gets device models: only they resolve
-the drain spike, the diode's breakdown and the rail's branch currents.
+the drain spike, the diode's breakdown and the rail's branch currents. A level that was not
+benchmarked (no rung in the data) is never chosen, nor is a rung of a level this version
+does not know.
 """
 
 from __future__ import annotations
@@ -23,6 +26,10 @@ from importlib import resources
 from typing import Any
 
 from drive.scene import Scene
+
+LEVELS = ("reduced", "averaged", "switch", "device")
+"""The fidelity levels, cheapest and coarsest first; rungs of equal measured speed are taken
+in this order."""
 
 METRICS = {
     "charge_deficit": ("err_charge_deficit_pp", "charge_deficit_pp", "pp"),
@@ -60,7 +67,8 @@ class Rung:
 
 
 def load_rungs(data: dict[str, Any] | None = None) -> list[Rung]:
-    """The measured rungs, fastest first (from the package's ``data/ladder.json``)."""
+    """The measured rungs of the known levels (:data:`LEVELS`), fastest first (from the
+    package's ``data/ladder.json``)."""
     if data is None:
         try:
             text = (resources.files("drive") / "data" / "ladder.json").read_text()
@@ -76,8 +84,9 @@ def load_rungs(data: dict[str, Any] | None = None) -> list[Rung]:
             scenes=int(r["scenes"]),
         )
         for r in data.get("rungs", [])
+        if r.get("fidelity") in LEVELS
     ]
-    return sorted(rungs, key=lambda r: -r.speedup_vs_accurate)
+    return sorted(rungs, key=lambda r: (-r.speedup_vs_accurate, LEVELS.index(r.fidelity)))
 
 
 def asked_metrics(scene: Scene) -> list[str]:
@@ -112,7 +121,7 @@ def choose(scene: Scene, rungs: list[Rung] | None = None, *, keep_preset: bool =
         )
     if scene.preset == "reference":
         return Choice("device", "reference", "the scene asks for the reference preset")
-    rungs = load_rungs() if rungs is None else rungs
+    rungs = load_rungs() if rungs is None else [r for r in rungs if r.fidelity in LEVELS]
     if not rungs:
         return Choice(
             "device",

@@ -125,3 +125,39 @@ def test_scenes_unlike_the_benchs_get_device_models() -> None:
     reference = dataclasses.replace(loose, preset="reference")
     choice = ladder.choose(reference, RUNGS)
     assert (choice.fidelity, choice.preset) == ("device", "reference")
+
+
+def test_ladder_orders_levels_and_ignores_unknown_ones() -> None:
+    assert ladder.LEVELS == ("reduced", "averaged", "switch", "device")
+    errors = {"err_charge_deficit_pp": 0.1, "err_v_c_peak_rel": 0.001, "err_stroke_rel": 0.01}
+    data = {
+        "rungs": [
+            {"fidelity": f, "preset": p, "errors": errors, "speedup_vs_accurate": s, "scenes": 7}
+            for f, p, s in (
+                ("device", "accurate", 1.0),
+                ("averaged", "accurate", 60.0),
+                ("hologram", "fast", 900.0),  # a level this version does not know
+                ("switch", "fast", 60.0),
+            )
+        ]
+    }
+    rungs = ladder.load_rungs(data)
+    assert [(r.fidelity, r.preset) for r in rungs] == [
+        ("averaged", "accurate"),  # as fast as switch/fast, and cheaper in LEVELS
+        ("switch", "fast"),
+        ("device", "accurate"),
+    ]
+    base = scene.resolve("paper-demo")
+    loose = dataclasses.replace(
+        base,
+        outputs=dataclasses.replace(base.outputs, stress=False),
+        tolerance=scene.Tolerance(charge_deficit_pp=1.0, v_c_peak_rel=0.01, stroke_rel=0.02),
+    )
+    choice = ladder.choose(loose, rungs)
+    assert (choice.fidelity, choice.preset) == ("averaged", "accurate")
+    assert "averaged/accurate" in choice.reason
+    # without an averaged rung (not benchmarked) it is never chosen
+    fewer = [r for r in rungs if r.fidelity != "averaged"]
+    assert ladder.choose(loose, fewer).fidelity == "switch"
+    unknown = Rung("hologram", "fast", errors, 900.0, 7)
+    assert ladder.choose(loose, [unknown, *fewer]).fidelity == "switch"
