@@ -43,9 +43,11 @@ from __future__ import annotations
 import bisect
 import dataclasses
 import hashlib
+import itertools
 import json
 import math
 import os
+import struct
 import threading
 import time
 from collections.abc import Callable
@@ -154,6 +156,19 @@ period (2.5e-4 at 250 kHz)."""
 MAX_SKIP_POWER = 12
 """Quiet stretches (no pulse while the comparator holds) are stepped in jumps of up to
 2**this PWM periods [1]."""
+
+PRUNE_MARGIN_V = 1e-6
+"""How far below the comparator's lower threshold (vlow) the whole state must lie after a
+quiet jump for the longer jumps to be passed over untried [V].
+
+Why they would fail: between pulses the state follows x' = A x with A Metzler (its
+off-diagonal entries, the conductances between the nodes over their capacitances, are
+≥ 0) and with row sums ≤ 0 (the only paths to ground are leaks), so every transition
+matrix is ≥ 0 with row sums ≤ 1: the sense node after any longer jump is a weighted mean of
+the state's three voltages, with weights summing to ≤ 1, and cannot exceed the largest of
+them (nor 0). A bound, not an estimate: the rounding of the matrices and of a three-term
+product of ~300 V is ~1e-11 V, so a margin well above that leaves every decision as trying
+the jump would make it (a test checks the samples bit for bit); a larger one prunes less."""
 
 
 # Characterisation ----------------------------------------------------------------------------
@@ -552,9 +567,23 @@ def _measure(
 
 
 _LOCK = threading.Lock()
-_MEMO: dict[tuple[Scene, Channel], Characterisation] = {}
-"""Tables this process has read or made, by (scene, channel): building the decks to hash
-them costs ~3 ms, a quarter of a reduced run."""
+_MEMO: dict[tuple[Any, Channel], Characterisation] = {}
+"""Tables this process has read, by (:func:`_model_key` of the scene, channel): building
+the decks to hash them and reading the file costs ~1 ms, a quarter of a reduced run."""
+
+_NOT_IN_MODEL = ("name", "description", "duration", "outputs", "tolerance", "preset", "fidelity")
+"""Scene fields that neither the characterisation decks nor a reduced cycle read: what to
+simulate and report, for how long, and at which level (the decks run at
+:data:`CHAR_PRESET` whatever the scene's preset)."""
+
+_MODEL_FIELDS = tuple(f.name for f in dataclasses.fields(Scene) if f.name not in _NOT_IN_MODEL)
+
+
+def _model_key(scene: Scene) -> tuple[Any, ...]:
+    """The scene's fields that the reduced model depends on (all but :data:`_NOT_IN_MODEL`):
+    a warm start of a device-level run and a reduced run of the same scene share the tables
+    and the per-channel set-up."""
+    return tuple(getattr(scene, name) for name in _MODEL_FIELDS)
 
 
 def _digest(pulse_deck: str, dc_deck: str) -> str:
@@ -595,7 +624,8 @@ def characterise(
     and off, D1 reverse). The cache key is a hash of both deck texts, so a change in a
     model file, in the scene's part values or in the tables' grid makes a new entry.
     """
-    known = _MEMO.get((scene, channel))
+    memo_key = (_model_key(scene), channel)
+    known = _MEMO.get(memo_key)
     if known is not None:  # this process has read or made it already
         return known
     pulse_deck, instances, _ = _pulse_deck(scene, channel)
@@ -609,7 +639,7 @@ def characterise(
                     tables = Characterisation.from_json(stored.read_text())
                 except (ValueError, TypeError, KeyError):
                     continue  # unreadable or of another format: make it again
-                _MEMO[(scene, channel)] = tables
+                _MEMO[memo_key] = tables
                 return tables
         if progress:
             progress(
@@ -688,21 +718,67 @@ class _Linear:
         return got
 
 
-def _interp_table(table: tuple[float, ...], x: float) -> float:
-    n = len(table)
+def _grid_at(x: float, top: int) -> tuple[int, float]:
+    """Interval and fraction of a point on a uniform table's grid (in steps), held at the
+    ends: with the table's (value, slope) rows, ``value[i] + f * slope[i]`` is the linear
+    interpolation, and exactly the end value outside."""
     if x <= 0.0:
-        return table[0]
+        return 0, 0.0
     i = int(x)
-    if i >= n - 1:
-        return table[-1]
-    f = x - i
-    return table[i] + f * (table[i + 1] - table[i])
+    if i >= top:
+        return top, 0.0
+    return i, x - i
+
+
+SAMPLE_FIELDS = ("t", "out", "vc", "sn", "vbus", "ip")
+"""What a sample of a reduced run holds, in order: time [s], V_out, V_C, V_sn, V_bus [V] and
+the primary current [A]. A run appends its samples to one flat list of floats, six per
+sample (one ``list +=`` per sample), and turns it into arrays once per cycle."""
+
+_WIDTH = len(SAMPLE_FIELDS)
+
+
+def _rows(rec: list[float]) -> np.ndarray:
+    """Flat samples (:data:`SAMPLE_FIELDS` per sample) as an array of one row per sample."""
+    # struct packs the floats about twice as fast as numpy converts a list
+    return np.frombuffer(struct.pack(f"{len(rec)}d", *rec), dtype=float).reshape(-1, _WIDTH)
+
+
+def _slopes(table: tuple[float, ...]) -> list[float]:
+    """Per interval of a uniform table, the difference to the next value (0 past the last,
+    so that the end value is held: :func:`_grid_at`)."""
+    return [table[i + 1] - table[i] for i in range(len(table) - 1)] + [0.0]
+
+
+_SETUPS: dict[tuple[Any, ...], dict[str, Any]] = {}
+"""Per-channel set-ups this process has built (matrix exponentials, tables, the discharge
+path; ~1 ms), by (:func:`_model_key`, channel, characterisation): the state of a run is
+not in them. At most :data:`_SETUPS_KEPT`, the oldest dropped first."""
+
+_SETUPS_KEPT = 32
 
 
 class _Channel:
     """One channel's reduced run: cycles of charge pulses, hold and discharge."""
 
     def __init__(self, scene: Scene, ch: Channel, chz: Characterisation) -> None:
+        key = (_model_key(scene), ch, chz)
+        setup = _SETUPS.get(key)
+        if setup is None:
+            self._set_up(scene, ch, chz)
+            with _LOCK:
+                _SETUPS[key] = dict(self.__dict__)
+                while len(_SETUPS) > _SETUPS_KEPT:
+                    del _SETUPS[next(iter(_SETUPS))]
+        else:
+            # read-only from here on (the matrices' cache only grows)
+            self.__dict__.update(setup)
+        self.scene = scene
+        self.ch = ch
+        self.chz = chz
+        self.steps = 0
+
+    def _set_up(self, scene: Scene, ch: Channel, chz: Characterisation) -> None:
         self.scene = scene
         self.ch = ch
         self.chz = chz
@@ -721,8 +797,65 @@ class _Channel:
         self.c_bus = cell.bus_capacitance_F
         self.v_idle_charge = rail_idle_V(scene, discharging=False)
         self.v_idle_dis = rail_idle_V(scene, discharging=True)
-        self.steps = 0
         self._discharge_table()
+        self._slot_maps()
+
+    def _slot_maps(self) -> None:
+        """What every cycle reuses: the transition matrices of a PWM slot's three stretches
+        and of the quiet jumps, the pulse tables as (value, slope) rows per grid interval,
+        and the discharge window's sample times and rail decay."""
+        chz = self.chz
+        lin = self.lin
+        period = chz.pwm_period_s
+        t_on = self.ch.charge.on_time_s
+        self.t_inj = min(max(chz.t_inject_s, t_on), period - 2 * CURRENT_STEP_S)
+        self.p_offset = lin.phi(circuit.PWM_OFFSET_S)
+        # the on-time, on to the charge centroid, on to the end of the slot
+        self.pa = lin.phi(t_on)
+        self.pb = lin.phi(self.t_inj - t_on)
+        self.pc = lin.phi(period - self.t_inj)
+        self.skips = [lin.phi(period * 2**k) for k in range(MAX_SKIP_POWER + 1)]
+        iso, iso_r = chz.q_iso_C, chz.qr_iso_C
+        # per grid interval: (low rail, middle rail) and (middle, high) pairs of the isolated
+        # pulse's charge and rail charge, and the follow-on pulse's minus the isolated one's
+        # at the middle rail, each a value and a slope
+        tables = {
+            "q0": iso[0],
+            "q1": iso[1],
+            "q2": iso[2],
+            "r0": iso_r[0],
+            "r1": iso_r[1],
+            "r2": iso_r[2],
+            "qf": chz.q_follow_C,
+            "rf": chz.qr_follow_C,
+        }
+        vals = {k: list(v) for k, v in tables.items()}
+        slopes = {k: _slopes(v) for k, v in tables.items()}
+
+        def rows(names: tuple[str, ...]) -> list[tuple[float, ...]]:
+            return [
+                tuple(x for name in names for x in (vals[name][i], slopes[name][i]))
+                for i in range(chz.points)
+            ]
+
+        self.rows_low = rows(("q0", "q1", "r0", "r1"))
+        self.rows_high = rows(("q1", "q2", "r1", "r2"))
+        self.rows_follow = rows(("qf", "rf"))
+        # shortened pulses: per interval between two on-time fractions (0, the measured
+        # ones, 1), the pulse's charge and rail charge at both ends (none at no on-time)
+        self.partial_points = (0.0, *ON_TIME_FRACTIONS, 1.0)
+        none = tuple(0.0 for _ in range(chz.points))
+        by_fraction = [(none, none), *zip(chz.q_partial_C, chz.qr_partial_C), (iso[1], iso_r[1])]
+        self.rows_partial = []
+        for (q_a, r_a), (q_b, r_b) in itertools.pairwise(by_fraction):
+            cols = [(list(v), _slopes(v)) for v in (q_a, q_b, r_a, r_b)]
+            self.rows_partial.append(
+                [tuple(x for vals, sl in cols for x in (vals[i], sl[i])) for i in range(chz.points)]
+            )
+        on = self.timing.discharge_on_s
+        self.dis_tt = np.linspace(0.0, on, DISCHARGE_SAMPLES + 1)[1:]
+        self.dis_decay = np.exp(-self.dis_tt / lin.tau_rail)
+        self.dis_zero = np.zeros(self.dis_tt.size)
 
     # discharge --------------------------------------------------------------------------
     def _discharge_table(self) -> None:
@@ -760,44 +893,32 @@ class _Channel:
         return v_c + share * self.c_out * (v_out - u) / p["c_dea"]
 
     # one cycle ----------------------------------------------------------------------------
-    def run_cycle(self, st: _State, t0: float, out: dict[str, list[float]]) -> tuple[_State, float]:
-        """Advance ``st`` from the cycle start ``t0`` to the next one, appending samples.
-        Returns the state and the rail's lowest value in the charge window."""
+    def run_cycle(self, st: _State, t0: float, rec: list[float]) -> tuple[_State, float]:
+        """Advance ``st`` from the cycle start ``t0`` to the next one, appending samples to
+        ``rec`` (flat, :data:`SAMPLE_FIELDS` per sample; a sample at or before the last one
+        replaces it). Returns the state and the rail's lowest value in the charge window.
+
+        The hot loop: one pass per PWM slot, everything it reads held in locals, the matrices
+        unpacked into scalars and each sample one ``list +=``.
+        """
         scene = self.scene
         chz = self.chz
         ch = self.ch
         tm = self.timing
-        period = chz.pwm_period_s
-        t_on = ch.charge.on_time_s
-        t_inj = min(max(chz.t_inject_s, t_on), period - 2 * CURRENT_STEP_S)
-        ts, vout, vc, vbus, ip = out["t"], out["out"], out["vc"], out["vbus"], out["ip"]
-        vsn = out["sn"]
         lin = self.lin
-
-        def sample(
-            t: float, s_out: float, s_c: float, s_sn: float, s_bus: float, s_ip: float
-        ) -> None:
-            if ts and t <= ts[-1]:  # the same instant twice: keep the later values
-                ts.pop()
-                vout.pop()
-                vc.pop()
-                vsn.pop()
-                vbus.pop()
-                ip.pop()
-            ts.append(t)
-            vsn.append(s_sn)
-            vout.append(s_out)
-            vc.append(s_c)
-            vbus.append(s_bus)
-            ip.append(s_ip)
-
+        period = chz.pwm_period_s
+        t_inj = self.t_inj
+        delta = CURRENT_STEP_S
         x0, x1, x2, vb = st.v_out, st.v_c, st.v_sn, st.v_bus
         en = st.enabled
-        if not ts or ts[-1] < t0:
-            sample(t0, x0, x1, x2, vb, 0.0)
+        last_t = rec[-_WIDTH] if rec else -math.inf
+        last_ip = rec[-1] if rec else 0.0
+        if not rec or last_t < t0:
+            rec += (t0, x0, x1, x2, vb, 0.0)
+            last_t, last_ip = t0, 0.0
         rail_min = vb
         # to the first slot
-        m = lin.phi(circuit.PWM_OFFSET_S)
+        m = self.p_offset
         vinf = self.v_idle_charge
         x0, x1, x2 = (
             m[0] * x0 + m[1] * x1 + m[2] * x2,
@@ -805,23 +926,27 @@ class _Channel:
             m[6] * x0 + m[7] * x1 + m[8] * x2,
         )
         vb = vinf + (vb - vinf) * m[9]
-        pa = lin.phi(t_on)
-        pb = lin.phi(t_inj - t_on)
-        pc = lin.phi(period - t_inj)
-        skips = [lin.phi(period * 2**k) for k in range(MAX_SKIP_POWER + 1)]
+        a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = self.pa
+        b0, b1, b2, b3, b4, b5, b6, b7, b8, b9 = self.pb
+        c0, c1, c2, c3, c4, c5, c6, c7, c8, c9 = self.pc
+        p3, p4, p5 = self.skips[0][3:6]
+        skips = self.skips
+        sense_rows = [(m[6], m[7], m[8]) for m in skips]
+        spans = [2**k for k in range(MAX_SKIP_POWER + 1)]
         vt = scene.target_voltage_V
         vlow = vt - ch.charge.hysteresis_V
+        # (the bound needs vlow > 0: a weighted mean may reach 0)
+        vlow_sure = vlow - PRUNE_MARGIN_V if vlow > PRUNE_MARGIN_V else -math.inf
         regulate = ch.charge.mode == "regulate"
         n_slots = self.slots if regulate else min(self.slots, ch.charge.burst_pulses or 0)
         if not regulate:
             en = True
         step = chz.v0_step_V
+        top = chz.points - 1
         rails = chz.rails_V
+        rail0 = rails[0]
         rail_step = rails[1] - rails[0]
-        q_iso0, q_iso1, q_iso2 = chz.q_iso_C
-        qr_iso0, qr_iso1, qr_iso2 = chz.qr_iso_C
-        q_fol, qr_fol = chz.q_follow_C, chz.qr_follow_C
-        fracs = ON_TIME_FRACTIONS
+        rows_low, rows_high, rows_follow = self.rows_low, self.rows_high, self.rows_follow
         c_out = self.c_out
         c_bus = self.c_bus
         s0 = t0 + circuit.PWM_OFFSET_S
@@ -829,12 +954,6 @@ class _Channel:
         j = 0
         steps = 0
         total_slots = self.slots
-        delta = CURRENT_STEP_S
-
-        def zero_current(t: float) -> None:
-            if ip[-1] != 0.0:
-                sample(t, x0, x1, x2, vb, 0.0)
-
         while j < total_slots:
             s = s0 + j * period
             steps += 1
@@ -846,100 +965,182 @@ class _Channel:
                     en = True
             # a quiet stretch: no pulse can fire until the sense node falls below vlow
             if (regulate and not en and x2 >= x0) or j >= n_slots:
-                k = MAX_SKIP_POWER
+                # jumps of 2**k slots, the largest that fits first, each kept if the sense
+                # node stays at or above vlow (any jump once the pulse count is spent)
+                forced = j >= n_slots
+                room = total_slots - j
+                k = min(room.bit_length() - 1, MAX_SKIP_POWER)
+                if not forced and p3 * x0 + p4 * x1 + p5 * x2 < vlow_sure:
+                    # V_C ends even one slot below vlow, so the longest jumps must fail: the
+                    # shortest whose whole end state lies below vlow is a bound for all the
+                    # longer ones (PRUNE_MARGIN_V), which the search then starts below
+                    n = 0
+                    while n <= k:
+                        r = skips[n]
+                        if (
+                            r[0] * x0 + r[1] * x1 + r[2] * x2 < vlow_sure
+                            and r[3] * x0 + r[4] * x1 + r[5] * x2 < vlow_sure
+                            and r[6] * x0 + r[7] * x1 + r[8] * x2 < vlow_sure
+                        ):
+                            k = n - 1
+                            break
+                        n += 1
                 jumped = 0
                 while k >= 0:
-                    span = 2**k
-                    if j + jumped + span <= total_slots:
+                    r6, r7, r8 = sense_rows[k]
+                    y2 = r6 * x0 + r7 * x1 + r8 * x2
+                    if forced or y2 >= vlow:
+                        if not jumped and last_ip != 0.0:
+                            if s <= last_t:
+                                del rec[-_WIDTH:]
+                            rec += (s, x0, x1, x2, vb, 0.0)
+                            last_t, last_ip = s, 0.0
                         m = skips[k]
-                        y2 = m[6] * x0 + m[7] * x1 + m[8] * x2
-                        if j >= n_slots or y2 >= vlow:
-                            if not jumped:
-                                zero_current(s)
-                            x0, x1, x2 = (
-                                m[0] * x0 + m[1] * x1 + m[2] * x2,
-                                m[3] * x0 + m[4] * x1 + m[5] * x2,
-                                y2,
-                            )
-                            vb = vinf + (vb - vinf) * m[9]
-                            jumped += span
-                            sample(s + jumped * period, x0, x1, x2, vb, 0.0)
-                            continue
+                        x0, x1 = (
+                            m[0] * x0 + m[1] * x1 + m[2] * x2,
+                            m[3] * x0 + m[4] * x1 + m[5] * x2,
+                        )
+                        x2 = y2
+                        vb = vinf + (vb - vinf) * m[9]
+                        span = spans[k]
+                        jumped += span
+                        room -= span
+                        t = s + jumped * period
+                        if t <= last_t:
+                            del rec[-_WIDTH:]
+                        rec += (t, x0, x1, x2, vb, 0.0)
+                        last_t, last_ip = t, 0.0
+                        if span > room:  # the same span again only if it still fits
+                            k = room.bit_length() - 1
+                        continue
                     k -= 1
                 if jumped:
                     j += jumped
                     continue
             # the on-time: where does the sense node go?
-            y0 = pa[0] * x0 + pa[1] * x1 + pa[2] * x2
-            y1 = pa[3] * x0 + pa[4] * x1 + pa[5] * x2
-            y2 = pa[6] * x0 + pa[7] * x1 + pa[8] * x2
-            fraction = 0.0
-            if not regulate:
-                fraction = 1.0
-            elif en:
-                if y2 > vt and y2 > x2:
-                    fraction = max(0.0, min(1.0, (vt - x2) / (y2 - x2)))
-                    en = False
-                else:
-                    fraction = 1.0
-            elif y2 < vlow and y2 < x2:
-                fraction = max(0.0, min(1.0, 1.0 - (x2 - vlow) / (x2 - y2)))
-                en = True
-            q = qr = 0.0
-            if fraction > 0.0:
-                xg = x0 / step
-                if fraction >= 1.0:
-                    rr = (vb - rails[0]) / rail_step
-                    if rr < 1.0:
-                        lo, hi, lor, hir, w = q_iso0, q_iso1, qr_iso0, qr_iso1, rr
-                    else:
-                        lo, hi, lor, hir, w = q_iso1, q_iso2, qr_iso1, qr_iso2, rr - 1.0
-                    w = -1.0 if w < -1.0 else (min(w, 2.0))
-                    a_lo = _interp_table(lo, xg)
-                    ar_lo = _interp_table(lor, xg)
-                    q = a_lo + w * (_interp_table(hi, xg) - a_lo)
-                    qr = ar_lo + w * (_interp_table(hir, xg) - ar_lo)
-                    if last_fired == j - 1:
-                        q += _interp_table(q_fol, xg) - _interp_table(q_iso1, xg)
-                        qr += _interp_table(qr_fol, xg) - _interp_table(qr_iso1, xg)
-                else:
-                    q, qr = self._partial(xg, fraction, fracs)
-                last_fired = j
-                i_avg = qr / period
-                if ip[-1] == 0.0:
-                    sample(s - delta, x0, x1, x2, vb, 0.0)
-                sample(s, x0, x1, x2, vb, i_avg)
-                # the rail gives the pulse's charge during the on-time
-                vb -= qr / c_bus
+            y0 = a0 * x0 + a1 * x1 + a2 * x2
+            y1 = a3 * x0 + a4 * x1 + a5 * x2
+            y2 = a6 * x0 + a7 * x1 + a8 * x2
+            if not en:  # (regulation only: a burst keeps en) does it fall below vlow?
+                fraction = 0.0
+                if y2 < vlow and y2 < x2:
+                    fraction = max(0.0, min(1.0, 1.0 - (x2 - vlow) / (x2 - y2)))
+                    en = True
+            elif regulate and y2 > vt and y2 > x2:  # cut where it crosses the target
+                fraction = max(0.0, min(1.0, (vt - x2) / (y2 - x2)))
+                en = False
             else:
-                i_avg = 0.0
-                zero_current(s)
-            # to the charge centroid, the jump, to the end of the slot
-            m = pb
-            x0, x1, x2 = (
-                m[0] * y0 + m[1] * y1 + m[2] * y2,
-                m[3] * y0 + m[4] * y1 + m[5] * y2,
-                m[6] * y0 + m[7] * y1 + m[8] * y2,
+                fraction = 1.0
+            if fraction >= 1.0:
+                # the pulse tables at V_out: uniform grid, linear in V_out and the rail
+                # (_grid_at, inline)
+                xg = x0 / step
+                if xg <= 0.0:
+                    i, f = 0, 0.0
+                else:
+                    i = int(xg)
+                    if i >= top:
+                        i, f = top, 0.0
+                    else:
+                        f = xg - i
+                w = (vb - rail0) / rail_step
+                if w < 1.0:
+                    lo, lo_s, hi, hi_s, lor, lor_s, hir, hir_s = rows_low[i]
+                    if w < -1.0:  # noqa: PLR1730 (no call in the hot loop)
+                        w = -1.0
+                    a_lo = lo + f * lo_s
+                    ar_lo = lor + f * lor_s
+                    mid = a_hi = hi + f * hi_s
+                    mid_r = ar_hi = hir + f * hir_s
+                else:
+                    lo, lo_s, hi, hi_s, lor, lor_s, hir, hir_s = rows_high[i]
+                    w -= 1.0
+                    if w > 2.0:  # noqa: PLR1730 (no call in the hot loop)
+                        w = 2.0
+                    mid = a_lo = lo + f * lo_s
+                    mid_r = ar_lo = lor + f * lor_s
+                    a_hi = hi + f * hi_s
+                    ar_hi = hir + f * hir_s
+                q = a_lo + w * (a_hi - a_lo)
+                qr = ar_lo + w * (ar_hi - ar_lo)
+                if last_fired == j - 1:
+                    # after a pulse in the last slot: the follow-on table's excess over the
+                    # isolated pulse at the middle rail (``mid``)
+                    fo, fo_s, fr, fr_s = rows_follow[i]
+                    q += (fo + f * fo_s) - mid
+                    qr += (fr + f * fr_s) - mid_r
+            elif fraction > 0.0:
+                q, qr = self._partial(x0 / step, fraction)
+            else:
+                if last_ip != 0.0:
+                    if s <= last_t:
+                        del rec[-_WIDTH:]
+                    rec += (s, x0, x1, x2, vb, 0.0)
+                    last_t, last_ip = s, 0.0
+                x0, x1, x2 = (
+                    b0 * y0 + b1 * y1 + b2 * y2,
+                    b3 * y0 + b4 * y1 + b5 * y2,
+                    b6 * y0 + b7 * y1 + b8 * y2,
+                )
+                vb = vinf + (vb - vinf) * a9 * b9
+                x0, x1, x2 = (
+                    c0 * x0 + c1 * x1 + c2 * x2,
+                    c3 * x0 + c4 * x1 + c5 * x2,
+                    c6 * x0 + c7 * x1 + c8 * x2,
+                )
+                vb = vinf + (vb - vinf) * c9
+                j += 1
+                continue
+            last_fired = j
+            i_avg = qr / period
+            if last_ip == 0.0:
+                # the current steps up: a sample just before it (it replaces a skip's last)
+                t = s - delta
+                if t <= last_t:
+                    del rec[-_WIDTH:]
+                rec += (t, x0, x1, x2, vb, 0.0)
+            # Otherwise the last sample is the previous slot's end, s - delta. The slot's
+            # three samples (its start, the jump at the charge centroid, its end) are later
+            # than the last one, replace none and go in at once: the rail gives the pulse's
+            # charge during the on-time, V_out jumps at the centroid
+            u0 = b0 * y0 + b1 * y1 + b2 * y2 + q / c_out
+            u1 = b3 * y0 + b4 * y1 + b5 * y2
+            u2 = b6 * y0 + b7 * y1 + b8 * y2
+            ub = vinf + (vb - qr / c_bus - vinf) * a9 * b9
+            if ub < rail_min:  # noqa: PLR1730 (no call in the hot loop)
+                rail_min = ub
+            last_t = s + period - delta
+            rec += (
+                s,
+                x0,
+                x1,
+                x2,
+                vb,
+                i_avg,
+                s + t_inj,
+                u0,
+                u1,
+                u2,
+                ub,
+                i_avg,
+                last_t,
+                c0 * u0 + c1 * u1 + c2 * u2,
+                c3 * u0 + c4 * u1 + c5 * u2,
+                c6 * u0 + c7 * u1 + c8 * u2,
+                vinf + (ub - vinf) * c9,
+                i_avg,
             )
-            vb = vinf + (vb - vinf) * pa[9] * m[9]
-            if fraction > 0.0:
-                x0 += q / c_out
-                rail_min = min(rail_min, vb)
-                sample(s + t_inj, x0, x1, x2, vb, i_avg)
-            m = pc
-            x0, x1, x2 = (
-                m[0] * x0 + m[1] * x1 + m[2] * x2,
-                m[3] * x0 + m[4] * x1 + m[5] * x2,
-                m[6] * x0 + m[7] * x1 + m[8] * x2,
-            )
-            vb = vinf + (vb - vinf) * m[9]
-            if fraction > 0.0:
-                sample(s + period - delta, x0, x1, x2, vb, i_avg)
+            x0, x1, x2, vb = rec[-5:-1]
+            last_ip = i_avg
             j += 1
-        zero_current(s0 + total_slots * period)
         self.steps += steps
         # end of the window: the last slot ended at s0 + slots * period
         t = s0 + total_slots * period
+        if last_ip != 0.0:
+            if t <= last_t:
+                del rec[-_WIDTH:]
+            rec += (t, x0, x1, x2, vb, 0.0)
+            last_t, last_ip = t, 0.0
         t_q2 = tm.discharge_start_s - tm.start_s + t0
         if t_q2 > t:
             m = lin.phi(t_q2 - t)
@@ -952,22 +1153,21 @@ class _Channel:
             vb = vinf_d + (vb - vinf_d) * m[9]
         if regulate and en and x2 > vt:
             en = False
-        sample(t_q2, x0, x1, x2, vb, 0.0)
+        if t_q2 <= last_t:
+            del rec[-_WIDTH:]
+        rec += (t_q2, x0, x1, x2, vb, 0.0)
         # discharge: quasi-static V_out, V_C from the tabulated t(V_C)
         on = tm.discharge_on_s
         vq = self._quasi_static(x0, x1)
         f_start = float(np.interp(vq, self.dis_vc, self.dis_f))
-        tt = np.linspace(0.0, on, DISCHARGE_SAMPLES + 1)[1:]
+        tt = self.dis_tt
         vcs = np.interp(f_start - tt, self.dis_f, self.dis_vc)
         us = np.interp(vcs, self.dis_vc, self.dis_u)
         vinf_d = self.v_idle_dis
-        buses = vinf_d + (vb - vinf_d) * np.exp(-tt / lin.tau_rail)
-        ts.extend((t_q2 + tt).tolist())
-        vout.extend(us.tolist())
-        vc.extend(vcs.tolist())
-        vbus.extend(buses.tolist())
-        ip.extend([0.0] * tt.size)
-        vsn.extend(us.tolist())
+        buses = vinf_d + (vb - vinf_d) * self.dis_decay
+        block = np.stack((t_q2 + tt, us, vcs, us, buses, self.dis_zero), axis=1)
+        rec += block.ravel().tolist()
+        last_t = rec[-_WIDTH]
         x1 = float(vcs[-1])
         x0 = float(us[-1])
         x2 = x0
@@ -985,22 +1185,24 @@ class _Channel:
                 m[6] * x0 + m[7] * x1 + m[8] * x2,
             )
             vb = self.v_idle_charge + (vb - self.v_idle_charge) * m[9]
-        sample(t_next, x0, x1, x2, vb, 0.0)
+        if t_next <= last_t:
+            del rec[-_WIDTH:]
+        rec += (t_next, x0, x1, x2, vb, 0.0)
         return _State(x0, x1, x2, vb, en), rail_min
 
-    def _partial(self, xg: float, fraction: float, fracs: tuple[float, ...]) -> tuple[float, float]:
-        """An isolated pulse of a shortened on-time (middle rail) [C]."""
-        chz = self.chz
-        pts = (0.0, *fracs, 1.0)
-        qs = (None, *chz.q_partial_C, chz.q_iso_C[1])
-        qrs = (None, *chz.qr_partial_C, chz.qr_iso_C[1])
+    def _partial(self, xg: float, fraction: float) -> tuple[float, float]:
+        """An isolated pulse of a shortened on-time (middle rail) [C]: linear in the on-time
+        between the measured fractions (and 0 at none), each table linear in V_out."""
+        pts = self.partial_points
         k = max(1, min(bisect.bisect_left(pts, fraction), len(pts) - 1))
         lo, hi = pts[k - 1], pts[k]
         w = (fraction - lo) / (hi - lo)
-        q_lo = 0.0 if qs[k - 1] is None else _interp_table(qs[k - 1], xg)  # type: ignore[arg-type]
-        qr_lo = 0.0 if qrs[k - 1] is None else _interp_table(qrs[k - 1], xg)  # type: ignore[arg-type]
-        q_hi = _interp_table(qs[k], xg)  # type: ignore[arg-type]
-        qr_hi = _interp_table(qrs[k], xg)  # type: ignore[arg-type]
+        i, f = _grid_at(xg, len(self.rows_follow) - 1)
+        q0, q0_s, q1, q1_s, r0, r0_s, r1, r1_s = self.rows_partial[k - 1][i]
+        q_lo = q0 + f * q0_s
+        qr_lo = r0 + f * r0_s
+        q_hi = q1 + f * q1_s
+        qr_hi = r1 + f * r1_s
         return q_lo + w * (q_hi - q_lo), qr_lo + w * (qr_hi - qr_lo)
 
 
@@ -1010,7 +1212,7 @@ class _Run:
     """What the cycle loop of :func:`_run` produces."""
 
     channels: dict[int, _Channel]
-    samples: dict[int, dict[str, list[float]]]
+    samples: dict[int, dict[str, np.ndarray]]
     metrics: dict[int, list[CycleMetrics]]
     states: dict[int, _State]
     steady: bool
@@ -1022,6 +1224,22 @@ class _Run:
 
 def _rest_state(model: _Channel) -> _State:
     return _State(0.0, 0.0, 0.0, model.v_idle_charge, True)
+
+
+def _join(blocks: list[tuple[int, np.ndarray]]) -> dict[str, np.ndarray]:
+    """One channel's samples over the whole run from its per-cycle blocks, each field a
+    contiguous array.
+
+    Each block is (index of its first sample in the run's flat record, its rows); a cycle's
+    block begins with the previous cycle's last sample when that one lies at or after the
+    cycle's start. A sample replaces only the last one before it (the row count never falls),
+    so every row of a block before the next block's first is final: take those, and the last
+    block whole.
+    """
+    pieces = [rows[: nxt - first] for (first, rows), (nxt, _) in itertools.pairwise(blocks)]
+    pieces.append(blocks[-1][1])
+    whole = np.concatenate(pieces).T.copy()
+    return {name: whole[r] for r, name in enumerate(SAMPLE_FIELDS)}
 
 
 def _run(
@@ -1049,9 +1267,8 @@ def _run(
             vt = scene.target_voltage_V
             st.enabled = st.v_sn < vt - model.ch.charge.hysteresis_V
         states[k] = st
-    samples: dict[int, dict[str, list[float]]] = {
-        k: {"t": [], "out": [], "vc": [], "sn": [], "vbus": [], "ip": []} for k in models
-    }
+    records: dict[int, list[float]] = {k: [] for k in models}
+    blocks: dict[int, list[tuple[int, np.ndarray]]] = {k: [] for k in models}
     metrics: dict[int, list[CycleMetrics]] = {k: [] for k in models}
     duration = scene.duration
     if duration.mode == "fixed":
@@ -1064,20 +1281,19 @@ def _run(
     period = scene.period_s
     for j in range(limit):
         for k, model in models.items():
-            out = samples[k]
+            rec = records[k]
             t0 = model.timing.start_s + j * period
-            first = len(out["t"])
-            if first and out["t"][-1] >= t0:
+            first = len(rec) // _WIDTH
+            if first and rec[-_WIDTH] >= t0:
                 first -= 1
-            states[k], _ = model.run_cycle(states[k], t0, out)
+            states[k], _ = model.run_cycle(states[k], t0, rec)
+            rows = _rows(rec[first * _WIDTH :])
+            blocks[k].append((first, rows))
+            # strided columns: cycle_metrics copies what it keeps (window), so its figures
+            # are those of contiguous arrays
             wave = Waveforms(
-                np.asarray(out["t"][first:]),
-                {
-                    f"v(vc{k})": np.asarray(out["vc"][first:]),
-                    f"v(out{k})": np.asarray(out["out"][first:]),
-                    "v(vbus)": np.asarray(out["vbus"][first:]),
-                    f"i(v.x{k}.vip)": np.asarray(out["ip"][first:]),
-                },
+                rows[:, 0],
+                {f"v(vc{k})": rows[:, 2], "v(vbus)": rows[:, 4], f"i(v.x{k}.vip)": rows[:, 5]},
             )
             metrics[k].append(
                 analysis.cycle_metrics(
@@ -1099,6 +1315,7 @@ def _run(
             if duration.mode == "steady_state" and change <= duration.tolerance:
                 steady = True
                 break
+    samples = {k: _join(b) for k, b in blocks.items()}
     wall = time.perf_counter() - start
     return _Run(models, samples, metrics, states, steady, change, wall, chz_cost, fresh)
 
@@ -1153,6 +1370,52 @@ def describe(scene: Scene) -> str:
     return "\n".join(lines) + "\n"
 
 
+_STROKE_MEMO_KEPT = 32
+"""Entries kept by each of the memos of :func:`_strokes` [1]."""
+
+_DEA_PARAMETERS: dict[Scene, Any] = {}
+_REFERENCE_STROKES: dict[tuple[Any, ...], float] = {}
+
+
+def _remember(memo: dict[Any, Any], key: Any, value: Any) -> Any:
+    with _LOCK:
+        memo[key] = value
+        while len(memo) > _STROKE_MEMO_KEPT:
+            del memo[next(iter(memo))]
+    return value
+
+
+def _strokes(
+    scene: Scene, quality_factor: float, time_s: np.ndarray, v_c: np.ndarray, start_s: float
+) -> tuple[float, float]:
+    """Peak-to-peak stroke of the cycle from ``start_s`` and of the reference drive [m].
+
+    The TS-DEA parameters of a scene and its reference stroke depend on the scene alone, so
+    they are remembered (they cost ~0.2 ms a run, when the rest of a run costs ~2 ms); only
+    V_C is cut to the cycle (the same samples as the window of the whole waveform).
+    """
+    from drive import pipeline
+
+    params = _DEA_PARAMETERS.get(scene)
+    if params is None:
+        params = _remember(_DEA_PARAMETERS, scene, pipeline.dea_parameters(scene))
+    vmax = max(1.5 * scene.target_voltage_V, float(v_c.max()) * 1.01)
+    osc = dynamics.oscillator(params, quality_factor=quality_factor, max_voltage_V=vmax)
+    w = Waveforms(time_s, {"vc": v_c}).window(start_s, start_s + scene.period_s)
+    stroke = osc.steady_stroke(w.time_s, w["vc"], scene.actuation_frequency_Hz)
+    key = (params, quality_factor, vmax, scene.target_voltage_V, scene.actuation_frequency_Hz)
+    reference = _REFERENCE_STROKES.get(key)
+    if reference is None:
+        reference = _remember(
+            _REFERENCE_STROKES,
+            key,
+            dynamics.reference_stroke(
+                params, osc, scene.target_voltage_V, scene.actuation_frequency_Hz
+            ),
+        )
+    return stroke, reference
+
+
 def simulate(
     scene: Scene,
     *,
@@ -1195,22 +1458,14 @@ def simulate(
         result = pipeline.ChannelResult(ch.id, metrics, scene.target_voltage_V)
         result.warm = initial_V is not None
         if scene.outputs.stroke:
-            params = pipeline.dea_parameters(scene)
-            vmax = max(1.5 * scene.target_voltage_V, float(wave[f"v(vc{ch.id})"].max()) * 1.01)
-            osc = dynamics.oscillator(params, quality_factor=quality_factor, max_voltage_V=vmax)
-            last = metrics[-1]
-            w = wave.window(last.start_s, last.start_s + scene.period_s)
-            result.stroke_pp_m = osc.steady_stroke(
-                w.time_s, w[f"v(vc{ch.id})"], scene.actuation_frequency_Hz
-            )
-            result.reference_stroke_pp_m = dynamics.reference_stroke(
-                params, osc, scene.target_voltage_V, scene.actuation_frequency_Hz
+            result.stroke_pp_m, result.reference_stroke_pp_m = _strokes(
+                scene, quality_factor, wave.time_s, wave[f"v(vc{ch.id})"], metrics[-1].start_s
             )
         channels.append(result)
     n_cycles = len(next(iter(run.metrics.values())))
     stop = circuit.stop_time(scene, n_cycles)
-    w = wave.window(stop - scene.period_s, stop)
-    cell_energy = scene.cell.open_circuit_voltage_V * analysis.integrate(w.time_s, w["i(vcs)"])
+    w = Waveforms(wave.time_s, {"i": wave["i(vcs)"]}).window(stop - scene.period_s, stop)
+    cell_energy = scene.cell.open_circuit_voltage_V * analysis.integrate(w.time_s, w["i"])
     wall = run.wall_s + (time.perf_counter() - post)
     attempts = []
     if run.characterised_now:

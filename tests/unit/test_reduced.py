@@ -136,16 +136,22 @@ def test_discharge_at_constant_current_is_a_linear_ramp(short: scene.Scene) -> N
 
 
 # regulation ------------------------------------------------------------------------------
-def _cycle(sc: scene.Scene, **kw: float) -> tuple[reduced._Channel, dict[str, list[float]]]:
+def _named(rec: list[float]) -> dict[str, np.ndarray]:
+    """A run's flat sample record as one array per field."""
+    rows = reduced._rows(rec)
+    return {name: rows[:, k] for k, name in enumerate(reduced.SAMPLE_FIELDS)}
+
+
+def _cycle(sc: scene.Scene, **kw: float) -> tuple[reduced._Channel, dict[str, np.ndarray]]:
     model = _model(sc, **kw)
-    out: dict[str, list[float]] = {"t": [], "out": [], "vc": [], "sn": [], "vbus": [], "ip": []}
+    rec: list[float] = []
     st = reduced._rest_state(model)
     for j in range(2):
-        st, _ = model.run_cycle(st, j * sc.period_s, out)
-    return model, out
+        st, _ = model.run_cycle(st, j * sc.period_s, rec)
+    return model, _named(rec)
 
 
-def _pulse_starts(out: dict[str, list[float]]) -> np.ndarray:
+def _pulse_starts(out: dict[str, np.ndarray]) -> np.ndarray:
     """Indices of the samples at the start of a fired PWM slot (current steps up there)."""
     ip = np.asarray(out["ip"])
     t = np.asarray(out["t"])
@@ -209,8 +215,9 @@ def test_burst_fires_its_pulse_count(short: scene.Scene) -> None:
         ),
     )
     model = _model(burst)
-    out: dict[str, list[float]] = {"t": [], "out": [], "vc": [], "sn": [], "vbus": [], "ip": []}
-    model.run_cycle(reduced._rest_state(model), 0.0, out)
+    rec: list[float] = []
+    model.run_cycle(reduced._rest_state(model), 0.0, rec)
+    out = _named(rec)
     t = np.asarray(out["t"])
     ip = np.asarray(out["ip"])
     period = 1 / burst.channels[0].charge.pwm_frequency_Hz
@@ -230,6 +237,52 @@ def test_primary_current_integrates_to_the_tabulated_charge(short: scene.Scene) 
     pulses = charge / 0.12e-6
     assert 10 < pulses <= fired
     assert np.all(np.diff(t) > 0)
+
+
+def test_pruned_skip_searches_make_the_same_jumps(
+    short: scene.Scene, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Jumps passed over because an earlier end state lies below vlow (the pruning) would
+    all have failed: with pruning off (an infinite margin) the samples are the same, bit for
+    bit (in this scene 50 of the 52 skip searches are pruned, 34 of them to none)."""
+    _, pruned = _cycle(short)
+    monkeypatch.setattr(reduced, "PRUNE_MARGIN_V", math.inf)
+    _, full = _cycle(short)
+    assert pruned["t"].size > 100
+    for name in reduced.SAMPLE_FIELDS:
+        assert np.array_equal(pruned[name], full[name]), name
+
+
+# the figures of a run, pinned --------------------------------------------------------------
+PINNED = {
+    # (V_C peak [V], V_C min [V], flyback energy [J]) per cycle and the stroke [m] of the
+    # synthetic scene (q2_A = 20 uA), from the implementation before the speed-up (c6e8289:
+    # a sample closure, per-table interpolation, the full skip search); the loop since does
+    # the same arithmetic in the same order, so they agree bit for bit
+    "cycles": (
+        (221.61777741558686, 0.0, 3.223912638592711e-05),
+        (220.96912970923137, 179.74328021765243, 6.971632898421271e-06),
+        (222.63164132647128, 179.70381648368485, 7.453782419411759e-06),
+    ),
+    "stroke_m": 1.1221827147024383e-06,
+    "samples": 1270,
+}
+
+
+def test_a_run_keeps_its_figures(short: scene.Scene, monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = _synthetic(short, q2_A=20e-6)
+    monkeypatch.setattr(
+        reduced, "characterise", lambda *a, **k: dataclasses.replace(fake, cached=True)
+    )
+    result = reduced.simulate(short)
+    got = [(c.v_c_peak_V, c.v_c_min_V, c.energy_J) for c in result.channels[0].cycles]
+    for row, want in zip(got, PINNED["cycles"], strict=True):
+        assert row == pytest.approx(want, rel=1e-12, abs=1e-12)
+    assert result.channels[0].stroke_pp_m == pytest.approx(PINNED["stroke_m"], rel=1e-12)
+    assert result.waveforms is not None
+    t = result.waveforms.time_s
+    assert t.size == PINNED["samples"]
+    assert np.all(np.diff(t) > 0)  # the cycles' blocks join without a repeated sample
 
 
 # the cache ---------------------------------------------------------------------------------
@@ -277,6 +330,29 @@ def test_cache_is_written_atomically_and_reused(
     reduced.characterise(short, short.active_channels[0])
     assert len(calls) == 3
     assert os.path.getsize(written[0]) > 100
+
+
+def test_what_to_report_does_not_enter_the_tables() -> None:
+    """The fields the memos leave out of their key (what to run, report and for how long)
+    leave the characterisation decks as they are."""
+    demo = scene.resolve("paper-demo")
+    ch = demo.active_channels[0]
+    variants = {
+        "name": "other",
+        "description": "other",
+        "duration": dataclasses.replace(demo.duration, max_cycles=3, tolerance=1e-4),
+        "outputs": dataclasses.replace(demo.outputs, stroke=False, stress=False),
+        "tolerance": dataclasses.replace(demo.tolerance, stroke_rel=0.1),
+        "preset": "reference",
+        "fidelity": "device",
+    }
+    assert set(variants) == set(reduced._NOT_IN_MODEL)
+    for name, value in variants.items():
+        other = dataclasses.replace(demo, **{name: value})
+        assert reduced.cache_name(other, ch) == reduced.cache_name(demo, ch), name
+        assert reduced._model_key(other) == reduced._model_key(demo)
+    load = dataclasses.replace(demo, load=dataclasses.replace(demo.load, capacitance_F=1e-9))
+    assert reduced._model_key(load) != reduced._model_key(demo)
 
 
 def test_characterisation_json_round_trip(short: scene.Scene) -> None:
