@@ -60,6 +60,9 @@ class AccuracyPreset:
     actuation period [1]. ngspice writes every accepted point whatever it is."""
     defaults: bool = False
     """True for the ``naive`` bench baseline: no ``.options`` but ``acct``, ``.tran 1u``."""
+    max_step_per_period: float | None = None
+    """TMAX as a fraction of the actuation period [1] (the ``averaged`` level, which has no
+    PWM edges to resolve); None: no such cap."""
 
     def halved(self) -> AccuracyPreset:
         """The same settings with the step cap and tolerances halved (the convergence
@@ -69,6 +72,9 @@ class AccuracyPreset:
             name=f"{self.name}/2",
             reltol=self.reltol / 2,
             max_step_per_pwm=None if self.max_step_per_pwm is None else self.max_step_per_pwm / 2,
+            max_step_per_period=(
+                None if self.max_step_per_period is None else self.max_step_per_period / 2
+            ),
             vntol_V=self.vntol_V / 2,
             abstol_A=self.abstol_A / 2,
         )
@@ -87,6 +93,21 @@ and ran over 10 minutes on paper-demo at ``accurate`` tolerances. Why no step ca
 the PWM period below ``reference``: the PULSE sources put breakpoints on every edge and the
 truncation-error control resolves the switching; a cap of 1/40 of the PWM period cost 58,000
 points in the quiet discharge half of each cycle alone."""
+
+AVERAGED_PRESETS: dict[str, AccuracyPreset] = {
+    "reference": AccuracyPreset(
+        "reference", reltol=1e-4, max_step_per_pwm=None, method="gear", max_step_per_period=1 / 2000
+    ),
+    "accurate": AccuracyPreset(
+        "accurate", reltol=1e-3, max_step_per_pwm=None, method="gear", max_step_per_period=1 / 500
+    ),
+    "fast": AccuracyPreset(
+        "fast", reltol=3e-3, max_step_per_pwm=None, method="gear", max_step_per_period=1 / 200
+    ),
+}
+"""The presets of the ``averaged`` level (:mod:`drive.averaged`): no PWM edge is left to
+resolve, so the step is capped at a fraction of the actuation period instead, and the
+tolerances are the device level's."""
 
 NAIVE = AccuracyPreset("naive", reltol=1e-3, max_step_per_pwm=None, method="trap", defaults=True)
 """What a user would run by hand: ngspice defaults (trapezoidal, reltol 1e-3, TMAX = TSTEP
@@ -405,7 +426,16 @@ def build_deck(
     The three keyword switches undo a skip, for the benchmark to measure what it saves:
     ``save_all`` saves every vector, ``idle_channels`` puts the idle channels in the deck
     (switches held off), ``mcu_clock`` adds the MCU's 50 MHz core clock as a source (what
-    simulating the MCU as a clocked device would cost at the least: its breakpoints)."""
+    simulating the MCU as a clocked device would cost at the least: its breakpoints).
+
+    At ``fidelity = "averaged"`` the deck is :func:`drive.averaged.build_deck`'s (the
+    keyword switches do not apply there and must be left off)."""
+    if scene.fidelity == "averaged":
+        if save_all or idle_channels or mcu_clock:
+            raise ValueError("the averaged level has no skips to undo")
+        from drive import averaged
+
+        return averaged.build_deck(scene, cycles, preset, initial_V)
     circuit = build_circuit(scene, cycles, idle_channels=idle_channels, mcu_clock=mcu_clock)
     body = str(circuit).splitlines()
     title, elements = body[0], body[1:]

@@ -225,9 +225,10 @@ def dea(
 )
 @click.option(
     "--fidelity",
-    type=click.Choice(["auto", "device", "switch", "reduced"]),
+    type=click.Choice(["auto", "device", "switch", "averaged", "reduced"]),
     default=None,
-    help="Model level: device models, simplified switches, or the reduced Python model; "
+    help="Model level: device models, simplified switches, the flyback averaged over its "
+    "PWM period (ngspice), or the reduced Python model; "
     "auto (the scenes' default) picks the cheapest whose benchmarked error meets the "
     "scene's [tolerance] (device models whenever stress is asked for).",
 )

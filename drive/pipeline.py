@@ -347,13 +347,17 @@ class Simulation:
         if self.scene.outputs.stress and choice.fidelity != "device":
             self.progress(
                 "note: part stress needs device models; "
-                + (
-                    "the reduced model reports none"
-                    if choice.fidelity == "reduced"
-                    else "at the switch level the Q1 drain spike and D1's reverse current "
-                    "read low (damped leakage ring, linear capacitances)"
+                + {
+                    "reduced": "the reduced model reports none",
+                    "averaged": "the averaged level (no switching) reports none",
+                }.get(
+                    choice.fidelity,
+                    "at the switch level the Q1 drain spike and D1's reverse current "
+                    "read low (damped leakage ring, linear capacitances)",
                 )
             )
+        if self.scene.outputs.energy_audit and choice.fidelity == "averaged":
+            self.progress("note: the averaged level has no energy audit (no device branches)")
         if choice.fidelity == "reduced":
             from drive import reduced
 
@@ -378,6 +382,11 @@ class Simulation:
                 initial = {
                     k: v + (self.nudge_V if k.startswith("vc") else 0.0) for k, v in initial.items()
                 }
+        if scene.fidelity == "averaged":  # its deck is written from these tables
+            from drive import reduced
+
+            for ch in scene.active_channels:
+                reduced.characterise(scene, ch, progress=self.progress)
         done_cycles = 0
         while True:
             deck, out = self._run_once(cycles, initial_V=initial)
@@ -533,14 +542,15 @@ class Simulation:
             result.reference_stroke_pp_m = dynamics.reference_stroke(
                 params, osc, scene.target_voltage_V, scene.actuation_frequency_Hz
             )
-        if scene.outputs.stress:
+        switching = scene.fidelity != "averaged"  # the averaged level has no Q1, T1, D1
+        if scene.outputs.stress and switching:
             result.stress = analysis.stress_checks(wave, ch.id)
             from drive import parts
 
             vdd = float(wave["v(vdd)"].max())
             r = parts.MCU_VDD_MAX
             result.stress.append(StressCheck(r.name, vdd, r.limit, r.unit, r.source))
-        if scene.outputs.energy_audit:
+        if scene.outputs.energy_audit and switching:
             last = metrics[-1]
             result.audit = analysis.energy_audit(
                 wave, scene, ch.id, last.start_s, last.start_s + scene.period_s

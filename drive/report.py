@@ -157,7 +157,7 @@ def summary_markdown(result: Result) -> str:
         "- `stroke.png`: displacement in periodic steady state against the reference drive.",
         "- `result.json`: every figure in SI units; `deck.cir`: the deck that was run",
         "  (self-contained: `ngspice -b deck.cir`; the reduced model writes `model.txt` and no",
-        "  `switching.png`); `waveforms.npz`: V_C, terminal and rail",
+        "  `switching.png`, nor does the averaged level); `waveforms.npz`: V_C, terminal and rail",
         f"  voltages resampled at {WAVEFORM_RATE_HZ / 1e3:g} kHz.",
         "",
         "Definitions: V_C is the voltage across the DEA capacitance inside the electrode",
@@ -187,7 +187,7 @@ def write_report(result: Result, folder: Path) -> Path:
     pngs: dict[str, bytes] = {}
     if scene.outputs.plots and result.waveforms is not None:
         pngs["overview.png"] = plots.overview_png(result)
-        if scene.fidelity != "reduced":  # the reduced model has no switching detail
+        if scene.fidelity not in ("reduced", "averaged"):  # no switching detail there
             pngs["switching.png"] = plots.switching_png(result)
         if all(ch.stroke_pp_m is not None for ch in result.channels):
             pngs["stroke.png"] = plots.stroke_png(result)

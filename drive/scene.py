@@ -27,7 +27,7 @@ McuSupply = Literal["regulator", "cell"]
 GateTopology = Literal["pulldown", "series"]
 DurationMode = Literal["fixed", "steady_state"]
 Preset = Literal["reference", "accurate", "fast"]
-Fidelity = Literal["auto", "device", "switch", "reduced"]
+Fidelity = Literal["auto", "device", "switch", "averaged", "reduced"]
 
 INF = math.inf
 
@@ -236,8 +236,9 @@ class Scene:
     preset: Preset = "accurate"
     fidelity: Fidelity = "auto"
     """``device``: full device models in ngspice; ``switch``: ngspice with simplified
-    switches and diodes; ``reduced``: the per-pulse model in Python; ``auto``: the cheapest
-    of them whose benchmarked error meets :attr:`tolerance` for the outputs asked for."""
+    switches and diodes; ``averaged``: ngspice with each flyback averaged over its PWM
+    period; ``reduced``: the per-pulse model in Python; ``auto``: the cheapest of them whose
+    benchmarked error meets :attr:`tolerance` for the outputs asked for."""
 
     @property
     def period_s(self) -> float:
