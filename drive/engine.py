@@ -174,6 +174,15 @@ def _stat(log: str, name: str) -> float | None:
 
 
 def _failure(log: str, returncode: int) -> NgspiceError:
+    if returncode < 0:
+        try:
+            name = signal.Signals(-returncode).name
+        except ValueError:
+            name = f"signal {-returncode}"
+        return NgspiceError(
+            f"ngspice was ended by {name} (exit {returncode}) before it finished: killed "
+            "from outside (out of memory, a user, a job scheduler); nothing was read from it"
+        )
     lines = [ln.strip() for ln in log.splitlines() if ln.strip()]
     keys = ("error", "too small", "singular", "no convergence", "failed", "aborted")
     found = [ln for ln in lines if any(k in ln.lower() for k in keys)]

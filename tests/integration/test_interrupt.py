@@ -1,0 +1,110 @@
+"""Nothing lost, nothing half-written (issue 5): a `drive-sim run` interrupted while ngspice
+runs (Ctrl-C, or ngspice killed under it) leaves the previous report folder exactly as it
+was, no temporary folder beside it, and no ngspice process behind."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.ngspice
+
+SCENE = """
+name = "interrupt"
+actuation_frequency_Hz = 86.0
+fidelity = "device"
+preset = "reference"
+[[channels]]
+id = 1
+[duration]
+mode = "fixed"
+cycles = 3
+warm_start = false
+[outputs]
+stress = false
+"""
+
+
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` and whose command is ngspice."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            cmd = (entry / "cmdline").read_bytes()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == pid and b"ngspice" in cmd:
+            found.append(int(entry.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    stat = Path(f"/proc/{pid}/stat")
+    return stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def _start(tmp_path: Path) -> tuple[subprocess.Popen[bytes], Path, int]:
+    scene = tmp_path / "interrupt.toml"
+    scene.write_text(SCENE)
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / "summary.md").write_text("the previous report\n")
+    exe = Path(sys.executable).with_name("drive-sim")
+    proc = subprocess.Popen(
+        [str(exe), "run", str(scene), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        kids = _children(proc.pid)
+        if kids:
+            time.sleep(0.5)  # well inside the run: 3 cycles at reference take over 30 s
+            return proc, out, kids[0]
+        if proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    proc.kill()
+    pytest.fail(f"ngspice never started: {proc.communicate()[0].decode()[-2000:]}")
+
+
+def _check_untouched(out: Path, ngspice_pid: int) -> None:
+    assert sorted(p.name for p in out.iterdir()) == ["summary.md"]
+    assert (out / "summary.md").read_text() == "the previous report\n"
+    assert sorted(p.name for p in out.parent.iterdir()) == ["interrupt.toml", "report"]
+    for _ in range(100):
+        if not _alive(ngspice_pid):
+            break
+        time.sleep(0.05)
+    assert not _alive(ngspice_pid), "ngspice outlived the interrupted run"
+
+
+def test_ctrl_c_leaves_the_previous_report_and_no_ngspice(tmp_path: Path) -> None:
+    proc, out, ngspice_pid = _start(tmp_path)
+    proc.send_signal(signal.SIGINT)
+    log = proc.communicate(timeout=60)[0].decode()
+    assert proc.returncode != 0, log
+    _check_untouched(out, ngspice_pid)
+
+
+def test_ngspice_killed_under_the_run_fails_cleanly(tmp_path: Path) -> None:
+    proc, out, ngspice_pid = _start(tmp_path)
+    os.kill(ngspice_pid, signal.SIGKILL)
+    log = proc.communicate(timeout=60)[0].decode()
+    assert proc.returncode not in (0, None), log
+    assert "ngspice was ended by SIGKILL" in log and "Traceback" not in log, log
+    _check_untouched(out, ngspice_pid)
