@@ -42,18 +42,20 @@ built-in scenes). Nothing is fitted to a run of the scene under test.
   product of the charge window and two smooth, steep steps (width
   :data:`REGULATION_BAND_V`), so there is no latch to toggle.
 
-  - *While the DEA charges*, the mean output is held at the target (:data:`CHARGE_LEVEL`):
-    the comparator stops the pulses once the sensed output exceeds the target and resumes
-    them below target − hysteresis. The output's sawtooth then has its bottom below the
-    lower threshold (the output falls on through the sense lag, the wait for the next
-    slot and the charge's delay) and its top one or two pulses higher (the pulses that fire
-    before the comparator sees the rise), and its mean near the upper threshold.
+  - *While the DEA charges*, the mean output is held at the charge level
+    (:func:`charge_level_V`): the comparator stops the pulses once the sensed output
+    exceeds the target and resumes them below target − hysteresis, so the output rides
+    that band, its mean at the band's middle. A band narrower than one pulse's jump
+    Δ = q_iso/C_out is overshot by every pulse: the sawtooth then spans Δ from about the
+    lower threshold and its mean sits (Δ − band)/2 higher, up to the target (the output
+    falls on below the lower threshold through the sense lag and the wait for the next
+    slot, which takes the rest back).
   - *The hold*: between the sparse pulses near the end of the charge the output decays onto
     V_C, so the comparator fires again only while V_C is below the lower threshold; each
     pulse then raises the DEA by δ = q_iso/(C_out + C_DEA), and the last one fires just
     below the threshold, so V_C ends between the threshold and δ above it. The charge ends
     once V_C reaches the hold level, the threshold plus δ/2 (:func:`hold_level_V`),
-    uncertain by ±δ/2 (0.10 V at 1.69 nF, 0.32 V at 0.4 nF: the device level's
+    uncertain by ±δ/2 (0.10 V at 1.69 nF, 0.35 V at 0.4 nF: the device level's
     pulse-skipping dither).
 
   Pulses of a duty below 1/2 are taken as isolated; above it a share (2d − 1)/d of them
@@ -62,8 +64,8 @@ built-in scenes). Nothing is fitted to a run of the scene under test.
 What is approximate
 -------------------
 The sparse pulses of the regulated charge and of the hold are a duty-cycled average. The
-mean output while the DEA charges is the target where the device level's wanders by about
-±0.5 V (:data:`CHARGE_LEVEL`); the hold's end is a smooth cut at the hold level where the
+mean output while the DEA charges is one level where the device level's wanders by about
+±0.5 V around it (:data:`CHARGE_LEVEL_UNCERTAINTY_V`); the hold's end is a smooth cut at the hold level where the
 device level's pulses thin out over the last volt. The sense lag is not in the deck (its
 effect is in the two levels). In long trains of back-to-back pulses each pulse is taken as
 the second of a pair, while the transformer's residual ring builds up over more than one
@@ -95,12 +97,14 @@ a load of a millionth of the flyback's capacity the mean output sits 0.07 V abov
 level; narrower steps stiffen the loop (the output's time constant is C_out·2·width/I_max,
 20 ns at 0.1 mA)."""
 
-CHARGE_LEVEL = 1.0
-"""Mean output held while the DEA charges under regulation, as a fraction of the target
-[1]: the comparator's upper threshold (estimate; see the module notes). Uncertainty ±0.5 V
-at 220 V: over the regulated charge of two scenes outside the bench (2.5 nF at 80 Hz, 1 nF
-at 100 Hz) the device level's mean output over ten PWM periods ranged over 219.2-220.4 V;
-±0.5 V moves the bench scenes' stroke by up to 0.9 % (dea-3nF), V_C peak by up to 0.03 %."""
+CHARGE_LEVEL_UNCERTAINTY_V = 0.5
+"""Uncertainty of :func:`charge_level_V`, the mean output held while the DEA charges [V]
+(estimate): the device level's mean output over 10-25 PWM periods through the regulated
+charge of four scenes outside the bench (paper-demo's parts; 2.5 nF at 80 Hz and 1 nF at
+100 Hz with the 1 V band: 219.2-220.4 V against the level's 220 V; 86 Hz with 4 V and 10 V
+bands: 217.9-218.7 V and 214.7-216.5 V against 218.0 and 215.0 V). Moving the level by
+0.5 V moved the bench scenes' stroke by up to 0.9 % (dea-3nF) and V_C peak by up to
+0.03 %."""
 
 RELU_SMOOTHING = 0.02
 """Width of the smoothed max(0, 2d − 1) of the follow-pulse share [1] (numerical: the share
@@ -140,7 +144,7 @@ class Tables:
         Q2 drain current in the discharge window and outside it, and D1's reverse current,
         against the output voltage [V], [A].
     charge_level_V : float
-        Mean output held while the DEA charges [V] (:data:`CHARGE_LEVEL`).
+        Mean output held while the DEA charges [V] (:func:`charge_level_V`).
     hold_level_V : float
         V_C at which the charge ends [V] (:func:`hold_level_V`).
     dither_V : float
@@ -218,6 +222,20 @@ def hold_level_V(
     return low + 0.5 * delta, 0.5 * delta
 
 
+def charge_level_V(
+    scene: Scene, channel: Channel, chz: reduced.Characterisation, c_out_F: float
+) -> float:
+    """The mean output held while a regulated DEA charges [V]: the middle of the comparator's
+    band, raised by half the amount (Δ − band) by which one isolated pulse's jump at the
+    lower threshold, Δ = q_iso/C_out at the idle rail, overshoots the band, and at most the
+    target (see the module notes; uncertainty :data:`CHARGE_LEVEL_UNCERTAINTY_V`)."""
+    band = channel.charge.hysteresis_V
+    low = scene.target_voltage_V - band
+    grid = np.arange(chz.points) * chz.v0_step_V
+    jump = max(float(np.interp(low, grid, chz.q_iso_C[-1])), 0.0) / c_out_F
+    return min(scene.target_voltage_V, low + 0.5 * band + 0.5 * max(jump - band, 0.0))
+
+
 def tables(scene: Scene, channel: Channel, chz: reduced.Characterisation) -> Tables:
     """The averaged tables of one channel from its device-level characterisation."""
     if not math.isclose(chz.pwm_period_s, 1.0 / channel.charge.pwm_frequency_Hz, rel_tol=1e-9):
@@ -261,7 +279,7 @@ def tables(scene: Scene, channel: Channel, chz: reduced.Characterisation) -> Tab
         i_q2_on_A=tuple(chz.i_q2_on_A),
         i_q2_off_A=tuple(chz.i_q2_off_A),
         i_d1_A=tuple(chz.i_d1_A),
-        charge_level_V=CHARGE_LEVEL * scene.target_voltage_V,
+        charge_level_V=charge_level_V(scene, channel, chz, c_out),
         hold_level_V=hold,
         dither_V=dither,
     )

@@ -107,9 +107,21 @@ def test_regulation_levels() -> None:
     sc, tab, chz = demo_tables()
     ch = sc.active_channels[0]
     low = sc.target_voltage_V - ch.charge.hysteresis_V
+    # the 1 V band is narrower than one pulse's 3.4 V jump: the mean output at the target
     assert tab.charge_level_V == pytest.approx(sc.target_voltage_V)
+    # a 10 V band is wider: the mean output rides its middle, 215 V
+    wide = dataclasses.replace(ch, charge=dataclasses.replace(ch.charge, hysteresis_V=10.0))
+    assert averaged.charge_level_V(sc, wide, chz, tab.c_out_F) == pytest.approx(215.0)
+    # a 2 V band: middle 219 V plus half the 1.6 V by which a 3.6 V jump overshoots it
+    two = dataclasses.replace(ch, charge=dataclasses.replace(ch.charge, hysteresis_V=2.0))
+    jump = float(np.interp(218.0, np.arange(chz.points) * chz.v0_step_V, chz.q_iso_C[-1]))
+    jump /= tab.c_out_F
+    assert 3.4 < jump < 3.8
+    assert averaged.charge_level_V(sc, two, chz, tab.c_out_F) == pytest.approx(
+        219.0 + 0.5 * (jump - 2.0)
+    )
     # the hold ends half a pulse's DEA step above the lower threshold: q_iso(219 V) about
-    # 0.32 nC into 1.79 nF is 0.18 V, so 219.09 V
+    # 0.35 nC into 1.79 nF is 0.20 V, so 219.10 V
     assert tab.hold_level_V == pytest.approx(low + tab.dither_V)
     assert 0.05 < tab.dither_V < 0.15
     small = dataclasses.replace(sc, load=dataclasses.replace(sc.load, capacitance_F=0.4e-9))
