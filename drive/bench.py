@@ -89,13 +89,17 @@ pulse skipping (a pulse fires or not) puts on one run, which no step or toleranc
 ENSEMBLE = {"reference": 0.0, "reference+1mV": NUDGE_V, "reference-1mV": -NUDGE_V}
 """The reference runs (preset label → change of the warm start's V_C [V])."""
 
-STROKE_FLOOR_UM = 1.0
-"""Least stroke a stroke error is taken relative to [µm]: ``err_stroke_floored`` is
-|stroke − reference| / max(reference, 1 µm). The paper gives its strokes to the micrometre
-(82 µm); below 1 µm an actuator is stalled (the 3.0 V cell's scene: 0.11 µm, V_C stuck
-near 125 V) and a relative error of its residual ripple says nothing a user can act on,
-so there the error counts in micrometres. ``err_stroke_rel`` (no floor) and
-``err_stroke_um`` are reported beside it; above 1 µm all agree."""
+STROKE_FULL_SCALE_FRACTION = 0.01
+"""Floor of the stroke a stroke error is taken relative to, as a fraction of the scene's
+full scale [1]: ``err_stroke_floored`` is |stroke − reference| / max(reference, 1 % of the
+stroke the reference drive gives the same DEA (the ideal 220 V, 86 Hz square wave of the
+paper's bench supply, :func:`drive.dea.dynamics.reference_stroke`: 490 µm at the paper's
+DEA). "Of reading or of full scale, whichever is larger", as instruments are specified:
+where the onboard driver stalls the actuator (the 3.0 V cell's scene: V_C stuck near
+125 V, a residual ripple of 0.11 µm, 0.02 % of full scale, most of it the cycle's own slow
+drift), a relative error of that ripple says nothing a user can act on, and it is scored
+against 4.9 µm instead. ``err_stroke_rel`` (no floor) and ``err_stroke_um`` are reported
+beside it; for every stroke above 1 % of full scale all three agree."""
 
 ERROR_COLUMNS = ("err_charge_deficit_pp", "err_v_c_peak_rel", "err_stroke_floored")
 """The scored errors: budgets, verdicts, the ladder and the Pareto plot use these."""
@@ -118,6 +122,7 @@ COLUMNS = [
     "v_c_peak_V",
     "charge_deficit_pp",
     "stroke_um",
+    "reference_stroke_um",
     *ERROR_COLUMNS,
     "err_stroke_rel",
     "err_stroke_um",
@@ -257,6 +262,7 @@ def grid_cases(scenes: dict[str, Scene]) -> list[Case]:
         for preset in ("accurate", "fast"):
             cases.append(Case("grid", s, "device", preset))
             cases.append(Case("grid", s, "switch", preset))
+            cases.append(Case("grid", s, "averaged", preset))
         cases.append(Case("grid", s, "reduced", "-"))
     return cases
 
@@ -373,6 +379,9 @@ def run_case(case: Case) -> dict[str, Any]:
         v_c_peak_V=final.v_c_peak_V,
         charge_deficit_pp=100.0 * final.charge_deficit(ch.target_V),
         stroke_um=None if ch.stroke_pp_m is None else ch.stroke_pp_m * 1e6,
+        reference_stroke_um=(
+            None if ch.reference_stroke_pp_m is None else ch.reference_stroke_pp_m * 1e6
+        ),
         error="",
     )
     return row
@@ -485,7 +494,7 @@ def _cost_guess(case: Case) -> float:
     cost = {"reference/2": 200.0, **dict.fromkeys(ENSEMBLE, 80.0), "naive": 45.0}.get(
         case.preset, 5.0
     )
-    if case.fidelity == "reduced":
+    if case.fidelity in ("reduced", "averaged"):
         cost = 0.1
     if case.options.get("mcu_clock"):
         cost = 120.0
@@ -499,7 +508,7 @@ def _find(rows: list[dict[str, Any]], **match: str) -> dict[str, Any] | None:
     return None
 
 
-REFERENCE_METRICS = ("charge_deficit_pp", "v_c_peak_V", "stroke_um")
+REFERENCE_METRICS = ("charge_deficit_pp", "v_c_peak_V", "stroke_um", "reference_stroke_um")
 
 
 def _members(rows: list[dict[str, Any]], scene: str) -> list[dict[str, Any]]:
@@ -533,7 +542,9 @@ def _errors(row: dict[str, Any], ref: dict[str, float]) -> dict[str, float]:
         diff = abs(row["stroke_um"] - ref["stroke_um"])
         out["err_stroke_um"] = diff
         out["err_stroke_rel"] = diff / abs(ref["stroke_um"])
-        out["err_stroke_floored"] = diff / max(abs(ref["stroke_um"]), STROKE_FLOOR_UM)
+        full = ref.get("reference_stroke_um") or 0.0
+        floor = STROKE_FULL_SCALE_FRACTION * abs(full)
+        out["err_stroke_floored"] = diff / max(abs(ref["stroke_um"]), floor)
     return out
 
 
@@ -847,7 +858,9 @@ def readme_text(
             f"±{NUDGE_V * 1e3:g} mV: regulation by pulse skipping makes one run a sample of a "
             "spread, shown below as the dither). Charge deficit absolute in percentage points "
             "of the target, V_C peak relative; stroke relative to the reference stroke or "
-            f"{STROKE_FLOOR_UM:g} µm, whichever is larger (`err_stroke_floored`; the strictly "
+            f"{STROKE_FULL_SCALE_FRACTION:.0%} of the full scale (the stroke of the reference "
+            "drive, an ideal 220 V square wave), whichever is larger (`err_stroke_floored`; "
+            "the strictly "
             "relative `err_stroke_rel` and the absolute `err_stroke_um` are in results.csv: "
             "they differ only on a stalled actuator). The reduced model's one-time "
             "characterisation (ngspice runs of the device models, cached on disk) is in "

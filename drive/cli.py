@@ -336,7 +336,7 @@ def bench(quick: bool, out: Path | None, jobs: int, strict: bool) -> None:
         e = t["errors"]
         click.echo(
             f"{t['target']:16s} {t['rung']:16s} deficit {e['err_charge_deficit_pp']:.3g} pp, "
-            f"V_C peak {e['err_v_c_peak_rel'] * 100:.3g} %, stroke {e['err_stroke_rel'] * 100:.3g} %, "
+            f"V_C peak {e['err_v_c_peak_rel'] * 100:.3g} %, stroke {e['err_stroke_floored'] * 100:.3g} %, "
             f"speed {t['speed_worst']:.1f}x vs {t['speed_versus']}: {verdict}"
         )
     click.echo(f"wrote {out}/README.md, results.csv, pareto.png, ladder.json")

@@ -34,7 +34,7 @@ in this order."""
 METRICS = {
     "charge_deficit": ("err_charge_deficit_pp", "charge_deficit_pp", "pp"),
     "v_c_peak": ("err_v_c_peak_rel", "v_c_peak_rel", "%"),
-    "stroke": ("err_stroke_rel", "stroke_rel", "%"),
+    "stroke": ("err_stroke_floored", "stroke_rel", "%"),
 }
 """metric → (column of the bench's error table, field of Tolerance, unit shown)."""
 

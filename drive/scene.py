@@ -203,7 +203,14 @@ class Tolerance:
         0.2, low=0.0, high=100.0, low_open=True, doc="charge deficit, absolute [pp of target]"
     )
     v_c_peak_rel: float = _f(3e-3, low=0.0, high=1.0, low_open=True, doc="V_C peak, relative")
-    stroke_rel: float = _f(5e-3, low=0.0, high=1.0, low_open=True, doc="stroke, relative")
+    stroke_rel: float = _f(
+        5e-3,
+        low=0.0,
+        high=1.0,
+        low_open=True,
+        doc="stroke, relative to the reference's stroke or to 1 % of the full-scale stroke "
+        "(the reference drive's), whichever is larger",
+    )
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,7 @@ def row(
         "v_c_peak_V": peak,
         "charge_deficit_pp": deficit_pp,
         "stroke_um": stroke,
+        "reference_stroke_um": 400.0,  # full scale: the floor is 1 % of it, 4 µm
         "error": "",
     }
 
@@ -149,7 +150,7 @@ def test_halving_within_the_dither_is_converged_within_dither_not_converged() ->
     assert conv["a"]["verdict"] == "NO"
 
 
-def test_a_stalled_stroke_counts_in_micrometres_below_the_floor() -> None:
+def test_a_stalled_stroke_is_scored_against_one_percent_of_full_scale() -> None:
     rows = grid()
     for r in rows:
         if r["scene"] == "a":
@@ -158,7 +159,7 @@ def test_a_stalled_stroke_counts_in_micrometres_below_the_floor() -> None:
     acc = next(r for r in rows if r["scene"] == "a" and r["preset"] == "accurate")
     assert acc["err_stroke_rel"] == pytest.approx(0.2)  # 20 % of a 0.1 µm ripple
     assert acc["err_stroke_um"] == pytest.approx(0.02)
-    assert acc["err_stroke_floored"] == pytest.approx(0.02 / bench.STROKE_FLOOR_UM)
+    assert acc["err_stroke_floored"] == pytest.approx(0.02 / 4.0)  # of 1 % of 400 µm
     big = next(r for r in rows if r["scene"] == "b" and r["preset"] == "accurate")
     assert big["err_stroke_floored"] == pytest.approx(big["err_stroke_rel"])  # 100 µm stroke
 

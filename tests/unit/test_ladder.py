@@ -11,21 +11,21 @@ RUNGS = [
     Rung(
         "reduced",
         "-",
-        {"err_charge_deficit_pp": 0.5, "err_v_c_peak_rel": 0.01, "err_stroke_rel": 0.03},
+        {"err_charge_deficit_pp": 0.5, "err_v_c_peak_rel": 0.01, "err_stroke_floored": 0.03},
         800.0,
         5,
     ),
     Rung(
         "switch",
         "fast",
-        {"err_charge_deficit_pp": 0.6, "err_v_c_peak_rel": 0.008, "err_stroke_rel": 0.015},
+        {"err_charge_deficit_pp": 0.6, "err_v_c_peak_rel": 0.008, "err_stroke_floored": 0.015},
         25.0,
         5,
     ),
     Rung(
         "device",
         "accurate",
-        {"err_charge_deficit_pp": 0.05, "err_v_c_peak_rel": 0.001, "err_stroke_rel": 0.004},
+        {"err_charge_deficit_pp": 0.05, "err_v_c_peak_rel": 0.001, "err_stroke_floored": 0.004},
         1.0,
         5,
     ),
@@ -129,7 +129,7 @@ def test_scenes_unlike_the_benchs_get_device_models() -> None:
 
 def test_ladder_orders_levels_and_ignores_unknown_ones() -> None:
     assert ladder.LEVELS == ("reduced", "averaged", "switch", "device")
-    errors = {"err_charge_deficit_pp": 0.1, "err_v_c_peak_rel": 0.001, "err_stroke_rel": 0.01}
+    errors = {"err_charge_deficit_pp": 0.1, "err_v_c_peak_rel": 0.001, "err_stroke_floored": 0.01}
     data = {
         "rungs": [
             {"fidelity": f, "preset": p, "errors": errors, "speedup_vs_accurate": s, "scenes": 7}
