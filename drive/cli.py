@@ -238,6 +238,14 @@ def dea(
     default=None,
     help="Mechanical Q of the TS-DEA for the stroke [1].",
 )
+@click.option(
+    "--time-budget",
+    type=float,
+    default=1800.0,
+    show_default=True,
+    help="Wall-time budget of each ngspice run [s], its recovery retries included; past it "
+    "ngspice is ended and the run fails with the reason (exit 1).",
+)
 def run(
     scene: str | None,
     as_json: bool,
@@ -246,6 +254,7 @@ def run(
     preset: str | None,
     fidelity: str | None,
     quality_factor: float | None,
+    time_budget: float,
 ) -> None:
     """Simulate a scene (default: the paper's demonstration) and report per channel.
 
@@ -270,11 +279,25 @@ def run(
             sc = dataclasses.replace(sc, fidelity=fidelity)  # type: ignore[arg-type]
         q = dynamics.QUALITY_FACTOR if quality_factor is None else quality_factor
         dynamics.check_quality_factor(q, "--quality-factor")  # before ngspice starts
-        sim = Simulation(sc, quality_factor=q, progress=progress, keep_preset=preset is not None)
-        result = sim.run()
+        if not (math.isfinite(time_budget) and 0.0 < time_budget <= 86400.0):
+            raise InputError("--time-budget", time_budget, "must lie in (0, 86400] s")
+        sim = Simulation(
+            sc,
+            quality_factor=q,
+            progress=progress,
+            keep_preset=preset is not None,
+            timeout_s=time_budget,
+        )
         folder = None
-        if not no_report:
-            folder = result.report(out if out is not None else Path("reports") / sc.name)
+        target = out if out is not None else Path("reports") / sc.name
+        try:
+            result = sim.run()
+            if not no_report:
+                folder = result.report(target)
+        except KeyboardInterrupt:
+            kept = "" if no_report else f"; {target} is as it was before"
+            click.echo(f"drive-sim: interrupted: ngspice ended, nothing written{kept}", err=True)
+            sys.exit(130)
     except DriveError as err:
         _fail(err)
         return

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from drive import __version__, analysis, circuit, engine
+from drive import __version__, analysis, circuit, engine, guards, recovery
 from drive.analysis import CycleMetrics, StressCheck, Waveforms
 from drive.dea import dynamics
 from drive.dea.params import PAPER, TSDEAParameters, with_overrides
@@ -44,6 +44,14 @@ class Attempt:
     warm_up: bool = False
     """True for the cheap run whose end state starts the others."""
     fidelity: str = "device"
+    recovery: recovery.Recovered | None = None
+    """How ngspice got its answer (None for runs not in ngspice): the tries of the
+    recovery ladder when the deck as built did not converge."""
+
+    @property
+    def recovered(self) -> bool:
+        """True when the deck as built failed and a rung of the recovery ladder worked."""
+        return self.recovery is not None and self.recovery.recovered
 
 
 @dataclass
@@ -153,6 +161,18 @@ class Result:
     quality_factor: float = dynamics.QUALITY_FACTOR
     fidelity_reason: str = ""
     """Why this fidelity level ran (``--fidelity auto`` says what it weighed)."""
+    flags: list[guards.Flag] = field(default_factory=list)
+    """The sanity checks the result failed (:mod:`drive.guards`); empty when all passed."""
+
+    @property
+    def recovered(self) -> bool:
+        """True when any ngspice run of the result needed the recovery ladder."""
+        return any(a.recovered for a in self.attempts)
+
+    @property
+    def recovery_rungs(self) -> list[str]:
+        """The recovery rungs that worked, one per recovered run, in run order."""
+        return [a.recovery.rung for a in self.attempts if a.recovery and a.recovery.recovered]
 
     @property
     def cycles_simulated(self) -> int:
@@ -188,6 +208,9 @@ class Result:
                 "cycles_simulated": self.cycles_simulated,
                 "warm_up_cycles": self.warm_up_cycles,
                 "steady_state": self.steady_state,
+                "recovered": self.recovered,
+                "recovery_rungs": self.recovery_rungs,
+                "flags": [f.as_dict() for f in self.flags],
                 "target_V": self.scene.target_voltage_V,
                 "actuation_frequency_Hz": self.scene.actuation_frequency_Hz,
                 "quality_factor": self.quality_factor,
@@ -207,6 +230,7 @@ class Result:
                         "rejected_points": a.stats.rejected_points,
                         "raw_bytes": a.stats.raw_bytes,
                         "max_cycle_change": a.max_change,
+                        "recovery": None if a.recovery is None else a.recovery.describe(),
                     }
                     for a in self.attempts
                 ],
@@ -286,6 +310,8 @@ class Simulation:
         """``fidelity = "auto"`` keeps ``scene.preset`` (the user named it) instead of
         choosing one."""
         self.deck_options = deck_options or {}
+        self._recovery: recovery.Recovered | None = None
+        """How the last ngspice run got its answer (set by :meth:`_run_once`)."""
         """Keyword switches of :func:`drive.circuit.build_deck` (the bench undoes skips)."""
 
     def _run_once(
@@ -317,9 +343,13 @@ class Simulation:
         beat = threading.Thread(target=heartbeat, daemon=True)
         beat.start()
         try:
-            out = engine.run_deck(deck, timeout_s=self.timeout_s)
+            out, how = recovery.run(deck, timeout_s=self.timeout_s, progress=self.progress)
         finally:
             done.set()
+        self._recovery = how
+        if how.recovered:
+            self.progress(f"  {how.describe()}")
+            deck = how.deck
         st = out.stats
         self.progress(
             f"  done in {st.wall_s:.1f} s: {st.accepted_points or 0:,} accepted and "
@@ -367,6 +397,9 @@ class Simulation:
         else:
             result = self._run_ngspice()
         result.fidelity_reason = choice.reason
+        result.flags = guards.check(result)
+        for flag in result.flags:
+            self.progress(f"WARNING ({flag.check}): {flag.message}")
         result.wall_s = time.perf_counter() - start
         return result
 
@@ -396,7 +429,16 @@ class Simulation:
             per_channel = {ch.id: self._cycles(wave, ch, cycles) for ch in scene.active_channels}
             change = self._max_change(wave, per_channel, cycles)
             preset = self.preset.name if self.preset is not None else scene.preset
-            attempts.append(Attempt(cycles, out.stats, change, preset, fidelity=scene.fidelity))
+            attempts.append(
+                Attempt(
+                    cycles,
+                    out.stats,
+                    change,
+                    preset,
+                    fidelity=scene.fidelity,
+                    recovery=self._recovery,
+                )
+            )
             done_cycles += cycles
             steady = change <= scene.duration.tolerance
             limit = done_cycles >= scene.duration.max_cycles
@@ -472,7 +514,15 @@ class Simulation:
             out.raw.data["time"], {k: v for k, v in out.raw.data.items() if k != "time"}
         )
         attempts.append(
-            Attempt(1, out.stats, None, "fast", warm_up=True, fidelity=self.scene.fidelity)
+            Attempt(
+                1,
+                out.stats,
+                None,
+                "fast",
+                warm_up=True,
+                fidelity=self.scene.fidelity,
+                recovery=self._recovery,
+            )
         )
         return self._end_state(wave, 1)
 

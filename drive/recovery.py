@@ -92,6 +92,8 @@ class Recovered:
     """How a run got its answer: every try, the last one the successful one."""
 
     tries: tuple[Try, ...] = field(default_factory=tuple)
+    deck: str = field(default="", repr=False)
+    """The deck as it ran the last time (the rungs applied)."""
 
     @property
     def recovered(self) -> bool:
@@ -203,14 +205,16 @@ def run(
     *,
     timeout_s: float = 600.0,
     progress: Progress | None = None,
-    runner: Callable[..., RunOutput] = engine.run_deck,
+    runner: Callable[..., RunOutput] | None = None,
     ladder: tuple[Remedy, ...] = LADDER,
 ) -> tuple[RunOutput, Recovered]:
     """Run ``deck``; on a convergence failure retry along ``ladder``.
 
     ``timeout_s`` bounds all tries together [s]: each retry gets what is left, and a
     budget spent ends the run with :class:`drive.engine.NgspiceTimeout` whatever rung it
-    was on. ``runner`` is the function that runs one deck (tests give a fake)."""
+    was on. ``runner`` runs one deck (default :func:`drive.engine.run_deck`, looked up at
+    the call, so a test's stand-in for it is used)."""
+    runner = runner or engine.run_deck
     deadline = time.monotonic() + timeout_s
     tries: list[Try] = []
     for k in range(len(ladder) + 1):
@@ -222,15 +226,19 @@ def run(
                 f"(tries: {', '.join(_shown(t) for t in tries)})"
             )
         start = time.monotonic()
+        text = apply(deck, rungs)
         try:
-            out = runner(apply(deck, rungs), timeout_s=left)
+            out = runner(text, timeout_s=left)
         except engine.NgspiceTimeout:
-            raise
+            before = f" (after {', '.join(_shown(t) for t in tries)})" if tries else ""
+            raise engine.NgspiceTimeout(
+                f"ngspice ran past its time budget of {timeout_s:g} s and was ended{before}"
+            ) from None
         except ConvergenceError as err:
             tries.append(Try(tuple(r.name for r in rungs), str(err), time.monotonic() - start))
             if progress is not None and k < len(ladder):
                 progress(f"ngspice did not converge; retrying with {ladder[k].what}")
             continue
         tries.append(Try(tuple(r.name for r in rungs), "", time.monotonic() - start))
-        return out, Recovered(tuple(tries))
+        return out, Recovered(tuple(tries), text)
     raise RecoveryFailed(tuple(tries))

@@ -104,6 +104,12 @@ def header_lines(result: Result) -> list[str]:
             f"(MCU included), rail {result.vbus_min_V:.3f}-{result.vbus_max_V:.3f} V, "
             f"system efficiency {_fmt(result.system_efficiency, 100, '.2f', 'n/a')} %"
         ),
+        *(
+            f"RECOVERED: {a.recovery.describe()}"
+            for a in result.attempts
+            if a.recovery is not None and a.recovery.recovered
+        ),
+        *(f"WARNING ({f.check}): {f.message}" for f in result.flags),
     ]
 
 

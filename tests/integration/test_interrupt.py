@@ -57,7 +57,7 @@ def _alive(pid: int) -> bool:
     return stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
 
 
-def _start(tmp_path: Path) -> tuple[subprocess.Popen[bytes], Path, int]:
+def _start(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen[bytes], Path, int]:
     scene = tmp_path / "interrupt.toml"
     scene.write_text(SCENE)
     out = tmp_path / "report"
@@ -65,7 +65,7 @@ def _start(tmp_path: Path) -> tuple[subprocess.Popen[bytes], Path, int]:
     (out / "summary.md").write_text("the previous report\n")
     exe = Path(sys.executable).with_name("drive-sim")
     proc = subprocess.Popen(
-        [str(exe), "run", str(scene), "--out", str(out)],
+        [str(exe), "run", str(scene), "--out", str(out), *extra],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
     )
@@ -97,7 +97,9 @@ def test_ctrl_c_leaves_the_previous_report_and_no_ngspice(tmp_path: Path) -> Non
     proc, out, ngspice_pid = _start(tmp_path)
     proc.send_signal(signal.SIGINT)
     log = proc.communicate(timeout=60)[0].decode()
-    assert proc.returncode != 0, log
+    assert proc.returncode == 130, log
+    assert f"interrupted: ngspice ended, nothing written; {out} is as it was before" in log
+    assert "Traceback" not in log
     _check_untouched(out, ngspice_pid)
 
 
@@ -107,4 +109,12 @@ def test_ngspice_killed_under_the_run_fails_cleanly(tmp_path: Path) -> None:
     log = proc.communicate(timeout=60)[0].decode()
     assert proc.returncode not in (0, None), log
     assert "ngspice was ended by SIGKILL" in log and "Traceback" not in log, log
+    _check_untouched(out, ngspice_pid)
+
+
+def test_a_run_past_its_time_budget_is_ended_with_the_reason(tmp_path: Path) -> None:
+    proc, out, ngspice_pid = _start(tmp_path, "--time-budget", "3")
+    log = proc.communicate(timeout=60)[0].decode()
+    assert proc.returncode == 1, log
+    assert "ran past its time budget of 3 s and was ended" in log, log
     _check_untouched(out, ngspice_pid)

@@ -184,3 +184,34 @@ def test_cold_start_doubles_the_cycles_when_not_periodic(monkeypatch: pytest.Mon
     result = Simulation(s).run()
     assert len(fake.cycles_run) == 2  # 2 cycles, then 4 (the limit)
     assert result.cycles_simulated == 6 and result.warm_up_cycles == 0
+
+
+def test_a_run_that_needs_the_recovery_ladder_is_labelled_recovered(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    fake = FakeEngine()
+
+    def stubborn(deck: str, timeout_s: float = 0.0) -> engine.RunOutput:
+        if "gminsteps=100" not in deck:  # cured by the second rung, op-stepping
+            fake.decks.append(deck)
+            raise engine.ConvergenceError("ngspice did not converge (exit 1): timestep too small")
+        return fake(deck, timeout_s)
+
+    monkeypatch.setattr(engine, "run_deck", stubborn)
+    s = scene.from_dict({**BASE, "duration": {"mode": "fixed", "cycles": 1}})
+    progress: list[str] = []
+    result = Simulation(s, progress=progress.append).run()
+    assert result.recovered and result.recovery_rungs == ["op-stepping"]
+    assert len(fake.decks) == 3  # as built, +gear2, +gear2+op-stepping
+    assert "drive-sim recovery: gear2+op-stepping" in result.deck
+    record = result.as_dict()
+    assert record["recovered"] is True
+    assert "recovered by op-stepping after 2 failed tries" in record["runs"][0]["recovery"]
+    assert any("retrying with gmin and source stepping" in p for p in progress)
+
+
+def test_a_run_that_converges_as_built_is_not_recovered(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(engine, "run_deck", FakeEngine())
+    s = scene.from_dict({**BASE, "duration": {"mode": "fixed", "cycles": 1}})
+    result = Simulation(s).run()
+    assert not result.recovered and result.as_dict()["recovery_rungs"] == []
