@@ -36,6 +36,7 @@ as corrections; the comparator is checked at the slot boundaries and inside the 
 (the sense node moves monotonically over a slot); channels share the rail only through
 their own draw (a multi-channel scene sees each channel's own sag, not the sum); the
 primary current is a per-PWM-period average; no part-stress figures at this level.
+
 """
 
 from __future__ import annotations
@@ -817,8 +818,8 @@ class _Channel:
         self.skips = [lin.phi(period * 2**k) for k in range(MAX_SKIP_POWER + 1)]
         iso, iso_r = chz.q_iso_C, chz.qr_iso_C
         # per grid interval: (low rail, middle rail) and (middle, high) pairs of the isolated
-        # pulse's charge and rail charge, and the follow-on pulse's minus the isolated one's
-        # at the middle rail, each a value and a slope
+        # pulse's charge and rail charge, then the follow-on pulse's (middle rail), each a
+        # value and a slope
         tables = {
             "q0": iso[0],
             "q1": iso[1],
@@ -838,9 +839,8 @@ class _Channel:
                 for i in range(chz.points)
             ]
 
-        self.rows_low = rows(("q0", "q1", "r0", "r1"))
-        self.rows_high = rows(("q1", "q2", "r1", "r2"))
-        self.rows_follow = rows(("qf", "rf"))
+        self.rows_low = rows(("q0", "q1", "r0", "r1", "qf", "rf"))
+        self.rows_high = rows(("q1", "q2", "r1", "r2", "qf", "rf"))
         # shortened pulses: per interval between two on-time fractions (0, the measured
         # ones, 1), the pulse's charge and rail charge at both ends (none at no on-time)
         self.partial_points = (0.0, *ON_TIME_FRACTIONS, 1.0)
@@ -946,7 +946,7 @@ class _Channel:
         rails = chz.rails_V
         rail0 = rails[0]
         rail_step = rails[1] - rails[0]
-        rows_low, rows_high, rows_follow = self.rows_low, self.rows_high, self.rows_follow
+        rows_low, rows_high = self.rows_low, self.rows_high
         c_out = self.c_out
         c_bus = self.c_bus
         s0 = t0 + circuit.PWM_OFFSET_S
@@ -1045,7 +1045,7 @@ class _Channel:
                         f = xg - i
                 w = (vb - rail0) / rail_step
                 if w < 1.0:
-                    lo, lo_s, hi, hi_s, lor, lor_s, hir, hir_s = rows_low[i]
+                    lo, lo_s, hi, hi_s, lor, lor_s, hir, hir_s, fo, fo_s, fr, fr_s = rows_low[i]
                     if w < -1.0:  # noqa: PLR1730 (no call in the hot loop)
                         w = -1.0
                     a_lo = lo + f * lo_s
@@ -1053,7 +1053,7 @@ class _Channel:
                     mid = a_hi = hi + f * hi_s
                     mid_r = ar_hi = hir + f * hir_s
                 else:
-                    lo, lo_s, hi, hi_s, lor, lor_s, hir, hir_s = rows_high[i]
+                    lo, lo_s, hi, hi_s, lor, lor_s, hir, hir_s, fo, fo_s, fr, fr_s = rows_high[i]
                     w -= 1.0
                     if w > 2.0:  # noqa: PLR1730 (no call in the hot loop)
                         w = 2.0
@@ -1066,7 +1066,6 @@ class _Channel:
                 if last_fired == j - 1:
                     # after a pulse in the last slot: the follow-on table's excess over the
                     # isolated pulse at the middle rail (``mid``)
-                    fo, fo_s, fr, fr_s = rows_follow[i]
                     q += (fo + f * fo_s) - mid
                     qr += (fr + f * fr_s) - mid_r
             elif fraction > 0.0:
@@ -1197,7 +1196,7 @@ class _Channel:
         k = max(1, min(bisect.bisect_left(pts, fraction), len(pts) - 1))
         lo, hi = pts[k - 1], pts[k]
         w = (fraction - lo) / (hi - lo)
-        i, f = _grid_at(xg, len(self.rows_follow) - 1)
+        i, f = _grid_at(xg, self.chz.points - 1)
         q0, q0_s, q1, q1_s, r0, r0_s, r1, r1_s = self.rows_partial[k - 1][i]
         q_lo = q0 + f * q0_s
         qr_lo = r0 + f * r0_s
