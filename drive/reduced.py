@@ -37,6 +37,19 @@ as corrections; the comparator is checked at the slot boundaries and inside the 
 their own draw (a multi-channel scene sees each channel's own sag, not the sum); the
 primary current is a per-PWM-period average; no part-stress figures at this level.
 
+Where it does not hold: a scene that stalls below its target at the flyback's output
+ceiling (the secondary's ring no longer lifts D1 into conduction). There the pulse charge
+falls from tens of pC to nothing within a few volts of V_out and a few tens of mV of rail,
+and the tables interpolate linearly across that kink. With the cell at 3.0 V the reduced
+model settles at V_C 124.9 V, where the follow-on table's interpolant crosses zero (49 pC
+at 112.5 V, -0.4 pC at 125 V). Its V_C then climbs slowly through the charge window
+(+54 mV, time constant 1.5 ms). The device models instead give a burst of +75 mV from the
+first ~35 pulses, while the rail is still high, and nothing after that. So the stroke
+comes out 10-21 % low. The device models do not settle this corner either: run to their
+own periodic state, they give V_C 112.8 V and 0.095 um at ``accurate`` (the preset the
+tables come from) and 123.5 V and 0.107 um at ``reference``. Above the ceiling the
+tabulated charge moves by 1-2 pC with the deck's companion instances or TMAX, while the
+stall is set by the leak of ~0.05 pC per PWM period.
 """
 
 from __future__ import annotations
