@@ -829,6 +829,8 @@ class _Channel:
         self.pb = lin.phi(self.t_inj - t_on)
         self.pc = lin.phi(period - self.t_inj)
         self.skips = [lin.phi(period * 2**k) for k in range(MAX_SKIP_POWER + 1)]
+        self.sense_rows = [(m[6], m[7], m[8]) for m in self.skips]
+        self.spans = [2**k for k in range(MAX_SKIP_POWER + 1)]
         iso, iso_r = chz.q_iso_C, chz.qr_iso_C
         # per grid interval: (low rail, middle rail) and (middle, high) pairs of the isolated
         # pulse's charge and rail charge, then the follow-on pulse's (middle rail), each a
@@ -944,8 +946,8 @@ class _Channel:
         c0, c1, c2, c3, c4, c5, c6, c7, c8, c9 = self.pc
         p3, p4, p5 = self.skips[0][3:6]
         skips = self.skips
-        sense_rows = [(m[6], m[7], m[8]) for m in skips]
-        spans = [2**k for k in range(MAX_SKIP_POWER + 1)]
+        sense_rows = self.sense_rows
+        spans = self.spans
         vt = scene.target_voltage_V
         vlow = vt - ch.charge.hysteresis_V
         # (the bound needs vlow > 0: a weighted mean may reach 0)
@@ -963,13 +965,13 @@ class _Channel:
         c_out = self.c_out
         c_bus = self.c_bus
         s0 = t0 + circuit.PWM_OFFSET_S
-        last_fired = -10
+        follow = False  # the last slot fired
         j = 0
-        steps = 0
+        skipped = 0  # slots passed in jumps, and the jumps' passes of the loop
+        skip_passes = 0
         total_slots = self.slots
         while j < total_slots:
             s = s0 + j * period
-            steps += 1
             # the comparator, from what the sense node did over the last gap
             if regulate:
                 if en and x2 > vt:
@@ -1029,6 +1031,9 @@ class _Channel:
                     k -= 1
                 if jumped:
                     j += jumped
+                    skipped += jumped
+                    skip_passes += 1
+                    follow = False
                     continue
             # the on-time: where does the sense node go?
             y0 = a0 * x0 + a1 * x1 + a2 * x2
@@ -1076,7 +1081,7 @@ class _Channel:
                     ar_hi = hir + f * hir_s
                 q = a_lo + w * (a_hi - a_lo)
                 qr = ar_lo + w * (ar_hi - ar_lo)
-                if last_fired == j - 1:
+                if follow:
                     # after a pulse in the last slot: the follow-on table's excess over the
                     # isolated pulse at the middle rail (``mid``)
                     q += (fo + f * fo_s) - mid
@@ -1101,9 +1106,10 @@ class _Channel:
                     c6 * x0 + c7 * x1 + c8 * x2,
                 )
                 vb = vinf + (vb - vinf) * c9
+                follow = False
                 j += 1
                 continue
-            last_fired = j
+            follow = True
             i_avg = qr / period
             if last_ip == 0.0:
                 # the current steps up: a sample just before it (it replaces a skip's last)
@@ -1145,7 +1151,8 @@ class _Channel:
             x0, x1, x2, vb = rec[-5:-1]
             last_ip = i_avg
             j += 1
-        self.steps += steps
+        # one pass per slot stepped, one per quiet stretch jumped
+        self.steps += total_slots - skipped + skip_passes
         # end of the window: the last slot ended at s0 + slots * period
         t = s0 + total_slots * period
         if last_ip != 0.0:
