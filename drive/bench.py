@@ -796,6 +796,7 @@ def run_bench(
     scenes, cases = plan(quick)
     progress(f"bench: {len(cases)} runs on {len(scenes)} scenes, {jobs} at once")
     start = time.perf_counter()
+    info = machine()  # the commit the runs are made of, taken before they start
     calibration = calibrate(scenes, jobs, progress)
     # the skip and scaling cases' scenes too (another PWM frequency is another table), so no
     # timed run builds tables in its warm start; their cost is not reported
@@ -809,7 +810,6 @@ def run_bench(
     fill_errors(rows)
     rung_list = rungs(rows)
     target_rows = targets(rows, rung_list)
-    info = machine()
     info["bench_wall_s"] = f"{time.perf_counter() - start:.0f}"
     readme = readme_text(rows, rung_list, target_rows, convergence(rows), info, quick, jobs)
     with dio.atomic_directory(out) as tmp:
