@@ -32,7 +32,8 @@ stress = false
 
 
 def _children(pid: int) -> list[int]:
-    """Processes whose parent is ``pid`` and whose command is ngspice."""
+    """Processes whose parent is ``pid`` and whose command is an ngspice batch run (not the
+    short ``ngspice -v`` the tool asks its version with)."""
     found = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
@@ -43,7 +44,7 @@ def _children(pid: int) -> list[int]:
         except OSError:
             continue
         ppid = int(stat.rsplit(")", 1)[1].split()[1])
-        if ppid == pid and b"ngspice" in cmd:
+        if ppid == pid and b"ngspice" in cmd and b"-b" in cmd.split(b"\0"):
             found.append(int(entry.name))
     return found
 
