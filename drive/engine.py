@@ -32,6 +32,9 @@ from drive.errors import DriveError
 
 NGSPICE = "ngspice"
 
+POLL_S = 0.25
+"""How often a waiting run wakes to let Python act on signals [s]."""
+
 
 class NgspiceError(DriveError):
     """ngspice failed; the message carries its own words."""
@@ -226,8 +229,19 @@ def run_deck(deck: str, *, timeout_s: float = 600.0, keep_dir: Path | None = Non
             text=True,
             start_new_session=True,
         )
+        deadline = time.monotonic() + timeout_s
         try:
-            log, _ = proc.communicate(timeout=timeout_s)
+            while True:
+                # short waits, so a Ctrl-C that the kernel hands to another thread of this
+                # process (the progress heartbeat) is acted on within a quarter second, not
+                # when ngspice ends: Python runs signal handlers in the main thread only
+                left = deadline - time.monotonic()
+                try:
+                    log, _ = proc.communicate(timeout=max(0.0, min(POLL_S, left)))
+                    break
+                except subprocess.TimeoutExpired:
+                    if time.monotonic() >= deadline:
+                        raise
         except subprocess.TimeoutExpired:
             _kill(proc)
             raise NgspiceTimeout(
