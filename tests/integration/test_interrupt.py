@@ -65,8 +65,15 @@ def _start(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen[bytes], Path, 
     out.mkdir()
     (out / "summary.md").write_text("the previous report\n")
     exe = Path(sys.executable).with_name("drive-sim")
+    args = [str(exe), "run", str(scene), "--out", str(out), *extra]
+    # a CI job started in the background (no job control) runs with SIGINT ignored, and a
+    # child inherits that across exec: restore the default first, as a user's terminal has it
+    launcher = (
+        "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+        "os.execv(sys.argv[1], sys.argv[1:])"
+    )
     proc = subprocess.Popen(
-        [str(exe), "run", str(scene), "--out", str(out), *extra],
+        [sys.executable, "-c", launcher, *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
     )
@@ -94,10 +101,20 @@ def _check_untouched(out: Path, ngspice_pid: int) -> None:
     assert not _alive(ngspice_pid), "ngspice outlived the interrupted run"
 
 
+def _finish(proc: subprocess.Popen[bytes]) -> str:
+    """The run's output once it has ended (killed after 60 s, so no test leaks it)."""
+    try:
+        return proc.communicate(timeout=60)[0].decode()
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        log = proc.communicate()[0].decode()
+        pytest.fail(f"drive-sim did not end within 60 s of the signal:\n{log[-2000:]}")
+
+
 def test_ctrl_c_leaves_the_previous_report_and_no_ngspice(tmp_path: Path) -> None:
     proc, out, ngspice_pid = _start(tmp_path)
     proc.send_signal(signal.SIGINT)
-    log = proc.communicate(timeout=60)[0].decode()
+    log = _finish(proc)
     assert proc.returncode == 130, log
     assert f"interrupted: ngspice ended, nothing written; {out} is as it was before" in log
     assert "Traceback" not in log
@@ -107,7 +124,7 @@ def test_ctrl_c_leaves_the_previous_report_and_no_ngspice(tmp_path: Path) -> Non
 def test_ngspice_killed_under_the_run_fails_cleanly(tmp_path: Path) -> None:
     proc, out, ngspice_pid = _start(tmp_path)
     os.kill(ngspice_pid, signal.SIGKILL)
-    log = proc.communicate(timeout=60)[0].decode()
+    log = _finish(proc)
     assert proc.returncode not in (0, None), log
     assert "ngspice was ended by SIGKILL" in log and "Traceback" not in log, log
     _check_untouched(out, ngspice_pid)
@@ -115,7 +132,7 @@ def test_ngspice_killed_under_the_run_fails_cleanly(tmp_path: Path) -> None:
 
 def test_a_run_past_its_time_budget_is_ended_with_the_reason(tmp_path: Path) -> None:
     proc, out, ngspice_pid = _start(tmp_path, "--time-budget", "3")
-    log = proc.communicate(timeout=60)[0].decode()
+    log = _finish(proc)
     assert proc.returncode == 1, log
     assert "ran past its time budget of 3 s and was ended" in log, log
     _check_untouched(out, ngspice_pid)
