@@ -1,7 +1,8 @@
 # drive-sim: two commands do all the set-up on a fresh Debian machine.
 #   make run   installs what is missing, then runs the main job on the default scene
-#   make test  installs what is missing, then runs the test suite and the quick bench
-#              (drive-sim bench --quick into build/bench-quick, so the study cannot rot)
+#   make test  installs what is missing, then runs the test suite, the quick bench
+#              (drive-sim bench --quick into build/bench-quick) and the quick stress grid
+#              (drive-sim stress --quick into build/stress-quick), so neither study can rot
 # Both are idempotent: a second call installs nothing and starts at once.
 
 PYTHON ?= python3
@@ -32,6 +33,7 @@ run: setup
 test: setup
 	$(BIN)/python -m pytest
 	$(BIN)/drive-sim bench --quick --out build/bench-quick
+	$(BIN)/drive-sim stress --quick --out build/stress-quick
 
 lint: setup
 	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test,dev]'

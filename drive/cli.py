@@ -371,5 +371,58 @@ def bench(quick: bool, out: Path | None, jobs: int, strict: bool) -> None:
         _fail(DriveError("a target was missed (--strict); see the targets table above"))
 
 
+# stress --------------------------------------------------------------------------
+@main.command()
+@click.option(
+    "--quick",
+    is_flag=True,
+    help="A small grid that takes every verdict path (about a minute; CI runs it).",
+)
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=None,
+    help="Folder for results.csv, the heat maps, sweeps.png and README.md, replaced whole "
+    "[default: reports/stress, or build/stress-quick with --quick, so a quick run never "
+    "replaces the committed full results].",
+)
+@click.option(
+    "--jobs",
+    type=click.IntRange(1, 64),
+    default=2,
+    show_default=True,
+    help="Points at once, each in its own process.",
+)
+def stress(quick: bool, out: Path | None, jobs: int) -> None:
+    """A verdict at every corner of the envelope (reports/stress/).
+
+    Exit 0 once every point has its verdict, failed and refused ones included (each is
+    explained in the README); 1 when the study cannot run (no ngspice, the folder cannot
+    be written); 2 on bad options; 130 on Ctrl-C (the previous folder is left whole).
+    """
+    from drive import stress as stress_mod
+
+    if out is None:
+        out = Path("build/stress-quick") if quick else Path("reports/stress")
+
+    def progress(message: str) -> None:
+        click.echo(message, err=True)
+
+    try:
+        study = stress_mod.run_study(out, quick=quick, jobs=jobs, progress=progress)
+    except KeyboardInterrupt:
+        click.echo(f"drive-sim: interrupted: nothing written; {out} is as it was before", err=True)
+        sys.exit(130)
+    except DriveError as err:
+        _fail(err)
+        return
+    except OSError as err:
+        _fail(DriveError(f"cannot write {out}: {err}"))
+        return
+    counts = ", ".join(f"{n} {v}" for v, n in study.counts.items())
+    click.echo(f"{len(study.rows)} points in {study.wall_s / 60:.1f} min: {counts}")
+    click.echo(f"wrote {out}/README.md, results.csv and the heat maps")
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

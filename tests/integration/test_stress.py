@@ -1,0 +1,70 @@
+"""drive-sim stress on real points, through ngspice: an answer that passes every physics
+check, one whose parts are out of rating, one that leaves the transformer model's data."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import pytest
+
+from drive import stress, validity
+
+pytestmark = pytest.mark.ngspice
+
+
+def run(*changes: tuple[str, Any], cycles: int | None = None) -> dict[str, Any]:
+    return stress.run_point(stress.Point(tuple(changes), cycles=cycles))
+
+
+@pytest.fixture(scope="module")
+def huge_dea_at_1_kHz() -> dict[str, Any]:
+    return run(("load.capacitance_F", 20e-9), ("actuation_frequency_Hz", 1000.0), cycles=1)
+
+
+def test_an_ok_point_closes_its_books_within_2_percent(huge_dea_at_1_kHz: dict[str, Any]) -> None:
+    row = huge_dea_at_1_kHz
+    assert row["verdict"] == "ok", row["reason"]
+    assert abs(row["energy_error"]) <= 0.02
+    assert abs(row["charge_error"]) <= 0.02
+    assert row["out_of_rating"] == "" and row["recovery_rungs"] == ""
+
+
+def test_the_ok_point_charges_no_faster_than_its_electrode_resistance_allows(
+    huge_dea_at_1_kHz: dict[str, Any],
+) -> None:
+    # 20 nF behind 0.41 Mohm (8.2 ms) from rest in one 0.5 ms charge window: V_C rises at
+    # most as from a source held at the 220 V target from the start, 13.0 V, plus the
+    # regulation's overshoot of V(out) (a few volts: 5 %); the flyback needs tens of
+    # microseconds to lift C1 to the target first (76 % of the bound seen)
+    row = huge_dea_at_1_kHz
+    bound = 220.0 * (1.0 - math.exp(-0.5e-3 / (0.41e6 * 20e-9)))
+    assert 0.5 * bound < row["v_c_peak_V"] <= 1.05 * bound
+    stored = 0.5 * 20e-9 * row["v_c_peak_V"] ** 2
+    assert stored < row["energy_per_cycle_J"]  # the rail gave more than the DEA kept
+
+
+def test_a_tiny_dea_is_out_of_rating_because_d1_avalanches() -> None:
+    row = run(("load.capacitance_F", 0.1e-9))
+    assert row["verdict"] == "out-of-rating", row["reason"]
+    # the regulation holds the target within one pulse's step on 0.2 nF (~10 V at 220 V)
+    assert 215.0 <= row["v_c_peak_V"] <= 230.0
+    # D1 blocks V(out) + n V(bus) = 220 + 10 x 3.7 V, plus the leakage ring: it reaches the
+    # model's 300 V breakdown and conducts in avalanche, over the family's 100 uA at VBR
+    assert "D1 reverse voltage" in row["out_of_rating"]
+    assert "D1 reverse current (avalanche)" in row["out_of_rating"]
+    assert abs(row["energy_error"]) <= 0.02 and abs(row["charge_error"]) <= 0.02
+
+
+def test_hard_saturation_is_refused_after_the_run() -> None:
+    # gate on a full 4.2 V cell, Q1 at its 1.0 V threshold corner, 3.2 us on: 13 V·us, past
+    # the 5.5 V·us that takes the ATB322515 to 1 A; Q1 then limits the current, at most its
+    # square-law saturation current kp/2 (Vgs - Vto)^2 = 0.25 x 3.14^2 = 2.5 A
+    row = run(
+        *stress.SATURATION_GATE,
+        ("parts.q1_vto_V", stress.Q1_LOW_THRESHOLD_VTO_V),
+        ("channels.0.charge.on_time_s", 3.2e-6),
+    )
+    assert row["verdict"] == "refused", row["reason"]
+    assert validity.T1_DATA_MAX_A < row["primary_peak_A"] <= 2.5
+    assert "L(I)" in row["reason"]
