@@ -33,29 +33,30 @@ BASE: dict[str, Any] = tomllib.loads(BUILTIN.read_text())
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
-def _leaves(data: Any, path: tuple[Any, ...] = ()) -> list[tuple[tuple[Any, ...], Any]]:
-    """Every scalar of a parsed scene with its path (keys and list indices)."""
-    out = []
-    if isinstance(data, dict):
-        for k, v in data.items():
-            out += _leaves(v, (*path, k))
-    elif isinstance(data, list):
-        for k, v in enumerate(data):
-            out += _leaves(v, (*path, k))
-    else:
-        out.append((path, data))
+def _walk(data: Any, path: tuple[Any, ...] = ()) -> list[tuple[tuple[Any, ...], Any]]:
+    """Every node of a parsed scene (tables, arrays and scalars) with its path (keys and
+    list indices), parents before children."""
+    out = [(path, data)]
+    items = (
+        data.items()
+        if isinstance(data, dict)
+        else enumerate(data)
+        if isinstance(data, list)
+        else ()
+    )
+    for k, v in items:
+        out += _walk(v, (*path, k))
     return out
 
 
-def _tables(data: Any, path: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
-    out = [path] if isinstance(data, dict) else []
-    if isinstance(data, dict):
-        for k, v in data.items():
-            out += _tables(v, (*path, k))
-    elif isinstance(data, list):
-        for k, v in enumerate(data):
-            out += _tables(v, (*path, k))
-    return out
+def _leaves(data: Any) -> list[tuple[tuple[Any, ...], Any]]:
+    """Every scalar of a parsed scene with its path."""
+    return [(p, v) for p, v in _walk(data) if not isinstance(v, dict | list)]
+
+
+def _tables(data: Any) -> list[tuple[Any, ...]]:
+    """The path of every table of a parsed scene."""
+    return [p for p, v in _walk(data) if isinstance(v, dict)]
 
 
 def _dotted(path: tuple[Any, ...]) -> str:
