@@ -737,11 +737,13 @@ def _git(*args: str) -> str:
         return ""
 
 
-def machine() -> dict[str, str]:
-    """What the bench ran on."""
+def machine(*paths: str) -> dict[str, str]:
+    """What a study ran on: the commit (marked when tracked files under ``paths``, or
+    anywhere without them, have uncommitted changes), versions, CPU and date."""
     from drive import __version__, engine
 
-    commit, dirty = _git("rev-parse", "--short", "HEAD"), _git("status", "--porcelain", "-uno")
+    commit = _git("rev-parse", "--short", "HEAD")
+    dirty = _git("status", "--porcelain", "-uno", *(("--", *paths) if paths else ()))
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():

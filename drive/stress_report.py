@@ -12,10 +12,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import platform
-import subprocess
-import time
 from collections import Counter
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -212,42 +208,11 @@ def _same(a: Any, b: Any) -> bool:
     return math.isclose(float(a), float(b), rel_tol=1e-9)
 
 
-def _git(*args: str) -> str:
-    try:
-        return subprocess.run(
-            ["git", *args],
-            capture_output=True,
-            text=True,
-            check=False,
-            cwd=Path(__file__).resolve().parent,
-        ).stdout.strip()
-    except OSError:
-        return ""
-
-
 def machine() -> dict[str, str]:
-    """What the study ran on."""
-    from drive import __version__, engine
+    """What the study ran on (uncommitted changes count in drive/ and spice/ only)."""
+    from drive import bench
 
-    commit = _git("rev-parse", "--short", "HEAD")
-    dirty = _git("status", "--porcelain", "-uno", "--", "drive", "spice")
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "commit": (commit or "unknown") + (" (with uncommitted changes)" if dirty else ""),
-        "tool_version": __version__,
-        "ngspice": engine.ngspice_version(),
-        "python": platform.python_version(),
-        "cpu": cpu,
-        "cores": str(os.cpu_count()),
-        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-    }
+    return bench.machine("drive", "spice")
 
 
 def write(out: Path, study: Study) -> None:
