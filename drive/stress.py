@@ -266,7 +266,7 @@ CORNERS: tuple[Corner, ...] = (
         (("load.capacitance_F", 20e-9), ("actuation_frequency_Hz", 1000.0)),
         cycles=2,
     ),
-    Corner("1 Hz", (("actuation_frequency_Hz", 1.0),), budget_s=90.0),
+    Corner("1 Hz", (("actuation_frequency_Hz", 1.0),), budget_s=60.0),
 )
 """Corners of the fidelity block. The 1 kHz ones run two cycles (the reference's cost); at
 1 Hz the ``reference`` preset's step cap (1/200 of the PWM period, 20 ns) makes one cycle
@@ -289,10 +289,15 @@ class Point:
     ``fidelity:<corner>``, ``quick:<what>``."""
     budget_s: float = POINT_BUDGET_S
     retry_budget_s: float = RETRY_BUDGET_S
+    defer_retry: bool = False
+    """A fidelity-block point at ``accurate`` or ``fast`` leaves its physics retry to its
+    corner's device/reference point, the same scene at ``reference`` (the same deck: ngspice
+    is deterministic, tests/integration/test_determinism.py), instead of running it twice
+    (:func:`resolve_corners`)."""
 
     @property
     def key(self) -> tuple[Any, ...]:
-        """What makes two points the same run."""
+        """What makes two points the same run (:attr:`defer_retry` aside)."""
         return (
             tuple(sorted(self.changes, key=lambda c: c[0])),
             self.fidelity,
@@ -395,7 +400,8 @@ def _merge(points: Iterable[Point]) -> list[Point]:
             merged[p.key] = p
         else:
             groups = known.groups + tuple(g for g in p.groups if g not in known.groups)
-            merged[p.key] = dataclasses.replace(known, groups=groups)
+            defer = known.defer_retry and p.defer_retry  # a sweep's point runs its own retry
+            merged[p.key] = dataclasses.replace(known, groups=groups, defer_retry=defer)
     return list(merged.values())
 
 
@@ -443,6 +449,7 @@ def full_plan() -> list[Point]:
                         corner.cycles,
                         (f"fidelity:{corner.name}",),
                         corner.budget_s,
+                        defer_retry=level == "device" and preset != "reference",
                     )
                 )
     return _merge(points)
@@ -650,6 +657,9 @@ def verdict(
 RETRY_RUNG = "preset reference"
 """How a physics retry is named among the recovery rungs."""
 
+DEFERRED = "deferred to the corner's device/reference run"
+"""The ``retry`` of a fidelity-block point that leaves it to its corner's reference run."""
+
 
 def retry_estimate_s(scene: Scene, first_wall_s: float) -> float:
     """Estimated wall time of a device-level point rerun at ``reference`` [s]: the larger of
@@ -708,8 +718,10 @@ retry); figures of the last simulated cycle: ``charge_deficit`` 1 − V_C peak/t
 the audit's (device level); ``primary_peak_A`` over the run (device and switch); ``flags``
 the guards' checks; ``recovery_rungs`` the ladder's rungs and the physics retry;
 ``vs_device_v_c_peak`` (fidelity block) the V_C peak less that of the corner's most accurate
-trusted device-level run (``compared_with``), over the target; ``reason`` why the verdict; ``message`` ngspice's or the error's own
-words."""
+trusted device-level run (``compared_with``), over the target; ``wall_s`` the point's whole
+time (a retry included), ``ngspice_s`` and ``accepted_points`` those of the run its figures
+come from; ``reason`` why the verdict; ``message`` ngspice's or the error's own words. A
+failed point that ran keeps its figures (for diagnosis: they are not an answer)."""
 
 
 def inputs_of(point: Point) -> dict[str, Any]:
@@ -776,7 +788,11 @@ def run_point(point: Point) -> dict[str, Any]:
     if problems and sc.fidelity == "device" and sc.preset != "reference":
         first = "; ".join(problems)
         estimate = retry_estimate_s(sc, result.wall_s)
-        if estimate > point.retry_budget_s:
+        if point.defer_retry:
+            retry = f"{DEFERRED} after, at {sc.preset}: {first}"
+            row["_first"] = first
+            problems = [f"at preset {sc.preset}: {first} (its retry is the corner's reference run)"]
+        elif estimate > point.retry_budget_s:
             retry = (
                 f"not run (about {estimate:.0f} s, over the retry budget of "
                 f"{point.retry_budget_s:g} s) after, at {sc.preset}: {first}"
@@ -852,11 +868,62 @@ def _fill_figures(row: dict[str, Any], result: Any) -> None:
     )
 
 
+FIGURES = (
+    "preset_used",
+    "v_c_peak_V",
+    "charge_deficit",
+    "discharge_residual",
+    "stroke_pp_m",
+    "energy_per_cycle_J",
+    "cell_energy_per_cycle_J",
+    "energy_error",
+    "charge_error",
+    "primary_peak_A",
+    "cycle_change",
+    "flags",
+    "out_of_rating",
+    "ngspice_s",
+    "accepted_points",
+)
+"""The columns a deferred retry takes from its corner's reference run."""
+
+
+def resolve_corners(rows: list[dict[str, Any]]) -> None:
+    """In place, on the fidelity block: settle each deferred retry (:attr:`Point.defer_retry`)
+    from its corner's device/reference row, then compare every row's V_C peak with the
+    corner's most accurate trusted device-level row (``reference``, else ``accurate``, else
+    ``fast``; columns ``vs_device_v_c_peak`` and ``compared_with``): a trusted row off by more
+    than :data:`AGREEMENT_TOLERANCE` of the target is made ``failed`` with the reason."""
+    references = {
+        g: r
+        for r in rows
+        if r["fidelity"] == "device" and r["preset"] == "reference"
+        for g in _groups(r)
+        if g.startswith("fidelity:")
+    }
+    for r in rows:
+        if "_first" not in r:
+            continue
+        first = r.pop("_first")
+        ref = next((references[g] for g in _groups(r) if g in references), None)
+        if ref is None or ref["verdict"] not in TRUSTED:
+            shown = "none" if ref is None else f"{ref['verdict']}: {ref.get('reason') or ''}"
+            r["reason"] = (
+                f"at preset {r['preset']}: {first}; the corner's device/reference run: {shown}"
+            )
+            continue
+        for column in FIGURES:
+            r[column] = ref.get(column)
+        rungs = [x for x in str(ref.get("recovery_rungs") or "").split("; ") if x]
+        r["recovery_rungs"] = "; ".join([*rungs, RETRY_RUNG])
+        r["retry"] = f"run after, at {r['preset']}: {first} (the corner's device/reference run)"
+        over = [x for x in str(ref.get("out_of_rating") or "").split("; ") if x]
+        r["verdict"], r["reason"] = verdict(over=over, rungs=[*rungs, RETRY_RUNG])
+    compare_with_reference(rows)
+
+
 def compare_with_reference(rows: list[dict[str, Any]]) -> None:
-    """In place: each fidelity-block row's V_C peak against its corner's most accurate
-    trusted device-level row (``reference``, else ``accurate``, else ``fast``; columns
-    ``vs_device_v_c_peak`` and ``compared_with``), and a trusted row off by more than
-    :data:`AGREEMENT_TOLERANCE` of the target made ``failed`` with the reason."""
+    """The comparison step of :func:`resolve_corners`."""
     best: dict[str, dict[str, Any]] = {}
     for preset in reversed(PRESETS):  # fast first, so reference wins where trusted
         for r in rows:
@@ -976,8 +1043,8 @@ def execute(points: list[Point], jobs: int, progress: Progress) -> list[dict[str
     guesses = [cost_guess_s(p) for p in points]
     order = sorted(range(len(points)), key=lambda i: -guesses[i])
     rows: list[dict[str, Any] | None] = [None] * len(points)
-    total = sum(guesses)
-    done_guess = 0.0
+    left_guess = sum(guesses)
+    done_guess = done_wall = 0.0
     start = time.perf_counter()
     with cf.ProcessPoolExecutor(max_workers=jobs, initializer=_warm_worker) as pool:
         futures = {pool.submit(run_point, points[i]): i for i in order}
@@ -999,10 +1066,14 @@ def execute(points: list[Point], jobs: int, progress: Progress) -> list[dict[str
                         "message": repr(err),
                     }
                 rows[i] = row
-                done_guess += guesses[i]
                 elapsed = time.perf_counter() - start
+                done_guess += guesses[i]
+                left_guess -= guesses[i]
+                done_wall += float(row.get("wall_s") or 0.0)
                 rate = n / elapsed * 60.0 if elapsed > 0 else 0.0
-                left = elapsed * (total - done_guess) / done_guess if done_guess > 0 else 0.0
+                # the guesses scaled by how far off they were on the points done
+                scale = done_wall / done_guess if done_guess > 0 else 1.0
+                left = max(0.0, left_guess) * scale / jobs
                 wall = row.get("wall_s")
                 took = f" in {wall:.1f} s" if isinstance(wall, float) else ""
                 reason = (
@@ -1050,7 +1121,7 @@ def run_study(out: Path, *, quick: bool, jobs: int, progress: Progress) -> Study
     start = time.perf_counter()
     tables = build_tables(points, jobs, progress)
     rows = execute(points, jobs, progress)
-    compare_with_reference(rows)
+    resolve_corners(rows)
     info = stress_report.machine()
     study = Study(rows, quick, jobs, time.perf_counter() - start, tables, info)
     stress_report.write(out, study)

@@ -13,6 +13,7 @@ import csv
 import io
 import math
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -231,10 +232,23 @@ def write(out: Path, study: Study) -> None:
 
 
 # README ---------------------------------------------------------------------------------------------
-def trusted_envelope(rows: list[dict[str, Any]]) -> dict[str, tuple[Any, Any, list[str]]]:
-    """Per sweep axis: the lowest and highest value of the unbroken run of trusted verdicts
-    that holds the baseline, and the values outside it with their verdicts."""
-    out: dict[str, tuple[Any, Any, list[str]]] = {}
+@dataclass(frozen=True)
+class Envelope:
+    """The trustworthy range of one sweep axis."""
+
+    trusted: bool
+    """False when the baseline point itself is not trusted (then there is no range)."""
+    low: Any
+    high: Any
+    """The lowest and highest value of the unbroken run of trusted verdicts that holds the
+    baseline (None: the field absent, e.g. no leakage)."""
+    outside: list[str]
+    """The values outside that run, with their verdicts."""
+
+
+def trusted_envelope(rows: list[dict[str, Any]]) -> dict[str, Envelope]:
+    """Per sweep axis, its :class:`Envelope` (axes without a sweep are left out)."""
+    out: dict[str, Envelope] = {}
     for axis in AXES.values():
         mine = [r for r in rows if f"sweep:{axis.key}" in _groups(r)]
         if not mine:
@@ -257,10 +271,8 @@ def trusted_envelope(rows: list[dict[str, Any]]) -> dict[str, tuple[Any, Any, li
             for i, v in enumerate(values)
             if not lo <= i <= hi and verdicts[i] is not None
         ]
-        if verdicts[k] not in TRUSTED:
-            out[axis.key] = (None, None, outside)
-        else:
-            out[axis.key] = (values[lo], values[hi], outside)
+        trusted = verdicts[k] in TRUSTED
+        out[axis.key] = Envelope(trusted, values[lo], values[hi], outside)
     return out
 
 
@@ -370,6 +382,7 @@ def readme_text(study: Study) -> str:
     for v in VERDICTS:
         lines.append(f"| {v} | {counts[v]} | {meaning[v]} |")
     lines += ["", _groups_table(rows), ""]
+    lines += _summary(rows)
     lines += [
         "## How the points run",
         "",
@@ -408,7 +421,9 @@ def readme_text(study: Study) -> str:
             "`reference` when that is estimated to fit in "
             f"{RETRY_BUDGET_S:g} s ({REFERENCE_COST_FACTOR:g} × its first run, or the time points "
             "the reference's step cap forces, whichever is more); if the rerun passes, the point "
-            "is `recovered` by the rung `preset reference` and its figures are the rerun's."
+            "is `recovered` by the rung `preset reference` and its figures are the rerun's. In "
+            "the fidelity block that rerun is the corner's own device/reference point (the same "
+            "deck), so it is not run twice."
         ),
         "",
     ]
@@ -449,6 +464,53 @@ def readme_text(study: Study) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _summary(rows: list[dict[str, Any]]) -> list[str]:
+    """The closing note, first: counts, rungs, and where the results are trustworthy."""
+    counts = Counter(r["verdict"] for r in rows)
+    rungs: Counter[str] = Counter(
+        x.strip() for r in rows for x in str(r.get("recovery_rungs") or "").split(";") if x.strip()
+    )
+    ladder = {k: v for k, v in rungs.items() if k != RETRY_RUNG}
+    ladder_text = (
+        "the convergence ladder was needed by no run"
+        if not ladder
+        else "the convergence ladder's rungs: "
+        + ", ".join(f"`{k}` {v}x" for k, v in ladder.items())
+    )
+    env = trusted_envelope(rows)
+    ranges = []
+    for key, e in env.items():
+        axis = AXES[key]
+        if not e.trusted:
+            ranges.append(f"{axis.label}: not at the baseline")
+            continue
+        text = f"{axis.label} {_axis_text(axis, e.low)}-{_axis_text(axis, e.high)} {axis.unit}"
+        if e.outside:
+            text += f" (not {', '.join(o.split(':')[0] for o in e.outside)})"
+        ranges.append(text)
+    lines = [
+        "## Summary",
+        "",
+        (
+            f"{len(rows)} points: "
+            + ", ".join(f"{counts.get(v, 0)} {v}" for v in VERDICTS)
+            + f". Recovery: {ladder_text}; the retry at preset `reference` recovered "
+            f"{rungs.get(RETRY_RUNG, 0)} point(s)."
+        ),
+    ]
+    if ranges:
+        lines += [
+            "",
+            (
+                "Trustworthy, one axis at a time from the baseline with device models (at "
+                "`accurate`, or at `reference` where the retry was needed): "
+                + "; ".join(ranges)
+                + ". Pairs of axes, lower levels and the reasons: below."
+            ),
+        ]
+    return [*lines, ""]
 
 
 def _groups_table(rows: list[dict[str, Any]]) -> str:
@@ -541,7 +603,19 @@ def _rating_section(rows: list[dict[str, Any]]) -> list[str]:
         return lines + ["No point.", ""]
     lines += ["| rating exceeded | points |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in over.most_common()]
-    return [*lines, "", "Each point's values are in `out_of_rating` in results.csv.", ""]
+    lines += ["", "Each point's values are in `out_of_rating` in results.csv."]
+    if over.get("D1 reverse current (avalanche)"):
+        lines += [
+            "",
+            (
+                "D1 out of rating is the paper's design, not a corner: during Q1's on-time D1 "
+                "blocks V(out) plus n × V(bus), 220 V + 10 × 3.7 V at the target, and the leakage "
+                "ring on top takes it to the model's 300 V breakdown (the 2004 family's VRRM), "
+                "where it conducts in avalanche. Every point whose output reaches the target "
+                "does so; `drive-sim run paper-demo` reports the same."
+            ),
+        ]
+    return [*lines, ""]
 
 
 def _envelope_section(rows: list[dict[str, Any]]) -> list[str]:
@@ -559,16 +633,16 @@ def _envelope_section(rows: list[dict[str, Any]]) -> list[str]:
         "| axis | trustworthy from | to | outside it |",
         "|---|---|---|---|",
     ]
-    for key, (lo, hi, outside) in env.items():
+    for key, e in env.items():
         axis = AXES[key]
-        if lo is None and hi is None and outside:
+        if not e.trusted:
             lines.append(
-                f"| {axis.label} [{axis.unit}] | (baseline not trusted) | | {'; '.join(outside)} |"
+                f"| {axis.label} [{axis.unit}] | (baseline not trusted) | | {'; '.join(e.outside)} |"
             )
             continue
         lines.append(
-            f"| {axis.label} [{axis.unit}] | {_axis_text(axis, lo)} | {_axis_text(axis, hi)} | "
-            f"{'; '.join(outside) or '-'} |"
+            f"| {axis.label} [{axis.unit}] | {_axis_text(axis, e.low)} | "
+            f"{_axis_text(axis, e.high)} | {'; '.join(e.outside) or '-'} |"
         )
     lines += ["", "On the maps (pairs of axes at once), the untrusted cells:", ""]
     for x, y in MAPS:
@@ -616,10 +690,42 @@ def _fidelity_section(rows: list[dict[str, Any]]) -> list[str]:
         for r in mine:
             lines.append(
                 f"| {name} | {r['fidelity']}/{r['preset']} | {r['verdict']} | "
-                f"{_fmt(r.get('v_c_peak_V'), '.1f')} | {_fmt(r.get('vs_device_v_c_peak'), '+.2f', 100)} | {r.get('compared_with') or ''} | "
+                f"{_fmt(r.get('v_c_peak_V'), '.1f')} | "
+                f"{_fmt(r.get('vs_device_v_c_peak'), '+.2f', 100)} | {r.get('compared_with') or ''} | "
                 f"{_fmt(r.get('energy_per_cycle_J'), '.3g', 1e6)} | {_fmt(r.get('wall_s'), '.1f')} |"
             )
+    lines.append("")
+    lines += _agreement_lines(corners)
     return [*lines, ""]
+
+
+def _agreement_lines(corners: dict[str, list[dict[str, Any]]]) -> list[str]:
+    """Per level and preset: on how many corners it agreed with the device models, where it
+    did not, and the corners with no trusted device-level run to compare with."""
+    unverified = [
+        name for name, mine in corners.items() if not any(r.get("compared_with") for r in mine)
+    ]
+    per: dict[str, list[str]] = {}
+    for name, mine in corners.items():
+        if name in unverified:
+            continue
+        for r in mine:
+            if r["fidelity"] == "device":
+                continue
+            label = f"{r['fidelity']}/{r['preset']}"
+            agrees = r.get("vs_device_v_c_peak") is not None and r["verdict"] in TRUSTED
+            per.setdefault(label, []).append("" if agrees else name)
+    lines = []
+    for label, marks in per.items():
+        bad = [m for m in marks if m]
+        where = f"; not on: {', '.join(bad)}" if bad else ""
+        lines.append(f"- {label}: agrees on {len(marks) - len(bad)} of {len(marks)} corners{where}")
+    if unverified:
+        lines.append(
+            f"- no trusted device-level run to compare with on: {', '.join(unverified)} (the "
+            "lower levels' figures there are unverified)"
+        )
+    return lines
 
 
 def _limits_section() -> list[str]:

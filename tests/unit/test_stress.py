@@ -393,7 +393,7 @@ def test_lower_levels_are_compared_with_the_best_trusted_device_run() -> None:
         row("reduced", "-", 180.0),  # 20 V = 9.1 % of 220 V off: over the 5 %
         row("averaged", "accurate", 208.0),  # 3.6 %
     ]
-    stress.compare_with_reference(rows)
+    stress.resolve_corners(rows)
     assert rows[2]["verdict"] == "failed" and "device/reference" in rows[2]["reason"]
     assert rows[3]["verdict"] == "ok"
     assert rows[3]["vs_device_v_c_peak"] == pytest.approx(8.0 / 220.0)
@@ -403,7 +403,7 @@ def test_lower_levels_are_compared_with_the_best_trusted_device_run() -> None:
         row("device", "accurate", 200.0),
         row("switch", "fast", 199.0),
     ]
-    stress.compare_with_reference(rows)
+    stress.resolve_corners(rows)
     assert rows[2]["compared_with"] == "device/accurate"
 
 
@@ -414,9 +414,16 @@ def test_the_envelope_is_the_unbroken_trusted_run_through_the_baseline() -> None
         {"groups": "sweep:on_time_s", "on_time_s": v, "verdict": k}
         for v, k in zip(axis.sweep, verdicts, strict=True)
     ]
-    low, high, outside = stress_report.trusted_envelope(rows)["on_time_s"]
-    assert (low, high) == (0.2e-6, 1.6e-6)
-    assert outside == ["0.1 us: failed", "2.4 us: refused", "3.2 us: ok", "3.9 us: ok"]
+    env = stress_report.trusted_envelope(rows)["on_time_s"]
+    assert env.trusted and (env.low, env.high) == (0.2e-6, 1.6e-6)
+    assert env.outside == ["0.1 us: failed", "2.4 us: refused", "3.2 us: ok", "3.9 us: ok"]
+    # no leakage is the baseline: its range starts at none
+    leak = [
+        {"groups": "sweep:leakage_ohm", "leakage_ohm": v, "verdict": "ok"}
+        for v in stress.AXES["leakage_ohm"].sweep
+    ]
+    env = stress_report.trusted_envelope(leak)["leakage_ohm"]
+    assert env.trusted and (env.low, env.high) == (None, 10e6)
 
 
 def test_failure_kinds_follow_the_first_check_named() -> None:
@@ -537,3 +544,47 @@ def test_an_output_path_that_is_a_file_exits_2(tmp_path: Path) -> None:
     afile.write_text("x")
     res = CliRunner().invoke(main, ["stress", "--quick", "--out", str(afile)])
     assert res.exit_code == 2 and afile.read_text() == "x"
+
+
+def test_a_fidelity_point_leaves_its_retry_to_the_corners_reference_run(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    deferred = stress.Point((), groups=("fidelity:c",), defer_retry=True)
+    row = play(monkeypatch, {"accurate": made(audit(0.036))}, deferred)
+    assert FakeSimulation.runs == ["accurate"]  # no second run here
+    assert row["retry"].startswith(stress.DEFERRED) and "energy balance" in row["_first"]
+    ref = {
+        **row,
+        "preset": "reference",
+        "verdict": "out-of-rating",
+        "reason": "exceeds D1 reverse voltage 301 V (limit 300 V)",
+        "out_of_rating": "D1 reverse voltage 301 V (limit 300 V)",
+        "v_c_peak_V": 219.3,
+        "energy_error": 0.004,
+        "recovery_rungs": "",
+        "retry": "",
+    }
+    ref.pop("_first")
+    rows = [ref, dict(row)]
+    stress.resolve_corners(rows)
+    settled = rows[1]
+    assert settled["verdict"] == "out-of-rating" and "needed preset reference" in settled["reason"]
+    assert settled["recovery_rungs"] == stress.RETRY_RUNG and settled["energy_error"] == 0.004
+    assert "_first" not in settled
+    # a corner whose reference run is not trusted leaves the point failed, saying why
+    rows = [{**ref, "verdict": "failed", "reason": "time budget: ..."}, dict(row)]
+    stress.resolve_corners(rows)
+    assert (
+        rows[1]["verdict"] == "failed"
+        and "the corner's device/reference run: failed" in rows[1]["reason"]
+    )
+
+
+def test_a_sweep_point_shared_with_a_corner_runs_its_own_retry() -> None:
+    points = stress.plan(quick=False)
+    base = next(
+        p for p in points if not p.changes and (p.fidelity, p.preset) == ("device", "accurate")
+    )
+    assert "fidelity:baseline" in base.groups and not base.defer_retry
+    fast = next(p for p in points if not p.changes and (p.fidelity, p.preset) == ("device", "fast"))
+    assert fast.defer_retry
