@@ -119,7 +119,8 @@ class Axis:
     sweep: tuple[float | None, ...]
     """Values of the one-at-a-time sweep (None: the field absent, e.g. no leakage)."""
     coarse: tuple[float | None, ...]
-    """Values on the maps."""
+    """Values on the maps: the ends of the range and a few between, fewer where a point
+    costs more (the full grid's target is 40 minutes with two jobs on two cores)."""
 
 
 AXES: dict[str, Axis] = {
@@ -150,7 +151,7 @@ AXES: dict[str, Axis] = {
             "Mohm",
             1e-6,
             (None, 1e9, 1e8, 3e7, 1e7),
-            (None, 1e9, 1e8, 3e7, 1e7),
+            (None, 1e9, 1e8, 1e7),
         ),
         Axis(
             "cell_voltage_V",
@@ -159,7 +160,7 @@ AXES: dict[str, Axis] = {
             "V",
             1.0,
             (2.8, 3.0, 3.4, 3.7, 4.0, 4.2, 4.3),
-            (2.8, 3.2, 3.7, 4.0, 4.3),
+            (2.8, 3.2, 3.7, 4.3),
         ),
         Axis(
             "cell_resistance_ohm",
@@ -168,7 +169,7 @@ AXES: dict[str, Axis] = {
             "ohm",
             1.0,
             (0.1, 0.5, 1.0, 2.5, 5.0, 10.0, 20.0),
-            (0.1, 1.0, 2.5, 8.0, 20.0),
+            (0.1, 2.5, 8.0, 20.0),
         ),
         Axis(
             "pwm_frequency_Hz",
@@ -186,7 +187,7 @@ AXES: dict[str, Axis] = {
             "us",
             1e6,
             (0.1e-6, 0.2e-6, 0.4e-6, 0.8e-6, 1.2e-6, 1.6e-6, 2.4e-6, 3.2e-6, 3.9e-6),
-            (0.1e-6, 0.3e-6, 0.8e-6, 1.6e-6, 3.2e-6, 8e-6),
+            (0.1e-6, 0.3e-6, 0.8e-6, 3.2e-6, 8e-6),
         ),
         Axis(
             "actuation_frequency_Hz",
