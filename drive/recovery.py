@@ -13,7 +13,9 @@ The remedies change how ngspice solves the circuit, never the circuit: integrati
 operating-point continuation, iteration limits, the step cap, and a shunt far too large to
 load any node of this driver (1 TΩ draws 0.2 nA at 220 V against the DEA's µA currents).
 That results from different rungs agree within a preset's error budget is checked by
-``tests/integration/test_recovery.py`` on a deck that needs the ladder.
+``tests/integration/test_recovery_rungs.py``: the default scene's deck run by ngspice with
+each cumulative set of rungs forced onto it (ngspice 39 with Gear needed the ladder on no
+corner of the stress grid, nor on decks made fragile on purpose, so no deck here *needs* it).
 """
 
 from __future__ import annotations
