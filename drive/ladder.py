@@ -20,7 +20,9 @@ does not know.
 
 from __future__ import annotations
 
+import functools
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from typing import Any
@@ -164,13 +166,62 @@ def choose(scene: Scene, rungs: list[Rung] | None = None, *, keep_preset: bool =
     )
 
 
+ENVELOPE_MARGIN = 1.5
+"""How far past the span of the bench scenes, as a factor either way, ``auto`` still takes
+their measured errors for a scene's [1]. A judgement, not a measurement: over the bench
+scenes (DEA 0.4-3 nF, PWM 150-250 kHz) the worst errors of each level changed by less than
+a factor of two, with no trend that would make them jump just outside. Past it ``auto``
+runs device models and says why; an explicit fidelity is always run as asked."""
+
+_SCALED: dict[str, Callable[[Scene], list[float]]] = {
+    "PWM frequency [Hz]": lambda s: [c.charge.pwm_frequency_Hz for c in s.active_channels],
+    "PWM on-time [s]": lambda s: [c.charge.on_time_s for c in s.active_channels],
+    "DEA capacitance [F]": lambda s: [s.load.capacitance_F],
+    "electrode resistance [ohm]": lambda s: [s.load.resistance_ohm],
+    "cell internal resistance [ohm]": lambda s: [s.cell.internal_resistance_ohm],
+    "actuation frequency [Hz]": lambda s: [s.actuation_frequency_Hz],
+    "target voltage [V]": lambda s: [s.target_voltage_V],
+}
+"""Inputs whose bench span is widened by :data:`ENVELOPE_MARGIN` (scale-like quantities)."""
+
+_EXACT: dict[str, Callable[[Scene], list[float]]] = {
+    "cell open-circuit voltage [V]": lambda s: [s.cell.open_circuit_voltage_V],
+}
+"""Inputs held to the bench's own span: the cell's 3.0-4.2 V already is its whole state of
+charge."""
+
+
+@functools.cache
+def bench_envelope() -> dict[str, tuple[float, float]]:
+    """The span of each checked input over the full bench's scenes (:func:`drive.bench.
+    bench_scenes`, those ``data/ladder.json`` was measured on), widened where
+    :data:`ENVELOPE_MARGIN` says: name → (low, high)."""
+    from drive import bench  # here: bench needs the circuit layer, the ladder does not
+
+    scenes = list(bench.bench_scenes(quick=False).values())
+    out: dict[str, tuple[float, float]] = {}
+    for table, margin in ((_SCALED, ENVELOPE_MARGIN), (_EXACT, 1.0)):
+        for name, get in table.items():
+            values = [v for s in scenes for v in get(s)]
+            out[name] = (min(values) / margin, max(values) * margin)
+    return out
+
+
 def _unlike_the_bench(scene: Scene) -> str:
     """What puts a scene outside what the bench measured ("" when nothing does): its scenes
-    are single regulated channels run to periodic steady state from a warm start."""
+    are single regulated channels run to periodic steady state from a warm start, without a
+    parallel leakage, inside :func:`bench_envelope`. Part overrides are not checked: the
+    table-based levels are rebuilt from device-level runs of the scene's own parts."""
     if any(c.charge.mode != "regulate" for c in scene.active_channels):
         return "open-loop bursts"
     if len(scene.active_channels) > 1:
         return "several channels at once"
     if scene.duration.mode != "steady_state" or not scene.duration.warm_start:
         return "runs from rest"
+    if scene.load.leakage_ohm is not None:
+        return "a DEA with a parallel leakage"
+    for name, (low, high) in bench_envelope().items():
+        for value in (_SCALED | _EXACT)[name](scene):
+            if not low * (1 - 1e-9) <= value <= high * (1 + 1e-9):
+                return f"a {name} of {value:.4g} (benchmarked near {low:.4g} to {high:.4g})"
     return ""

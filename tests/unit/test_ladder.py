@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import pytest
+
 from drive import ladder, scene
 from drive.ladder import Rung
 
@@ -161,3 +163,41 @@ def test_ladder_orders_levels_and_ignores_unknown_ones() -> None:
     assert ladder.choose(loose, fewer).fidelity == "switch"
     unknown = Rung("hologram", "fast", errors, 900.0, 7)
     assert ladder.choose(loose, [unknown, *fewer]).fidelity == "switch"
+
+
+def test_scenes_outside_the_benchs_envelope_get_device_models_and_say_why() -> None:
+    loose = quiet(charge_deficit_pp=1.0, v_c_peak_rel=0.02, stroke_rel=0.05)
+    assert ladder.choose(loose, RUNGS).fidelity != "device"  # the paper's scene is inside
+    low, high = ladder.bench_envelope()["DEA capacitance [F]"]
+    # the bench's own span (0.4-3 nF), widened by the margin either way
+    assert low == pytest.approx(0.4e-9 / ladder.ENVELOPE_MARGIN)
+    assert high == pytest.approx(3e-9 * ladder.ENVELOPE_MARGIN)
+    inside = dataclasses.replace(
+        loose, load=dataclasses.replace(loose.load, capacitance_F=0.9 * high)
+    )
+    assert ladder.choose(inside, RUNGS).fidelity != "device"
+    for load in (
+        dataclasses.replace(loose.load, capacitance_F=1.1 * high),
+        dataclasses.replace(loose.load, capacitance_F=0.9 * low),
+        dataclasses.replace(loose.load, leakage_ohm=1e8),
+    ):
+        choice = ladder.choose(dataclasses.replace(loose, load=load), RUNGS)
+        assert choice.fidelity == "device", load
+        assert "DEA" in choice.reason, choice.reason
+    ch = loose.channels[0]
+    fast_pwm = dataclasses.replace(
+        loose,
+        channels=(
+            dataclasses.replace(
+                ch,
+                charge=dataclasses.replace(ch.charge, pwm_frequency_Hz=1e6, on_time_s=0.3e-6),
+            ),
+            *loose.channels[1:],
+        ),
+    )
+    choice = ladder.choose(fast_pwm, RUNGS)
+    assert choice.fidelity == "device" and "PWM frequency [Hz] of 1e+06" in choice.reason
+    flat = dataclasses.replace(
+        loose, cell=dataclasses.replace(loose.cell, open_circuit_voltage_V=2.9)
+    )
+    assert "cell open-circuit voltage" in ladder.choose(flat, RUNGS).reason
