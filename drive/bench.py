@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from drive import circuit
+from drive import circuit, scenepath
 from drive import scene as scene_mod
 from drive.errors import DriveError
 from drive.scene import Scene
@@ -138,25 +138,13 @@ them; stress needs device models whatever the bench says)."""
 
 # Scenes ------------------------------------------------------------------------------
 def _variant(base: Scene, name: str, description: str, **changes: Any) -> Scene:
-    data = dataclasses.asdict(base)
+    data = scenepath.scene_table(base)
     for path, value in changes.items():
-        target: Any = data
-        keys = path.split(".")
-        for key in keys[:-1]:
-            target = target[int(key)] if key.isdigit() else target[key]
-        target[keys[-1]] = value
+        scenepath.set_path(data, path, value)
     data["channels"] = [c for c in data["channels"] if c["active"]]
     data["name"], data["description"] = name, description
     data["outputs"] = {**data["outputs"], **BENCH_OUTPUTS}
-    return scene_mod.from_dict(_strip_none(data))
-
-
-def _strip_none(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _strip_none(v) for k, v in value.items() if v is not None}
-    if isinstance(value, list | tuple):
-        return [_strip_none(v) for v in value]
-    return value
+    return scene_mod.from_dict(data)
 
 
 def bench_scenes(quick: bool) -> dict[str, Scene]:

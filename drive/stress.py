@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from drive import circuit, validity
+from drive import circuit, scenepath, validity
 from drive import scene as scene_mod
 from drive.errors import DriveError, InputError
 from drive.scene import Scene
@@ -336,7 +336,7 @@ def baseline_data() -> dict[str, Any]:
     """The baseline scene as a table: paper-demo's channel 1 alone, from rest, for a fixed
     number of cycles, stroke asked for, no plots or waveform files."""
     base = scene_mod.resolve("paper-demo")
-    data = _strip_none(dataclasses.asdict(base))
+    data = scenepath.scene_table(base)
     data["channels"] = [c for c in data["channels"] if c["active"]]
     data["name"] = "stress"
     data["description"] = "drive-sim stress: paper-demo's channel 1 from rest"
@@ -351,28 +351,6 @@ def baseline_data() -> dict[str, Any]:
     return data
 
 
-def _strip_none(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _strip_none(v) for k, v in value.items() if v is not None}
-    if isinstance(value, list | tuple):
-        return [_strip_none(v) for v in value]
-    return value
-
-
-def _set(data: dict[str, Any], path: str, value: Any) -> None:
-    keys = path.split(".")
-    target: Any = data
-    for key in keys[:-1]:
-        if key.isdigit():
-            target = target[int(key)]
-        else:
-            target = target.setdefault(key, {})
-    if value is None:
-        target.pop(keys[-1], None)
-    else:
-        target[keys[-1]] = value
-
-
 def cycles_for(actuation_frequency_Hz: float) -> int:
     """Cycles a point runs from rest: at least one, and at least :data:`MIN_SIMULATED_S`."""
     return max(1, math.ceil(MIN_SIMULATED_S * actuation_frequency_Hz - 1e-9))
@@ -382,7 +360,7 @@ def scene_for(point: Point) -> Scene:
     """The validated scene of a point (raises :class:`InputError` naming the field)."""
     data = baseline_data()
     for path, value in point.changes:
-        _set(data, path, value)
+        scenepath.set_path(data, path, value)
     cycles = point.cycles or cycles_for(float(data["actuation_frequency_Hz"]))
     data["duration"].update(cycles=cycles, max_cycles=cycles)
     data["fidelity"] = point.fidelity
@@ -407,16 +385,7 @@ def _merge(points: Iterable[Point]) -> list[Point]:
 
 
 def _baseline_value(axis: Axis) -> Any:
-    data = baseline_data()
-    target: Any = data
-    for key in axis.path.split("."):
-        if isinstance(target, list):
-            target = target[int(key)]
-        else:
-            target = target.get(key) if isinstance(target, dict) else None
-        if target is None:
-            return None
-    return target
+    return scenepath.get_path(baseline_data(), axis.path)
 
 
 def full_plan() -> list[Point]:
@@ -729,15 +698,10 @@ def inputs_of(point: Point) -> dict[str, Any]:
     """The point's input columns (the baseline's value where the point leaves one alone)."""
     data = baseline_data()
     for path, value in point.changes:
-        _set(data, path, value)
+        scenepath.set_path(data, path, value)
     row: dict[str, Any] = {}
     for key, path in [*((a.key, a.path) for a in AXES.values()), *OTHER_COLUMNS.items()]:
-        target: Any = data
-        for part in path.split("."):
-            target = target[int(part)] if isinstance(target, list) else target.get(part)
-            if target is None:
-                break
-        row[key] = target
+        row[key] = scenepath.get_path(data, path)
     row["cycles"] = point.cycles or cycles_for(float(data["actuation_frequency_Hz"]))
     return row
 
