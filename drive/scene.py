@@ -139,7 +139,8 @@ class Parts:
 
     For corners and tolerances: the BSS127S-7 threshold spans 3.0-4.5 V
     (``q2_vto_V`` 3.04-4.54 V), the 2N7002K's 1.0-2.5 V (``q1_vto_V`` about
-    1.06-2.56 V), the ATB322515's Lp ±20 %.
+    1.06-2.56 V), the ATB322515's Lp ±20 % and its DCRs (at most 0.5 and 60 Ω; typical
+    about 70 % of that, an estimate).
     """
 
     q1_vto_V: float | None = _f(low=0.0, high=10.0, doc="2N7002K VDMOS Vto (model 2.0 V)")
@@ -148,6 +149,12 @@ class Parts:
     t1_leakage_H: float | None = _f(low=0.0, high=1e-4, low_open=True, doc="T1 leakage (0.2 uH)")
     t1_winding_capacitance_F: float | None = _f(
         low=0.0, high=1e-8, low_open=True, doc="T1 secondary capacitance (10 pF)"
+    )
+    t1_primary_dcr_ohm: float | None = _f(
+        low=0.0, high=100.0, doc="T1 primary DCR (0.5 ohm, the datasheet's maximum)"
+    )
+    t1_secondary_dcr_ohm: float | None = _f(
+        low=0.0, high=1e4, doc="T1 secondary DCR (60 ohm, the datasheet's maximum)"
     )
     c1_F: float | None = _f(low=0.0, high=1e-6, low_open=True, doc="output capacitor (100 pF)")
 
@@ -159,6 +166,8 @@ class Parts:
             "t1_lp_H": "lp",
             "t1_leakage_H": "llk",
             "t1_winding_capacitance_F": "cw",
+            "t1_primary_dcr_ohm": "rp",
+            "t1_secondary_dcr_ohm": "rs",
             "c1_F": "c1",
         }
         return {
