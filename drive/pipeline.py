@@ -259,9 +259,16 @@ def _clean(value: Any) -> Any:
 
 
 def dea_parameters(scene: Scene) -> TSDEAParameters:
-    """The TS-DEA parameter set with the scene's electrical load."""
+    """The TS-DEA parameter set with the scene's electrical load: the paper's TS-DEA, or
+    the one the scene's ``[geometry]`` gives (:func:`drive.dea.geometry.parameters`, whose
+    R and C the scene's load already holds)."""
+    base = PAPER
+    if scene.geometry is not None:
+        from drive.dea import geometry
+
+        base = geometry.parameters(scene.geometry)
     return with_overrides(
-        PAPER,
+        base,
         {
             "electrode_resistance_ohm": scene.load.resistance_ohm,
             "capacitance_F": scene.load.capacitance_F,

@@ -20,7 +20,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
-from drive.errors import InputError, unknown_name_error
+from drive.dea.geometry import Geometry
+from drive.errors import DriveError, InputError, unknown_name_error
 
 ChargeMode = Literal["regulate", "burst"]
 McuSupply = Literal["regulator", "cell"]
@@ -245,6 +246,13 @@ class Scene:
     cell: Cell = field(default_factory=Cell)
     mcu: Mcu = field(default_factory=Mcu)
     load: Load = field(default_factory=Load)
+    geometry: Geometry | None = None
+    """The TS-DEA's elastomer geometry (a ``[geometry]`` table, fields of
+    :class:`drive.dea.geometry.Geometry`; absent: the paper's TS-DEA). When given, it sets the
+    load's ``resistance_ohm`` and ``capacitance_F`` (derived from its sheet resistance, area,
+    thickness and layers) and the mechanics the stroke uses. Precedence: the geometry wins;
+    R and C written in ``[load]`` beside it are replaced by the derived ones (so a scene
+    written back out, with its derived load, reads the same). ``load.leakage_ohm`` stays."""
     parts: Parts = field(default_factory=Parts)
     duration: Duration = field(default_factory=Duration)
     outputs: Outputs = field(default_factory=Outputs)
@@ -334,6 +342,9 @@ _UNITS = {
     "A": "A",
     "H": "H",
     "deg": "degrees",
+    "m": "m",
+    "Pa": "Pa",
+    "kg": "kg",
 }
 
 
@@ -447,7 +458,53 @@ def from_dict(data: dict[str, Any], name: str | None = None) -> Scene:
     if name is not None and "name" not in data:
         scene = replace(scene, name=name)
     _check_timing(scene)
+    if scene.geometry is not None:
+        scene = with_geometry(scene, scene.geometry)
     return scene
+
+
+def with_geometry(scene: Scene, geometry: Geometry | None) -> Scene:
+    """``scene`` with the TS-DEA geometry ``geometry`` and the load R and C it gives.
+
+    ``None`` gives the paper's TS-DEA back, with the paper's 0.41 MΩ and 1.69 nF.
+
+    Raises
+    ------
+    InputError
+        Naming ``geometry`` when the geometry has no free state (the tensioner cannot hold
+        the layers, or they lock at the Gent limit), or gives an R or C outside the load's
+        ranges.
+    """
+    from drive.dea import geometry as geo
+
+    if geometry is None:
+        return replace(scene, geometry=None, load=replace(scene.load, **_LOAD_DEFAULTS))
+    try:
+        params = geo.parameters(geometry)
+    except InputError as err:
+        raise InputError(f"geometry.{err.field}", err.value, err.allowed) from None
+    except DriveError as err:
+        raise InputError(
+            "geometry", geo.describe_changes(geometry), f"a TS-DEA with a free state: {err}"
+        ) from None
+    derived = {
+        "resistance_ohm": params.electrode_resistance_ohm,
+        "capacitance_F": params.capacitance_F,
+    }
+    load_fields = {f.name: f for f in fields(Load)}
+    for key, value in derived.items():
+        meta = load_fields[key].metadata
+        if not (meta["low"] < value <= meta["high"]):
+            raise InputError(
+                "geometry",
+                geo.describe_changes(geometry),
+                f"a geometry whose load.{key} ({value:.4g}) lies in ({meta['low']:g}, "
+                f"{meta['high']:g}]{_unit(key)}",
+            )
+    return replace(scene, geometry=geometry, load=replace(scene.load, **derived))
+
+
+_LOAD_DEFAULTS = {"resistance_ohm": Load().resistance_ohm, "capacitance_F": Load().capacitance_F}
 
 
 def load(path: str | Path) -> Scene:
