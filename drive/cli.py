@@ -424,5 +424,298 @@ def stress(quick: bool, out: Path | None, jobs: int) -> None:
     click.echo(f"wrote {out}/README.md, results.csv and the heat maps")
 
 
+# sweep and montecarlo -------------------------------------------------------------
+def _study_options(f: F) -> F:
+    """The options that ``sweep`` and ``montecarlo`` share."""
+    options: list[Callable[[Any], Any]] = [
+        click.argument("scene", required=False),
+        click.option(
+            "--fidelity",
+            type=click.Choice(["auto", "device", "switch", "averaged", "reduced"]),
+            default=None,
+            help="Model level of every point (default: the scene's).",
+        ),
+        click.option(
+            "--preset",
+            type=click.Choice(["reference", "accurate", "fast"]),
+            default=None,
+            help="Accuracy preset of every point (default: the scene's).",
+        ),
+        click.option(
+            "--require",
+            "requirements",
+            multiple=True,
+            metavar="METRIC<=VALUE",
+            help="A requirement for the yield, e.g. 'charge_deficit_pp<=5' (repeatable; "
+            "<=, <, >=, >).",
+        ),
+        click.option(
+            "--jobs",
+            type=click.IntRange(1, 256),
+            default=None,
+            help="Local worker processes [default: the machine's cores].",
+        ),
+        click.option(
+            "--scheduler",
+            default=None,
+            metavar="tcp://HOST:PORT",
+            help="Run the points on this Dask scheduler instead of the local pool "
+            "(pip install 'drive-sim[dask]').",
+        ),
+        click.option(
+            "--cache-dir",
+            type=click.Path(path_type=Path, file_okay=False),
+            default=None,
+            help="Cache of finished points [default: $XDG_CACHE_HOME/drive-sim/study].",
+        ),
+        click.option("--no-cache", is_flag=True, help="Run every point; cache nothing."),
+        click.option(
+            "--out",
+            type=click.Path(path_type=Path, file_okay=False),
+            default=None,
+            help="Folder for results.csv and summary.md, replaced whole "
+            "[default: reports/<command>/<scene name>].",
+        ),
+        click.option(
+            "--quality-factor", type=float, default=None, help="Mechanical Q for the stroke [1]."
+        ),
+        click.option(
+            "--time-budget",
+            type=float,
+            default=1800.0,
+            show_default=True,
+            help="Wall-time budget of each ngspice run of a point [s].",
+        ),
+    ]
+    for option in reversed(options):
+        f = option(f)
+    return f
+
+
+def _study_progress(message: str) -> None:
+    """Progress on stderr; on a terminal the bar lines overwrite each other."""
+    stream = sys.stderr
+    bar = " [" in message and " points" in message
+    if bar and stream.isatty():
+        end = "\n" if " done," in message else ""
+        stream.write("\r\x1b[K" + message + end)
+        stream.flush()
+    else:
+        click.echo(message, err=True)
+
+
+def _run_study(kind: str, out: Path | None, make: Callable[[Any], Any], cache: Any) -> None:
+    try:
+        try:
+            result = make(cache)
+            target = out if out is not None else Path("reports") / kind / result.base.name
+            folder = result.write(target)
+        except KeyboardInterrupt:
+            where = (
+                "nothing is cached (--no-cache)"
+                if cache is None
+                else ("the points that finished are cached; rerun the same command to resume")
+            )
+            click.echo(f"drive-sim: interrupted: {where}; nothing written", err=True)
+            sys.exit(130)
+    except DriveError as err:
+        _fail(err)
+        return
+    except OSError as err:
+        _fail(DriveError(f"cannot write the study: {err}"))
+        return
+    failed = len(result.failed)
+    click.echo(
+        f"{len(result.rows)} points in {result.wall_s:.1f} s: {result.cache_hits} from the "
+        f"cache, {failed} failed"
+    )
+    summary = result.summary()
+    for metric in ("charge_deficit_pp", "discharge_residual_pp", "stroke_um"):
+        st = summary.get(metric)
+        if st and st["n"]:
+            click.echo(
+                f"  {metric:22s} p5 {st['p5']:.4g}  p50 {st['p50']:.4g}  p95 {st['p95']:.4g}"
+            )
+    for y in result.yields():
+        lo, hi = y.interval
+        click.echo(
+            f"  yield {y.requirement}: {y.met}/{y.n} = {y.fraction * 100:.1f} % "
+            f"(95 %: {lo * 100:.1f}-{hi * 100:.1f} %)"
+        )
+    click.echo(f"wrote {folder}/summary.md, results.csv")
+
+
+def _cache_choice(cache_dir: Path | None, no_cache: bool) -> Any:
+    from drive import study as study_mod
+
+    if no_cache and cache_dir is not None:
+        raise InputError("--no-cache", True, "either --no-cache or --cache-dir, not both")
+    if no_cache:
+        return None
+    return study_mod.DEFAULT_CACHE if cache_dir is None else cache_dir
+
+
+@main.command()
+@_study_options
+@click.option(
+    "--param",
+    "params",
+    multiple=True,
+    metavar="PATH=VALUES",
+    help="A scene field and its values: a list (0.5n,1n,2n), a range START:STOP:N or "
+    "START:STOP:N:log; SI prefixes f p n u m k M G meg (repeatable).",
+)
+@click.option("--zip", "zipped", is_flag=True, help="Zip the parameters instead of a grid.")
+@click.option(
+    "--spec",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default=None,
+    help="A TOML file with [params] (and combine = 'grid' or 'zip') instead of --param.",
+)
+def sweep(
+    scene: str | None,
+    fidelity: str | None,
+    preset: str | None,
+    requirements: tuple[str, ...],
+    jobs: int | None,
+    scheduler: str | None,
+    cache_dir: Path | None,
+    no_cache: bool,
+    out: Path | None,
+    quality_factor: float | None,
+    time_budget: float,
+    params: tuple[str, ...],
+    zipped: bool,
+    spec: Path | None,
+) -> None:
+    """Run a scene at every point of a sweep of scene fields (reports/sweep/<scene>/).
+
+    PATH is a scene field by its dotted path, as in the scene file, channels by index:
+    load.capacitance_F, channels.0.charge.on_time_s, parts.t1_lp_H,
+    cell.open_circuit_voltage_V. Every point is checked before any runs; bad input exits
+    with code 2 and writes nothing. Finished points are cached, so a rerun after Ctrl-C
+    (exit 130) resumes.
+    """
+    from drive import scene as scene_mod
+    from drive import study as study_mod
+    from drive import sweepspec
+
+    try:
+        cache = _cache_choice(cache_dir, no_cache)
+        base = study_mod._base_for(scene_mod.resolve(scene), fidelity, preset)
+        if spec is not None and params:
+            raise InputError("--spec", str(spec), "either --spec or --param, not both")
+        if spec is not None:
+            if zipped:
+                raise InputError("--zip", True, "set combine = 'zip' in the spec file instead")
+            sweep_spec = sweepspec.load_spec_file(base, spec)
+        else:
+            sweep_spec = sweepspec.parse_cli_params(base, params, zipped)
+    except DriveError as err:
+        _fail(err)
+        return
+
+    def make(cache: Any) -> Any:
+        return study_mod.sweep(
+            base,
+            sweep_spec,
+            preset=preset,
+            require=requirements,
+            jobs=jobs,
+            scheduler=scheduler,
+            cache_dir=cache,
+            progress=_study_progress,
+            quality_factor=quality_factor,
+            timeout_s=time_budget,
+        )
+
+    _run_study("sweep", out, make, cache)
+
+
+@main.command()
+@_study_options
+@click.option("--samples", type=int, default=100, show_default=True, help="Boards drawn [1].")
+@click.option(
+    "--seed", type=int, default=0, show_default=True, help="Seed: the same seed, the same study."
+)
+@click.option(
+    "--tolerance",
+    "tolerance_names",
+    multiple=True,
+    metavar="NAME",
+    help="A named tolerance to spread (repeatable; default all; --list-tolerances).",
+)
+@click.option(
+    "--distribution",
+    type=click.Choice(["truncnormal", "uniform"]),
+    default="truncnormal",
+    show_default=True,
+    help="How datasheet limits are read: normal with the limits at ±3 sigma, truncated; "
+    "or uniform between them.",
+)
+@click.option("--list-tolerances", is_flag=True, help="Print the named tolerances and exit.")
+def montecarlo(
+    scene: str | None,
+    fidelity: str | None,
+    preset: str | None,
+    requirements: tuple[str, ...],
+    jobs: int | None,
+    scheduler: str | None,
+    cache_dir: Path | None,
+    no_cache: bool,
+    out: Path | None,
+    quality_factor: float | None,
+    time_budget: float,
+    samples: int,
+    seed: int,
+    tolerance_names: tuple[str, ...],
+    distribution: str,
+    list_tolerances: bool,
+) -> None:
+    """Run a scene on boards drawn from the parts' tolerances (reports/montecarlo/<scene>/).
+
+    Seeded and reproducible: the same seed gives the same inputs and figures. Yield
+    against --require; percentiles of every figure. Bad input exits with code 2 before
+    any runs.
+    """
+    from drive import scene as scene_mod
+    from drive import study as study_mod
+    from drive import tolerances as tol_mod
+
+    if list_tolerances:
+        base = scene_mod.resolve(scene)
+        for t in tol_mod.TOLERANCES.values():
+            low, centre, high = t.limits(base)
+            click.echo(f"{t.name:18s} {t.path:30s} {low:.4g} .. {centre:.4g} .. {high:.4g}")
+            click.echo(f"{'':18s} {t.source}")
+        return
+    try:
+        cache = _cache_choice(cache_dir, no_cache)
+        base = study_mod._base_for(scene_mod.resolve(scene), fidelity, preset)
+        chosen = tol_mod.named(tolerance_names)
+    except DriveError as err:
+        _fail(err)
+        return
+
+    def make(cache: Any) -> Any:
+        return study_mod.montecarlo(
+            base,
+            samples=samples,
+            seed=seed,
+            tolerances=chosen,
+            distribution=distribution,
+            preset=preset,
+            require=requirements,
+            jobs=jobs,
+            scheduler=scheduler,
+            cache_dir=cache,
+            progress=_study_progress,
+            quality_factor=quality_factor,
+            timeout_s=time_budget,
+        )
+
+    _run_study("montecarlo", out, make, cache)
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()
