@@ -717,5 +717,59 @@ def montecarlo(
     _run_study("montecarlo", out, make, cache)
 
 
+# check ---------------------------------------------------------------------------
+@main.command()
+@click.argument("cases", nargs=-1)
+@click.option(
+    "--update",
+    is_flag=True,
+    help="Regenerate the gold and its tolerances (the case and its perturbed runs) and "
+    "print what changed, old against new, per item.",
+)
+@click.option(
+    "--junit",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default=None,
+    help="Also write JUnit XML of the checks here (for CI systems).",
+)
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=Path("reports/check"),
+    show_default=True,
+    help="Folder replaced whole with summary.txt and, per failed case, overlay.png, "
+    "difference.png and new.npz.",
+)
+def check(cases: tuple[str, ...], update: bool, junit: Path | None, out: Path) -> None:
+    """Golden waveform checks: run each case, one line per check (pass or fail, the
+    error, its tolerance).
+
+    CASES are case names of the project (default: all of them, drive/scenes/*.check.toml),
+    .check.toml files or folders of them. Exit 0 when every check passes, 1 when one fails
+    (or a case cannot run or has no gold), 2 on a bad case file.
+    """
+    from drive import checkrun
+
+    def progress(message: str) -> None:
+        click.echo(message, err=True)
+
+    try:
+        done = checkrun.run_checks(
+            cases, update=update, out=out, junit=junit, echo=click.echo, progress=progress
+        )
+    except DriveError as err:
+        _fail(err)
+        return
+    except OSError as err:
+        _fail(DriveError(f"cannot write the check's output: {err}"))
+        return
+    for path in done.written:
+        if path.name in ("summary.txt",) or path.suffix == ".xml" or path == junit:
+            click.echo(f"wrote {path}", err=True)
+    if done.failed:
+        click.echo(f"failed: plots and the new signals in {out}/", err=True)
+    sys.exit(done.exit_code)
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

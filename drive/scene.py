@@ -524,9 +524,14 @@ def load(path: str | Path) -> Scene:
 
 
 def builtin_names() -> list[str]:
-    """Names of the scenes shipped in ``drive/scenes``."""
+    """Names of the scenes shipped in ``drive/scenes`` (not the golden cases beside them,
+    ``*.check.toml``: :mod:`drive.golden`)."""
     folder = resources.files("drive") / "scenes"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+    return sorted(
+        p.name[:-5]
+        for p in folder.iterdir()
+        if p.name.endswith(".toml") and not p.name.endswith(".check.toml")
+    )
 
 
 def resolve(name_or_path: str | None) -> Scene:
