@@ -40,6 +40,9 @@ CACHE_FORMAT = 1
 POINT_TIME_BUDGET_S = 1800.0
 """Default wall-time budget of each ngspice run of a point [s] (as ``drive-sim run``)."""
 
+DASK_CONNECT_TIMEOUT_S = 30.0
+"""How long to try to reach a Dask scheduler before giving up [s]."""
+
 PROGRESS_INTERVAL_S = 1.0
 """Least time between two progress lines [s] (the last point always gets one)."""
 
@@ -409,7 +412,7 @@ def _dask(
             "installed: pip install 'drive-sim[dask]'"
         ) from None
     try:
-        client = Client(scheduler, set_as_default=False, timeout=30)
+        client = Client(scheduler, set_as_default=False, timeout=DASK_CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError) as err:
         raise DriveError(f"cannot reach the Dask scheduler at {scheduler}: {err}") from None
     try:
@@ -823,6 +826,8 @@ def sweep(
     from drive import bench, sweepspec
 
     start = time.perf_counter()
+    if scheduler is not None:
+        check_scheduler(scheduler)
     base = _base_for(scene, fidelity, preset)
     spec = (
         params
@@ -902,6 +907,8 @@ def montecarlo(
     from drive import tolerances as tol_mod
 
     start = time.perf_counter()
+    if scheduler is not None:
+        check_scheduler(scheduler)
     base = _base_for(scene, fidelity, preset)
     chosen = [
         t if isinstance(t, tol_mod.Tolerance) else tol_mod.named([str(t)])[0]
