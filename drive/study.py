@@ -420,7 +420,7 @@ def _dask(
         for i, sc in todo:
             fut = client.submit(runner, sc, q, timeout_s, pure=False, retries=0)
             futures[fut] = (i, sc)
-        for fut in as_completed(list(futures)):
+        for fut in as_completed(list(futures), loop=client.loop):
             i, sc = futures[fut]
             try:
                 row = fut.result()
