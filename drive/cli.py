@@ -771,5 +771,148 @@ def check(cases: tuple[str, ...], update: bool, junit: Path | None, out: Path) -
     sys.exit(done.exit_code)
 
 
+# whatif --------------------------------------------------------------------------
+@main.group()
+def whatif() -> None:
+    """What-if studies of the TS-DEA's design under the onboard driver."""
+
+
+@whatif.command("capacitance")
+@click.option(
+    "--areas",
+    default=None,
+    metavar="F1,F2,...",
+    help="Area fractions of the paper's design to run, e.g. 1,0.5,0.25 (1 is always run).",
+)
+@click.option(
+    "--min-fraction",
+    type=float,
+    default=None,
+    help="Smallest area of an even sweep from the paper's down to it [default: 0.1].",
+)
+@click.option(
+    "--points",
+    type=int,
+    default=None,
+    help="Areas of the even sweep, both ends included [default: 10].",
+)
+@click.option(
+    "--by",
+    type=click.Choice(["width", "layers"]),
+    default="width",
+    show_default=True,
+    help="Scale the active width (the length stays the tensioner's span) or the layer count.",
+)
+@click.option(
+    "--policy",
+    type=click.Choice(["fixed", "resonance", "both"]),
+    default="both",
+    show_default=True,
+    help="Drive at a fixed 86 Hz, at each area's natural frequency, or both.",
+)
+@click.option(
+    "--fidelity",
+    type=click.Choice(["reduced", "averaged", "switch", "device"]),
+    default="reduced",
+    show_default=True,
+    help="Model level of the sweep's points (its benchmarked error is in the report).",
+)
+@click.option(
+    "--preset",
+    type=click.Choice(["reference", "accurate", "fast"]),
+    default="accurate",
+    show_default=True,
+    help="Accuracy preset of the ngspice levels.",
+)
+@click.option(
+    "--set",
+    "overrides",
+    multiple=True,
+    metavar="NAME=VALUE",
+    help="Change a geometry field before scaling (SI units), e.g. --set "
+    "layer_thickness_m=40e-6; an unknown NAME lists the valid ones.",
+)
+@click.option("--quality-factor", type=float, default=None, help="Mechanical Q for the stroke [1].")
+@click.option("--no-check", is_flag=True, help="Skip the device-model spot check.")
+@click.option(
+    "--jobs",
+    type=click.IntRange(1, 256),
+    default=None,
+    help="Local worker processes [default: the machine's cores].",
+)
+@click.option(
+    "--cache-dir",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=None,
+    help="Cache of finished points [default: $XDG_CACHE_HOME/drive-sim/study].",
+)
+@click.option("--no-cache", is_flag=True, help="Run every point; cache nothing.")
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=Path("reports/whatif-capacitance"),
+    show_default=True,
+    help="Folder for summary.md, results.csv and the plots, replaced whole.",
+)
+def whatif_capacitance(
+    areas: str | None,
+    min_fraction: float | None,
+    points: int | None,
+    by: str,
+    policy: str,
+    fidelity: str,
+    preset: str,
+    overrides: tuple[str, ...],
+    quality_factor: float | None,
+    no_check: bool,
+    jobs: int | None,
+    cache_dir: Path | None,
+    no_cache: bool,
+    out: Path,
+) -> None:
+    """Sweep the TS-DEA's area under the onboard driver (reports/whatif-capacitance/).
+
+    Is a smaller actuator (less capacitance) worth it? Each area runs the paper's driver
+    with everything its geometry gives (C, R, forces, stiffness, mass, resonance), at a
+    fixed 86 Hz and at its own resonance; the report names the area of the most stroke
+    and of the most stroke x frequency, and the blocking force lost there. Bad options
+    exit 2 before anything runs.
+    """
+    from drive import whatif as whatif_mod
+
+    try:
+        try:
+            spec = whatif_mod.make_spec(
+                areas=None if areas is None else whatif_mod.parse_fractions(areas),
+                min_fraction=min_fraction,
+                points=points,
+                by=by,
+                policy=policy,
+                fidelity=fidelity,
+                preset=preset,
+                changes=_parse_overrides(overrides),
+                quality_factor=quality_factor,
+                check=not no_check,
+            )
+            cache = _cache_choice(cache_dir, no_cache)
+            study = whatif_mod.run(spec, progress=_study_progress, jobs=jobs, cache_dir=cache)
+            folder = whatif_mod.write(out, study)
+        except KeyboardInterrupt:
+            click.echo(
+                f"drive-sim: interrupted: nothing written, {out} is as it was; the points "
+                "that finished are cached (rerun to resume)",
+                err=True,
+            )
+            sys.exit(130)
+    except DriveError as err:
+        _fail(err)
+        return
+    except OSError as err:
+        _fail(DriveError(f"cannot write {out}: {err}"))
+        return
+    click.echo("\n".join(whatif_mod.headline(study)))
+    click.echo(f"wrote {folder}/summary.md, results.csv and the plots")
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()
