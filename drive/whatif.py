@@ -564,7 +564,9 @@ def run(
 
     say = progress or (lambda _m: None)
     start = time.perf_counter()
-    info = bench.machine("drive", "spice")  # the commit the points are made of, before they run
+    # the commit and machine the points are made of, taken before they run; a runner given
+    # by the caller (a test's fake) runs no ngspice, so none is asked for its version
+    info = bench.machine("drive", "spice") if runner is None else {"runner": repr(runner)}
     points = plan(spec)
     run_scenes = runner or study_runner(jobs=jobs, cache_dir=cache_dir, progress=progress)
     areas = len(spec.fractions)

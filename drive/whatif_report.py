@@ -150,7 +150,7 @@ def _table(study: Study, policy: Policy) -> list[str]:
         "| area fraction | area [mm²] | C [nF] | R [MΩ] | f_n [Hz] | drive [Hz] | V_C peak [V] "
         "| charge deficit [%] | discharge residual [%] | effective stroke [µm] "
         "| reference stroke [µm] | ratio [%] | stroke × f [mm/s] | blocking force [mN] "
-        "| cell energy / cycle [µJ] | stroke / cell energy [µm/µJ] | note |"
+        "| cell energy / cycle [µJ] | flyback input / cycle [µJ] | note |"
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in study.of(policy):
@@ -176,7 +176,7 @@ def _table(study: Study, policy: Policy) -> list[str]:
                     _f(r["stroke_x_frequency_m_per_s"], 1e3, ".2f"),
                     _f(r["blocking_force_N"], 1e3, ".2f"),
                     _f(r["cell_energy_per_cycle_J"], 1e6, ".1f"),
-                    _f(r["stroke_per_cell_energy_m_per_J"], 1.0, ".3g"),
+                    _f(r["flyback_energy_per_cycle_J"], 1e6, ".1f"),
                     note,
                 ]
             )
@@ -227,8 +227,11 @@ def _answer(study: Study) -> list[str]:
             f"swept ({smallest['area_fraction']:g}) the stroke is {_um(smallest['stroke_pp_m'])} "
             f"µm, the discharge residual {_pct(smallest['discharge_residual'])} % (paper's "
             f"design {_pct(paper['discharge_residual'])} %), the cell gives "
-            f"{_f(smallest['cell_energy_per_cycle_J'], 1e6, '.1f')} µJ a cycle (paper's design "
-            f"{_f(paper['cell_energy_per_cycle_J'], 1e6, '.1f')} µJ)."
+            f"{_f(smallest['cell_energy_per_cycle_J'], 1e6, '.1f')} µJ a cycle, of which the "
+            f"flyback takes {_f(smallest['flyback_energy_per_cycle_J'], 1e6, '.1f')} µJ (paper's "
+            f"design {_f(paper['cell_energy_per_cycle_J'], 1e6, '.1f')} and "
+            f"{_f(paper['flyback_energy_per_cycle_J'], 1e6, '.1f')} µJ; the rest is the MCU's "
+            "own draw and the gate resistors)."
         )
     fixed = "fixed" in spec.policies and study.optimum("fixed", "stroke_pp_m")
     head = "**Is reducing the capacitance worth it under the onboard driver?** "
@@ -453,9 +456,11 @@ def summary_text(study: Study) -> str:
     lines += [
         (
             "Blocking force: the voltage force at 220 V with the length held at the free length "
-            "(the driver's V_C does not enter it). Energy per cycle: the cell's EMF times its charge "
-            "over the last cycle (the MCU's own draw included). Stroke × frequency: the effective "
-            "stroke times the actuation frequency, a proxy of crawling speed."
+            "(the driver's V_C does not enter it). Cell energy per cycle: the cell's EMF times "
+            "its charge over the last cycle, the MCU's own draw (2 mA, an estimate) and the gate "
+            "resistors included; flyback input: what the flyback draws from the rail per cycle. "
+            "Stroke × frequency: the effective stroke times the actuation frequency, a proxy of "
+            "crawling speed."
         ),
         "",
         "## Spot check against the device models",
