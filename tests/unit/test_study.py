@@ -430,3 +430,65 @@ def test_cli_ctrl_c_exits_130_and_writes_nothing(
     assert "rerun the same command to resume" in result.stderr
     assert not out.exists()
     assert len(list((tmp_path / "cache").rglob("*.json"))) == 2
+
+
+# one point's row ------------------------------------------------------------------------
+class _FakeSimulation:
+    """Stands in for drive.pipeline.Simulation: a two-channel result, or an error."""
+
+    fail: Exception | None = None
+
+    def __init__(self, scene: Any, **_: Any) -> None:
+        self.scene = scene
+
+    def run(self) -> Any:
+        from drive import analysis, guards, pipeline
+
+        if self.fail is not None:
+            raise self.fail
+
+        def channel(k: int, peak: float, low: float) -> pipeline.ChannelResult:
+            cycle = analysis.CycleMetrics(0, 0.0, low, peak, low, 1e-3, 4e-5, 1e-5, 3.6)
+            ch = pipeline.ChannelResult(k, [cycle, cycle], 220.0, 80e-6, 400e-6)
+            ch.warm = True
+            return ch
+
+        result = pipeline.Result(
+            scene=dataclasses.replace(self.scene, fidelity="reduced"),
+            channels=[channel(1, 209.0, 22.0), channel(3, 198.0, 0.0)],
+            attempts=[],
+            steady_state=True,
+            cell_energy_per_cycle_J=1.5e-4,
+            vbus_min_V=3.5,
+            vbus_max_V=3.7,
+            wall_s=0.25,
+            deck="",
+            flags=[guards.Flag("ringing", "x"), guards.Flag("nan", "y")],
+        )
+        return result
+
+
+def test_a_points_row_in_pp_and_um_with_every_channel(monkeypatch: pytest.MonkeyPatch) -> None:
+    from drive import pipeline
+    from drive.errors import DriveError
+
+    monkeypatch.setattr(pipeline, "Simulation", _FakeSimulation)
+    row = study.run_point(BASE, 5.0)
+    assert row["channel"] == 1
+    assert row["v_c_peak_V"] == 209.0
+    assert row["charge_deficit_pp"] == pytest.approx(100 * (1 - 209 / 220))
+    assert row["discharge_residual_pp"] == pytest.approx(10.0)
+    assert row["stroke_um"] == pytest.approx(80.0) and row["reference_stroke_um"] == 400.0
+    assert row["stroke_ratio"] == pytest.approx(0.2)
+    assert row["efficiency"] == pytest.approx(0.25)
+    assert row["ch3_v_c_peak_V"] == 198.0
+    assert row["ch3_charge_deficit_pp"] == pytest.approx(10.0)
+    assert row["flags"] == "ringing;nan"
+    assert (row["fidelity"], row["preset"], row["error"]) == ("reduced", "-", "")
+    assert row["wall_s"] == 0.25
+    monkeypatch.setattr(_FakeSimulation, "fail", DriveError("no convergence"))
+    failed = study.run_point(BASE, 5.0)
+    assert failed["error"] == "DriveError: no convergence" and failed["v_c_peak_V"] is None
+    monkeypatch.setattr(_FakeSimulation, "fail", ZeroDivisionError("oops"))
+    crashed = study.run_point(BASE, 5.0)
+    assert crashed["error"].startswith("internal error ZeroDivisionError")
