@@ -380,8 +380,78 @@ def _warm_worker() -> None:
     bench._warm_worker()
 
 
+def _uses_tables(scene: Scene) -> bool:
+    """True when a run of the scene reads the reduced model's tables: at the reduced and
+    averaged levels, and for the warm start of a steady-state run at the others."""
+    if scene.fidelity in ("reduced", "averaged"):
+        return True
+    return scene.duration.mode == "steady_state" and scene.duration.warm_start
+
+
+def shared_tables(scenes: Sequence[Scene]) -> list[tuple[Scene, Any]]:
+    """The reduced-model tables (one per set of parts, drive, cell and load) that more than
+    one of ``scenes`` needs and that are not on disk yet: (a scene, its channel) per set."""
+    from drive import reduced
+
+    users: dict[str, list[tuple[Scene, Any]]] = {}
+    for sc in scenes:
+        if not _uses_tables(sc):
+            continue
+        for ch in sc.active_channels:
+            try:
+                name = reduced.cache_name(sc, ch)
+            except Exception:  # noqa: BLE001, S112 (the point itself will say what is wrong)
+                continue
+            users.setdefault(name, []).append((sc, ch))
+    return [
+        found[0]
+        for name, found in users.items()
+        if len(found) > 1
+        and not (reduced.cache_dir() / name).exists()
+        and not (reduced.SHIPPED_DIR / name).exists()
+    ]
+
+
+def _characterise(scene: Scene, channel: Any) -> float:
+    """Build one set of tables (in a worker process); its ngspice time [s]."""
+    from drive import reduced
+
+    return reduced.characterise(scene, channel).cost_s
+
+
+def _prebuild(
+    pool: cf.ProcessPoolExecutor, todo: list[tuple[int, Scene]], progress: Progress | None
+) -> None:
+    """Build the tables that several points share before the points run, so that two
+    workers never build the same set at once (each would pay for it)."""
+    wanted = shared_tables([sc for _, sc in todo])
+    if not wanted:
+        return
+    if progress is not None:
+        progress(
+            f"reduced-model tables: {len(wanted)} set(s) shared by several points, built "
+            "first (about 35 s of ngspice each, then cached)"
+        )
+    start = time.perf_counter()
+    futures = [pool.submit(_characterise, sc, ch) for sc, ch in wanted]
+    failed = 0
+    for fut in cf.as_completed(futures):
+        try:
+            fut.result()
+        except Exception:  # noqa: BLE001 (the points that need the set report the error)
+            failed += 1
+    if progress is not None:
+        how = f", {failed} failed (their points will say why)" if failed else ""
+        progress(f"  tables built in {time.perf_counter() - start:.1f} s{how}")
+
+
 def _local(
-    todo: list[tuple[int, Scene]], jobs: int, runner: Runner, q: float, timeout_s: float
+    todo: list[tuple[int, Scene]],
+    jobs: int,
+    runner: Runner,
+    q: float,
+    timeout_s: float,
+    progress: Progress | None = None,
 ) -> Iterator[tuple[int, dict[str, Any]]]:
     if jobs == 1 or len(todo) == 1:  # in this process: no pool to start
         for i, sc in todo:
@@ -389,6 +459,8 @@ def _local(
         return
     pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(todo)), initializer=_warm_worker)
     try:
+        if runner is run_point:
+            _prebuild(pool, todo, progress)
         futures = {pool.submit(runner, sc, q, timeout_s): (i, sc) for i, sc in todo}
         for fut in cf.as_completed(futures):
             i, sc = futures[fut]
@@ -548,7 +620,7 @@ def run_scenes(
         done = (
             _dask(todo, scheduler, run, q, timeout_s)
             if scheduler
-            else _local(todo, jobs, run, q, timeout_s)
+            else _local(todo, jobs, run, q, timeout_s, progress)
         )
         for i, row in done:
             row = {**row, "cached": False}

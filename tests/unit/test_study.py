@@ -492,3 +492,30 @@ def test_a_points_row_in_pp_and_um_with_every_channel(monkeypatch: pytest.Monkey
     monkeypatch.setattr(_FakeSimulation, "fail", ZeroDivisionError("oops"))
     crashed = study.run_point(BASE, 5.0)
     assert crashed["error"].startswith("internal error ZeroDivisionError")
+
+
+def test_tables_shared_by_several_points_are_built_first_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    other = scenepath.with_changes(BASE, {"parts.q2_vto_V": 3.3})
+    same_parts = [
+        scenepath.with_changes(other, {"actuation_frequency_Hz": f}) for f in (60.0, 70.0, 80.0)
+    ]
+    wanted = study.shared_tables(same_parts)
+    assert len(wanted) == 1 and wanted[0][1].id == 1
+    # paper-demo's own tables ship with the package; a set used by one point is its own
+    assert study.shared_tables(scenes(60.0, 70.0)) == []
+    own = [scenepath.with_changes(BASE, {"parts.q2_vto_V": v}) for v in (3.3, 3.4)]
+    assert study.shared_tables(own) == []
+    # a fixed run from rest at device level reads no tables
+    rest = [
+        scenepath.with_changes(
+            s,
+            {"fidelity": "device", "duration.mode": "fixed", "duration.warm_start": False},
+        )
+        for s in same_parts
+    ]
+    assert study.shared_tables(rest) == []
+    warm = [scenepath.with_changes(s, {"fidelity": "device"}) for s in same_parts]
+    assert len(study.shared_tables(warm)) == 1
