@@ -602,7 +602,7 @@ def sweep(
 
     try:
         cache = _cache_choice(cache_dir, no_cache)
-        base = study_mod._base_for(scene_mod.resolve(scene), fidelity, preset)
+        base = study_mod.with_level(scene_mod.resolve(scene), fidelity, preset)
         if spec is not None and params:
             raise InputError("--spec", str(spec), "either --spec or --param, not both")
         if spec is not None:
@@ -691,7 +691,7 @@ def montecarlo(
         return
     try:
         cache = _cache_choice(cache_dir, no_cache)
-        base = study_mod._base_for(scene_mod.resolve(scene), fidelity, preset)
+        base = study_mod.with_level(scene_mod.resolve(scene), fidelity, preset)
         chosen = tol_mod.named(tolerance_names)
     except DriveError as err:
         _fail(err)

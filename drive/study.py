@@ -811,7 +811,8 @@ def _csv_cell(value: Any) -> str:
     return str(value)
 
 
-def _base_for(scene: Scene, fidelity: str | None, preset: str | None) -> Scene:
+def with_level(scene: Scene, fidelity: str | None, preset: str | None) -> Scene:
+    """The scene with its fidelity and preset replaced where given (validated)."""
     from drive import scenepath
 
     changes = {}
@@ -900,7 +901,7 @@ def sweep(
     start = time.perf_counter()
     if scheduler is not None:
         check_scheduler(scheduler)
-    base = _base_for(scene, fidelity, preset)
+    base = with_level(scene, fidelity, preset)
     spec = (
         params
         if isinstance(params, sweepspec.SweepSpec)
@@ -981,7 +982,7 @@ def montecarlo(
     start = time.perf_counter()
     if scheduler is not None:
         check_scheduler(scheduler)
-    base = _base_for(scene, fidelity, preset)
+    base = with_level(scene, fidelity, preset)
     chosen = [
         t if isinstance(t, tol_mod.Tolerance) else tol_mod.named([str(t)])[0]
         for t in (tolerances or tol_mod.TOLERANCES)
