@@ -804,6 +804,14 @@ def whatif() -> None:
     help="Scale the active width (the length stays the tensioner's span) or the layer count.",
 )
 @click.option(
+    "--tensioner",
+    type=click.Choice(["fixed", "scaled"]),
+    default="fixed",
+    show_default=True,
+    help="Keep the paper's tensioning mechanism, or narrow it with the layers (its stiffness "
+    "and mass times the fraction: a smaller copy of the actuator).",
+)
+@click.option(
     "--policy",
     type=click.Choice(["fixed", "resonance", "both"]),
     default="both",
@@ -859,6 +867,7 @@ def whatif_capacitance(
     min_fraction: float | None,
     points: int | None,
     by: str,
+    tensioner: str,
     policy: str,
     fidelity: str,
     preset: str,
@@ -893,6 +902,7 @@ def whatif_capacitance(
                 changes=_parse_overrides(overrides),
                 quality_factor=quality_factor,
                 check=not no_check,
+                tensioner=tensioner,
             )
             cache = _cache_choice(cache_dir, no_cache)
             study = whatif_mod.run(spec, progress=_study_progress, jobs=jobs, cache_dir=cache)

@@ -51,7 +51,7 @@ from drive import scene as scene_mod
 from drive import study
 from drive.dea import geometry as geo
 from drive.dea.dynamics import QUALITY_FACTOR
-from drive.dea.geometry import Geometry, ScaleBy
+from drive.dea.geometry import Geometry, ScaleBy, TensionerScaling
 from drive.errors import DriveError, InputError
 from drive.scene import Scene
 
@@ -112,6 +112,9 @@ class Spec:
         Q of the TS-DEA's first mode [1].
     check : bool
         Whether to run the device-model spot check.
+    tensioner : {"fixed", "scaled"}
+        The tensioning mechanism stays the paper's (default), or is narrowed with the
+        layers (:func:`drive.dea.geometry.scaled`).
     """
 
     fractions: tuple[float, ...]
@@ -123,6 +126,7 @@ class Spec:
     geometry: Geometry = geo.PAPER_GEOMETRY
     quality_factor: float = QUALITY_FACTOR
     check: bool = True
+    tensioner: TensionerScaling = "fixed"
 
     @property
     def fixed_frequency_Hz(self) -> float:
@@ -237,6 +241,7 @@ def make_spec(
     changes: dict[str, float] | None = None,
     quality_factor: float | None = None,
     check: bool = True,
+    tensioner: str = "fixed",
 ) -> Spec:
     """Validate a study's options into a :class:`Spec`, before anything runs.
 
@@ -261,6 +266,8 @@ def make_spec(
         Q of the TS-DEA's first mode [1] (default 5).
     check : bool
         Run the device-model spot check.
+    tensioner : {"fixed", "scaled"}
+        Keep the paper's tensioning mechanism, or narrow it with the layers.
 
     Raises
     ------
@@ -272,6 +279,8 @@ def make_spec(
 
     if by not in geo.SCALE_BY:
         raise InputError("--by", by, f"one of {', '.join(geo.SCALE_BY)}")
+    if tensioner not in geo.TENSIONER_SCALING:
+        raise InputError("--tensioner", tensioner, f"one of {', '.join(geo.TENSIONER_SCALING)}")
     policies: tuple[Policy, ...]
     if policy == "both":
         policies = POLICIES
@@ -305,6 +314,7 @@ def make_spec(
         geometry=geometry,
         quality_factor=q,
         check=check,
+        tensioner=tensioner,
     )
     plan(spec)  # every point's geometry and scene, so a bad one is refused now
     return spec
@@ -362,7 +372,7 @@ def plan(spec: Spec) -> list[Point]:
     for policy in spec.policies:
         for fraction in spec.fractions:
             try:
-                g = geo.scaled(spec.geometry, fraction, spec.by)
+                g = geo.scaled(spec.geometry, fraction, spec.by, spec.tensioner)
             except InputError as err:
                 raise InputError(option, fraction, err.allowed) from None
             try:
@@ -572,7 +582,8 @@ def run(
     areas = len(spec.fractions)
     say(
         f"whatif capacitance: {areas} areas ({spec.fractions[-1]:g}-{spec.fractions[0]:g} of the "
-        f"paper's, by {spec.by}) x {len(spec.policies)} policies at {spec.fidelity}"
+        f"paper's, by {spec.by}, tensioner {spec.tensioner}) x {len(spec.policies)} policies "
+        f"at {spec.fidelity}"
         f"{'' if spec.fidelity == 'reduced' else '/' + spec.preset}; a new capacitance costs one "
         "reduced-model characterisation (~35 s of ngspice) the first time"
     )

@@ -233,7 +233,6 @@ def _answer(study: Study) -> list[str]:
             f"{_f(paper['flyback_energy_per_cycle_J'], 1e6, '.1f')} µJ; the rest is the MCU's "
             "own draw and the gate resistors)."
         )
-    fixed = "fixed" in spec.policies and study.optimum("fixed", "stroke_pp_m")
     head = "**Is reducing the capacitance worth it under the onboard driver?** "
     if verdicts and not any(verdicts):
         head += (
@@ -247,38 +246,45 @@ def _answer(study: Study) -> list[str]:
     else:
         head += "No point ran."
     why = []
-    if fixed and "fixed" in spec.policies:
-        paper = study.paper("fixed")
-        smallest = study.of("fixed")[-1]
-        if (
-            paper.get("stroke_ratio") is not None
-            and smallest.get("stroke_ratio") is not None
-            and paper.get("reference_stroke_pp_m")
-            and smallest.get("reference_stroke_pp_m")
-        ):
-            why.append(
-                "What a smaller area buys and what it costs, at 86 Hz: the onboard driver "
-                f"comes closer to the bench drive (effective over reference stroke "
-                f"{_pct(paper['stroke_ratio'])} % at the paper's design, "
-                f"{_pct(smallest['stroke_ratio'])} % at {smallest['area_fraction']:g} of the "
-                "area, because Q2 at a 3.3 V gate sinks a few µA whatever the capacitance, so "
-                "the charge it removes in the discharge half is a larger part of a smaller "
-                "one), but the bench drive's own stroke falls with the area "
-                f"({_um(paper['reference_stroke_pp_m'])} → "
-                f"{_um(smallest['reference_stroke_pp_m'])} µm): the voltage force, the "
-                "blocking force and C all scale with the area against a tensioner that does "
-                "not."
-            )
-    tensioner = geo.derive(spec.geometry)
+    first = spec.policies[0]
+    paper, smallest = study.paper(first), study.of(first)[-1]
+    scaled = spec.tensioner == "scaled"
+    if all(
+        r.get(k) is not None
+        for r in (paper, smallest)
+        for k in ("stroke_ratio", "reference_stroke_pp_m")
+    ):
+        bench = (
+            "and the bench drive's own stroke stays "
+            f"({_um(paper['reference_stroke_pp_m'])} → {_um(smallest['reference_stroke_pp_m'])} "
+            "µm): with the tensioner narrowed too, force, stiffness and mass scale together; "
+            "only the blocking force and C fall with the area."
+            if scaled
+            else "but the bench drive's own stroke falls with the area "
+            f"({_um(paper['reference_stroke_pp_m'])} → {_um(smallest['reference_stroke_pp_m'])} "
+            "µm): the voltage force scales with the area, against a tensioner that does not."
+        )
+        why.append(
+            f"What a smaller area buys and what it costs ({POLICY_TEXT[first]}): the onboard "
+            "driver comes closer to the bench drive (effective over reference stroke "
+            f"{_pct(paper['stroke_ratio'])} % at the paper's design, "
+            f"{_pct(smallest['stroke_ratio'])} % at {smallest['area_fraction']:g} of the area: "
+            "Q2 at a 3.3 V gate sinks a few µA whatever the capacitance, so the charge it "
+            "removes in the discharge half is a larger part of a smaller one), " + bench
+        )
+    d = geo.derive(spec.geometry)
+    reason = (
+        "the stiffness and the mass scale together"
+        if scaled
+        else f"the tensioner ({d.k_tensioner_N_per_m:.0f} of the "
+        f"{d.k_tensioner_N_per_m + d.k_actuator_N_per_m:.0f} N/m at the paper's design) and "
+        f"the frame ({spec.geometry.frame_mass_kg / spec.geometry.mass_kg:.0%} of the mass) "
+        "are fixed"
+    )
     why.append(
-        "Tracking the resonance changes little: the tensioner "
-        f"({tensioner.k_tensioner_N_per_m:.0f} of the "
-        f"{tensioner.k_tensioner_N_per_m + tensioner.k_actuator_N_per_m:.0f} N/m at the paper's "
-        f"design) and the frame ({spec.geometry.frame_mass_kg / spec.geometry.mass_kg:.0%} of "
-        "the mass) are fixed, so f_n moves from "
-        f"{_f(study.paper(spec.policies[0])['natural_frequency_Hz'], 1.0, '.2f')} Hz to "
-        f"{_f(study.of(spec.policies[0])[-1]['natural_frequency_Hz'], 1.0, '.2f')} Hz over the "
-        "sweep."
+        f"Tracking the resonance changes little: {reason}, so f_n moves from "
+        f"{_f(paper['natural_frequency_Hz'], 1.0, '.2f')} Hz to "
+        f"{_f(smallest['natural_frequency_Hz'], 1.0, '.2f')} Hz over the sweep."
     )
     return [head, "", *lines, "", *why]
 
@@ -380,9 +386,17 @@ def _geometry_lines(study: Study) -> list[str]:
         f"Swept: {swept}. Base geometry: {changed} (drive/dea/geometry.py).",
         "",
         (
-            "Fixed at every area: the tensioning mechanism (Table 2: eq. 5 stiffness times the "
-            f"calibrated factor, {d.k_tensioner_N_per_m:.1f} N/m; frame mass "
-            f"{g.frame_mass_kg * 1e3:.3f} g), the elastomer's Gent constants and ε_r = "
+            (
+                "Narrowed with the layers (`--tensioner scaled`): the tensioning mechanism, "
+                "fewer linkages in parallel, its stiffness and the frame's mass times the "
+                f"fraction (at the paper's design {d.k_tensioner_N_per_m:.1f} N/m and "
+                f"{g.frame_mass_kg * 1e3:.3f} g). Fixed at every area: "
+                if spec.tensioner == "scaled"
+                else "Fixed at every area: the tensioning mechanism (Table 2: eq. 5 stiffness "
+                f"times the calibrated factor, {d.k_tensioner_N_per_m:.1f} N/m; frame mass "
+                f"{g.frame_mass_kg * 1e3:.3f} g), "
+            )
+            + "the elastomer's Gent constants and ε_r = "
             f"{g.relative_permittivity:g}, the electrodes' calibrated capacitance factor "
             f"κ_C = {g.capacitance_factor:.4f} and sheet resistance "
             f"{g.electrode_sheet_resistance_ohm / 1e6:.3g} MΩ/sq, and the calibrated reading's "

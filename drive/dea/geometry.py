@@ -74,6 +74,9 @@ along the actuation axis is the tensioner's span, and the tensioner is fixed; so
 Gent pretension, the layer stiffness, the voltage force, C and 1/R scale with the width,
 while the tensioner (177 of the 183 N/m at the paper's design) holds the resonance near
 86 Hz. ``by="layers"`` drops whole layers: the same laws in n, in steps of one layer.
+With ``tensioner="scaled"`` the frame is narrowed too (``linkage_sets``, fewer linkages in
+parallel: k_t and the frame mass times the fraction), a smaller copy of the actuator across
+its width: the static stroke and the resonance stay, the forces and C scale.
 """
 
 from __future__ import annotations
@@ -98,6 +101,8 @@ TABLE2 = "UTS-Robot paper, Table 2"
 
 ScaleBy = Literal["width", "layers"]
 SCALE_BY: tuple[ScaleBy, ...] = ("width", "layers")
+TensionerScaling = Literal["fixed", "scaled"]
+TENSIONER_SCALING: tuple[TensionerScaling, ...] = ("fixed", "scaled")
 
 ELECTRODE_DISTRIBUTION_FACTOR = 1.0 / 3.0
 """Effective series resistance of one electrode over its end-to-end resistance [1].
@@ -243,6 +248,15 @@ class Geometry:
     )
     linkage_length_m: float = _g(16.3e-3, "m", TABLE2 + " (l)", low=0.0, high=1.0, role="fixed")
     tensioner_width_m: float = _g(40e-3, "m", TABLE2 + " (h)", low=0.0, high=1.0, role="fixed")
+    linkage_sets: float = _g(
+        1.0,
+        "1",
+        "the paper's frame (1); a narrower frame of the same linkages has fewer in parallel",
+        low=0.0,
+        high=100.0,
+        uncertainty="a design choice, not a measurement",
+        role="fixed",
+    )
     frame_mass_kg: float = _g(
         FRAME_MASS_KG,
         "kg",
@@ -291,8 +305,8 @@ class Geometry:
 
     @property
     def mass_kg(self) -> float:
-        """Mass of the TS-DEA, frame plus layers [kg] (1.2 g)."""
-        return self.frame_mass_kg + self.elastomer_mass_kg
+        """Mass of the TS-DEA, frame (times ``linkage_sets``) plus layers [kg] (1.2 g)."""
+        return self.frame_mass_kg * self.linkage_sets + self.elastomer_mass_kg
 
 
 def field_names() -> list[str]:
@@ -377,7 +391,8 @@ def mechanical_parameters(geometry: Geometry) -> TSDEAParameters:
         tensioner_length_m=geometry.bonded_length_m,
         shear_modulus_Pa=geometry.shear_modulus_Pa,
         gent_limit=geometry.gent_limit,
-        tensioner_modulus_Pa=geometry.tensioner_modulus_Pa,
+        # eq. 5 is linear in E: n linkage sets in parallel are n times its stiffness
+        tensioner_modulus_Pa=geometry.tensioner_modulus_Pa * geometry.linkage_sets,
         tensioner_thickness_m=geometry.tensioner_thickness_m,
         linkage_width_m=geometry.linkage_width_m,
         linkage_angle_rad=math.radians(geometry.linkage_angle_deg),
@@ -568,7 +583,12 @@ PAPER_VALUES: dict[str, tuple[float, str]] = {
 """The paper's numbers the default geometry must reproduce, with where it gives them."""
 
 
-def scaled(geometry: Geometry, fraction: float, by: ScaleBy = "width") -> Geometry:
+def scaled(
+    geometry: Geometry,
+    fraction: float,
+    by: ScaleBy = "width",
+    tensioner: TensionerScaling = "fixed",
+) -> Geometry:
     """The geometry with its active area (``width``) or layer count (``layers``) times
     ``fraction``.
 
@@ -580,6 +600,11 @@ def scaled(geometry: Geometry, fraction: float, by: ScaleBy = "width") -> Geomet
     by : {"width", "layers"}
         What is scaled: the active width (the length along the actuation axis is the
         fixed tensioner's span), or the layer count.
+    tensioner : {"fixed", "scaled"}
+        ``fixed`` (default): the tensioning mechanism stays the paper's. ``scaled``: it is
+        narrowed with the layers, ``linkage_sets`` times ``fraction``: its stiffness and
+        the frame's mass scale with the area, so the pretension, the stiffness and the
+        mass all keep their proportions (a smaller copy of the actuator across its width).
 
     Raises
     ------
@@ -588,12 +613,15 @@ def scaled(geometry: Geometry, fraction: float, by: ScaleBy = "width") -> Geomet
     """
     if by not in SCALE_BY:
         raise InputError("by", by, f"one of {', '.join(SCALE_BY)}")
+    if tensioner not in TENSIONER_SCALING:
+        raise InputError("tensioner", tensioner, f"one of {', '.join(TENSIONER_SCALING)}")
     if isinstance(fraction, bool) or not isinstance(fraction, (int, float)):
         raise InputError("fraction", fraction, "a number")
     if by == "width":
         if not (math.isfinite(fraction) and 0.0 < fraction <= 10.0):
             raise InputError("fraction", fraction, "must lie in (0, 10] (of the active width)")
-        return dataclasses.replace(geometry, active_width_m=geometry.active_width_m * fraction)
+        out = dataclasses.replace(geometry, active_width_m=geometry.active_width_m * fraction)
+        return _frame(out, fraction, tensioner)
     count = fraction * geometry.layer_count
     if not (math.isfinite(count) and abs(count - round(count)) < 1e-9 and round(count) >= 1):
         allowed = ", ".join(
@@ -606,7 +634,13 @@ def scaled(geometry: Geometry, fraction: float, by: ScaleBy = "width") -> Geomet
         )
     if round(count) > 100:
         raise InputError("fraction", fraction, "at most 100 layers")
-    return dataclasses.replace(geometry, layer_count=round(count))
+    return _frame(dataclasses.replace(geometry, layer_count=round(count)), fraction, tensioner)
+
+
+def _frame(geometry: Geometry, fraction: float, tensioner: TensionerScaling) -> Geometry:
+    if tensioner == "fixed":
+        return geometry
+    return dataclasses.replace(geometry, linkage_sets=geometry.linkage_sets * fraction)
 
 
 def check_physical(geometry: Geometry, what: str = "geometry") -> Derived:

@@ -132,8 +132,10 @@ def test_rc_does_not_depend_on_width_or_layers_beyond_the_free_length() -> None:
         d = geo.derive(g)
         l_z = g.layer_thickness_m / (g.prestretch_x * d.free_length_m / g.active_length_m)
         hand = (
-            geo.CAPACITANCE_FACTOR * EPS * (2 / 3) * geo.ELECTRODE_SHEET_RESISTANCE_OHM
-        ) * d.free_length_m**2 / l_z
+            (geo.CAPACITANCE_FACTOR * EPS * (2 / 3) * geo.ELECTRODE_SHEET_RESISTANCE_OHM)
+            * d.free_length_m**2
+            / l_z
+        )
         assert d.electrode_resistance_ohm * d.capacitance_F == pytest.approx(hand, rel=1e-12)
     # and the free length moves little: RC stays within 10 % of 0.69 ms down to 20 % width
     tau = [geo.derive(geo.scaled(G, a)).cutoff_frequency_Hz for a in (1.0, 0.2)]
@@ -342,3 +344,33 @@ def test_with_geometry_none_gives_the_paper_load_back() -> None:
     assert back.geometry is None
     assert back.load.capacitance_F == 1.69e-9
     assert back.load.resistance_ohm == 0.41e6
+
+
+# A narrower frame with the layers ------------------------------------------------------------
+@pytest.mark.parametrize("fraction", [0.8, 0.5, 0.2])
+def test_scaled_tensioner_makes_a_smaller_copy_across_the_width(fraction: float) -> None:
+    full = geo.derive(G)
+    d = geo.derive(geo.scaled(G, fraction, tensioner="scaled"))
+    # stiffness and mass scale with the width: the free state, stroke and resonance stay
+    assert d.k_tensioner_N_per_m == pytest.approx(fraction * full.k_tensioner_N_per_m, rel=1e-12)
+    assert d.mass_kg == pytest.approx(fraction * full.mass_kg, rel=1e-12)
+    assert d.free_length_m == pytest.approx(full.free_length_m, rel=1e-9)
+    assert d.displacement_m == pytest.approx(full.displacement_m, rel=1e-6)
+    assert d.natural_frequency_Hz == pytest.approx(full.natural_frequency_Hz, rel=1e-6)
+    # what scales: C, 1/R and the force
+    assert d.capacitance_F == pytest.approx(fraction * full.capacitance_F, rel=1e-9)
+    assert d.electrode_resistance_ohm == pytest.approx(
+        full.electrode_resistance_ohm / fraction, rel=1e-9
+    )
+    assert d.blocking_force_N == pytest.approx(fraction * full.blocking_force_N, rel=1e-9)
+
+
+def test_linkage_sets_multiply_eq5_and_the_frame_mass() -> None:
+    two = dataclasses.replace(G, linkage_sets=2.0)
+    assert geo.derive(two).k_tensioner_N_per_m == pytest.approx(
+        2 * geo.derive(G).k_tensioner_N_per_m, rel=1e-12
+    )
+    assert two.mass_kg == pytest.approx(2 * geo.FRAME_MASS_KG + G.elastomer_mass_kg, rel=1e-12)
+    with pytest.raises(InputError) as info:
+        geo.scaled(G, 0.5, tensioner="bent")  # type: ignore[arg-type]
+    assert info.value.field == "tensioner"

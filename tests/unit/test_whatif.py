@@ -384,3 +384,18 @@ def test_cli_runs_the_study_and_writes_the_report(
     assert result.exit_code == 0, result.output
     assert "most stroke at" in result.output
     assert (out / "summary.md").exists()
+
+
+def test_scaled_tensioner_spec_narrows_the_frame_at_each_area() -> None:
+    spec = whatif.make_spec(areas=[0.5], policy="resonance", tensioner="scaled")
+    points = whatif.plan(spec)
+    assert [p.geometry.linkage_sets for p in points] == [1.0, 0.5]
+    # a smaller copy: the same resonance at every area
+    assert points[1].scene.actuation_frequency_Hz == pytest.approx(
+        points[0].scene.actuation_frequency_Hz, rel=1e-6
+    )
+    with pytest.raises(InputError) as info:
+        whatif.make_spec(tensioner="bent")
+    assert info.value.field == "--tensioner"
+    study = whatif.run(spec, runner=Fake(lambda f: 80.0 * f))
+    assert "Narrowed with the layers" in whatif_report.summary_text(study)

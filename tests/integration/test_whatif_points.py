@@ -1,0 +1,75 @@
+"""``drive-sim whatif capacitance`` on two areas with the real ngspice (issue 6, point 2).
+
+The paper's design and half its area, at 86 Hz, through the reduced model (the half area
+needs one characterisation of its tables, ~35 s of ngspice the first time on a machine)
+and the device-model spot check of both points (~5 s each); no result cache, so every
+point runs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from drive import whatif
+from drive.dea import geometry as geo
+
+pytestmark = [pytest.mark.ngspice, pytest.mark.slow]
+
+
+@pytest.fixture(scope="module")
+def study(ngspice: object) -> whatif.Study:  # ngspice: fails early with the install hint
+    spec = whatif.make_spec(areas=[0.5], policy="fixed")
+    return whatif.run(spec, jobs=1, cache_dir=None)
+
+
+def test_both_points_ran_at_periodic_steady_state(study: whatif.Study) -> None:
+    assert [r["area_fraction"] for r in study.rows] == [1.0, 0.5]
+    for r in study.rows:
+        assert r["error"] == "", r["error"]
+        assert r["steady_state"] is True
+        assert r["fidelity"] == "reduced"
+        assert r["flags"] == ""
+
+
+def test_the_papers_point_is_paper_demo(study: whatif.Study) -> None:
+    paper = study.paper("fixed")
+    assert paper["capacitance_F"] == pytest.approx(1.69e-9, rel=1e-12)
+    # paper-demo at device/accurate gives 84.2 um against a 490.2 um reference drive (README);
+    # 2 % covers the reduced level's benchmarked 0.7 % and the regulation's dither
+    assert paper["stroke_pp_m"] == pytest.approx(84.2e-6, rel=0.02)
+    assert paper["reference_stroke_pp_m"] == pytest.approx(490.2e-6, rel=1e-3)
+    assert paper["v_c_peak_V"] == pytest.approx(219.2, abs=1.0)
+
+
+def test_half_the_area_follows_its_geometry(study: whatif.Study) -> None:
+    paper, half = study.of("fixed")
+    d = geo.derive(geo.scaled(geo.PAPER_GEOMETRY, 0.5))
+    assert half["capacitance_F"] == pytest.approx(d.capacitance_F, rel=1e-12)
+    # the bench drive's stroke follows the static displacement (same RC, f_n within 0.1 %)
+    static_ratio = d.displacement_m / 82e-6
+    ratio = half["reference_stroke_pp_m"] / paper["reference_stroke_pp_m"]
+    assert ratio == pytest.approx(static_ratio, rel=0.02)
+    # Q2 sinks a few uA whatever C: half the capacitance discharges further
+    assert half["discharge_residual"] < paper["discharge_residual"] - 0.05
+    assert half["cell_energy_per_cycle_J"] < paper["cell_energy_per_cycle_J"]
+    assert half["flyback_energy_per_cycle_J"] < paper["flyback_energy_per_cycle_J"]
+
+
+def test_spot_check_agrees_with_the_device_models(study: whatif.Study) -> None:
+    assert {c["area_fraction"] for c in study.checks} == {1.0, 0.5}
+    for c in study.checks:
+        assert c["error"] == "", c["error"]
+        # the bench's worst for the reduced level: 0.12 pp deficit, 0.7 % stroke; the
+        # tolerance is three times that (the dither of one run against one run)
+        assert c["err_charge_deficit"] < 0.4e-2
+        assert c["err_stroke_floored"] < 0.021
+        assert c["err_discharge_residual"] < 0.02
+
+
+def test_the_report_is_written(study: whatif.Study, tmp_path: Path) -> None:
+    out = whatif.write(tmp_path / "whatif", study)
+    text = (out / "summary.md").read_text()
+    assert "## The answer" in text
+    assert (out / "results.csv").read_text().count("\n") == 3
