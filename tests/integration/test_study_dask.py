@@ -103,3 +103,21 @@ def test_the_cli_on_dask_writes_the_local_results(scheduler: str, tmp_path: Path
     )
     assert len(a) == 8 and a == b
     assert all(r["error"] == "" and r["fidelity"] == "averaged" for r in a)
+
+
+def test_a_real_montecarlo_is_reproducible(tmp_path: Path) -> None:
+    from drive import tolerances
+
+    clock = tolerances.Tolerance(
+        "mcu_clock", "actuation_frequency_Hz", 0.99, 1.0, 1.01, True, "test: ±1 % clock"
+    )
+    base = dataclasses.replace(scene_mod.resolve("paper-demo"), fidelity="reduced")
+    runs = [
+        study.montecarlo(base, samples=6, seed=11, tolerances=[clock], jobs=2, cache_dir=None)
+        for _ in range(2)
+    ]
+    assert runs[0].inputs == runs[1].inputs
+    assert metrics(runs[0].rows) == metrics(runs[1].rows)
+    assert len({r["stroke_um"] for r in runs[0].rows}) == 6
+    other = study.montecarlo(base, samples=6, seed=12, tolerances=[clock], jobs=2, cache_dir=None)
+    assert other.inputs != runs[0].inputs

@@ -519,3 +519,16 @@ def test_tables_shared_by_several_points_are_built_first_once(
     assert study.shared_tables(rest) == []
     warm = [scenepath.with_changes(s, {"fidelity": "device"}) for s in same_parts]
     assert len(study.shared_tables(warm)) == 1
+
+
+def test_without_dask_the_scheduler_option_says_how_to_install_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed fails
+    with pytest.raises(study.DriveError, match=r"pip install 'drive-sim\[dask\]'"):
+        study.run_scenes(
+            scenes(60.0), scheduler="tcp://127.0.0.1:8786", cache_dir=None, runner=counting
+        )
+    assert CALLS == []
