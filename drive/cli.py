@@ -653,6 +653,15 @@ def sweep(
     help="How datasheet limits are read: normal with the limits at ±3 sigma, truncated; "
     "or uniform between them.",
 )
+@click.option(
+    "--vary",
+    "varied",
+    multiple=True,
+    metavar="PATH=LOW:HIGH",
+    help="A tolerance of your own on any numeric scene field: LOW:HIGH or LOW:CENTRE:HIGH "
+    "(SI, prefixes allowed; repeatable). With --vary, the named tolerances are used only "
+    "when --tolerance names them.",
+)
 @click.option("--list-tolerances", is_flag=True, help="Print the named tolerances and exit.")
 def montecarlo(
     scene: str | None,
@@ -670,6 +679,7 @@ def montecarlo(
     seed: int,
     tolerance_names: tuple[str, ...],
     distribution: str,
+    varied: tuple[str, ...],
     list_tolerances: bool,
 ) -> None:
     """Run a scene on boards drawn from the parts' tolerances (reports/montecarlo/<scene>/).
@@ -692,7 +702,8 @@ def montecarlo(
     try:
         cache = _cache_choice(cache_dir, no_cache)
         base = study_mod.with_level(scene_mod.resolve(scene), fidelity, preset)
-        chosen = tol_mod.named(tolerance_names)
+        own = [tol_mod.parse_vary(base, text) for text in varied]
+        chosen = [*(tol_mod.named(tolerance_names) if tolerance_names or not own else []), *own]
     except DriveError as err:
         _fail(err)
         return

@@ -243,3 +243,27 @@ def sample(
         kind = "uniform" if tol.always_uniform else distribution
         columns[tol.path] = _draw(u, low, centre, high, kind)
     return [{path: float(col[k]) for path, col in columns.items()} for k in range(samples)]
+
+
+def parse_vary(scene: Scene, text: str) -> Tolerance:
+    """A user's own tolerance from ``PATH=LOW:HIGH`` (centred between them) or
+    ``PATH=LOW:CENTRE:HIGH``, in the field's SI unit with optional SI prefixes; drawn as
+    ``--distribution`` says. Raises :class:`InputError` for an unknown or non-numeric field
+    or limits out of order."""
+    from drive import sweepspec
+
+    path, sep, limits = text.partition("=")
+    if not sep or not path.strip():
+        raise InputError("--vary", text, "PATH=LOW:HIGH or PATH=LOW:CENTRE:HIGH")
+    leaf = scenepath.leaf(scene, path.strip(), "--vary")
+    if leaf.kind != "float":
+        raise InputError("--vary", text, f"a field that is a number ({leaf.path}: {leaf.allowed})")
+    parts = limits.split(":")
+    if len(parts) not in (2, 3):
+        raise InputError("--vary", text, "PATH=LOW:HIGH or PATH=LOW:CENTRE:HIGH")
+    values = [sweepspec.parse_number(p, leaf.path) for p in parts]
+    low, high = values[0], values[-1]
+    centre = values[1] if len(values) == 3 else (low + high) / 2
+    if not low < high or not low <= centre <= high:
+        raise InputError("--vary", text, "LOW < HIGH and LOW <= CENTRE <= HIGH")
+    return Tolerance(leaf.path, leaf.path, low, centre, high, False, "stated by the user (--vary)")

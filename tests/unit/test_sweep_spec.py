@@ -283,3 +283,59 @@ def test_the_list_of_tolerances_names_every_one_with_its_source() -> None:
     for name in ("t1_lp", "t1_dcr_primary", "q1_threshold", "q2_threshold", "state_of_charge"):
         assert name in result.stdout
     assert "±20 %" in result.stdout and "3.0-4.5 V" in result.stdout
+
+
+def test_a_users_own_tolerance() -> None:
+    from drive import tolerances
+
+    tol = tolerances.parse_vary(BASE, "load.resistance_ohm=0.3meg:0.6meg")
+    assert (tol.path, tol.low, tol.centre, tol.high) == ("load.resistance_ohm", 3e5, 4.5e5, 6e5)
+    tol = tolerances.parse_vary(BASE, "mcu.regulator_voltage_V=3.2:3.3:3.35")
+    assert tol.limits(BASE) == (3.2, 3.3, 3.35)
+    for bad, says in [
+        ("load.resistanc_ohm=1:2", "did you mean 'load.resistance_ohm'"),
+        ("mcu.supply=1:2", "a field that is a number"),
+        ("load.resistance_ohm=2:1", "LOW < HIGH"),
+        ("load.resistance_ohm=1:3:2", "LOW <= CENTRE <= HIGH"),
+        ("load.resistance_ohm=1", "PATH=LOW:HIGH"),
+        ("load.resistance_ohm", "PATH=LOW:HIGH"),
+    ]:
+        with pytest.raises(InputError, match=says):
+            tolerances.parse_vary(BASE, bad)
+
+
+def test_cli_vary_draws_only_the_users_field(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen: list[Any] = []
+
+    def record(scene: Any, q: float, timeout_s: float) -> dict[str, Any]:
+        seen.append(scene)
+        row = study.empty_row(scene)
+        row.update(charge_deficit_pp=0.3, cycles=1)
+        return row
+
+    monkeypatch.setattr(study, "run_point", record)
+    result = CliRunner().invoke(
+        main,
+        [
+            "montecarlo",
+            "--vary",
+            "load.resistance_ohm=0.3meg:0.6meg",
+            "--samples",
+            "5",
+            "--distribution",
+            "uniform",
+            "--jobs",
+            "1",
+            "--no-cache",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    values = [s.load.resistance_ohm for s in seen]
+    assert len(values) == 5 and all(3e5 <= v <= 6e5 for v in values)
+    assert all(s.parts == BASE.parts and s.cell == BASE.cell for s in seen)
+    header = (tmp_path / "o" / "results.csv").read_text().splitlines()[0]
+    assert header.startswith("point,load.resistance_ohm,channel,")
