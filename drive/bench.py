@@ -23,9 +23,7 @@ package's copy, ``drive/data/ladder.json``).
 from __future__ import annotations
 
 import concurrent.futures as cf
-import csv
 import dataclasses
-import io
 import json
 import math
 import os
@@ -38,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from drive import circuit, scenepath
+from drive import io as dio
 from drive import scene as scene_mod
 from drive.errors import DriveError
 from drive.scene import Scene
@@ -695,20 +694,7 @@ def convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 # Outputs -----------------------------------------------------------------------------
 def results_csv(rows: list[dict[str, Any]]) -> str:
     """``results.csv``: one row per run, SI units except where the name says."""
-    text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=COLUMNS, lineterminator="\n", extrasaction="ignore")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: _cell(row.get(k)) for k in COLUMNS})
-    return text.getvalue()
-
-
-def _cell(value: Any) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        return "inf" if math.isinf(value) else f"{value:.6g}"
-    return str(value)
+    return dio.csv_text(rows, COLUMNS)
 
 
 def _git(*args: str) -> str:
@@ -780,7 +766,6 @@ def run_bench(
     """The whole bench: plan, characterise, run, score and write ``out`` atomically.
 
     Returns the rows and the targets table."""
-    from drive import io as dio
     from drive import plots
 
     scenes, cases = plan(quick)

@@ -8,11 +8,15 @@ interrupted write leaves what was there before, and no partial file.
 from __future__ import annotations
 
 import contextlib
+import csv
+import io
+import math
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 
 def _umask() -> int:
@@ -67,3 +71,28 @@ def atomic_directory(target: Path) -> Iterator[Path]:
     os.replace(tmp, target)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
+
+
+def csv_cell(value: Any) -> str:
+    """One value as a CSV cell: empty for None, floats to 6 significant digits (``nan``,
+    ``inf``, ``-inf`` spelled so), anything else as ``str``."""
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return f"{value:.6g}"
+    return str(value)
+
+
+def csv_text(rows: Iterable[Mapping[str, Any]], columns: Sequence[str]) -> str:
+    """CSV text of ``rows`` with a header of ``columns`` (keys not in ``columns`` are left
+    out, missing ones are empty), cells as :func:`csv_cell` writes them."""
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=list(columns), lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: csv_cell(row.get(k)) for k in columns})
+    return text.getvalue()

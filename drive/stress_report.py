@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from drive import io as dio
 from drive import validity
 from drive.stress import (
     AGREEMENT_TOLERANCE,
@@ -45,22 +46,7 @@ if TYPE_CHECKING:
 # Outputs ----------------------------------------------------------------------------------------
 def results_csv(rows: list[dict[str, Any]]) -> str:
     """``results.csv``: one row per point (:data:`COLUMNS`)."""
-    text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=COLUMNS, lineterminator="\n", extrasaction="ignore")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: _cell(row.get(k)) for k in COLUMNS})
-    return text.getvalue()
-
-
-def _cell(value: Any) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        return ("inf" if value > 0 else "-inf") if math.isinf(value) else f"{value:.6g}"
-    return str(value)
+    return dio.csv_text(rows, COLUMNS)
 
 
 NUMERIC = {
@@ -218,7 +204,6 @@ def machine() -> dict[str, str]:
 
 def write(out: Path, study: Study) -> None:
     """Write a study's folder atomically (the previous one stays whole on any error)."""
-    from drive import io as dio
 
     rows = study.rows
     with dio.atomic_directory(out) as tmp:

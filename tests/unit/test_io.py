@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
@@ -37,3 +38,15 @@ def test_atomic_file_write_leaves_no_temporary(tmp_path: Path) -> None:
     io.write_text_atomic(path, "two")
     assert path.read_text() == "two"
     assert [p.name for p in tmp_path.iterdir()] == ["a.txt"]
+
+
+def test_csv_text_spells_missing_and_special_values_and_keeps_column_order() -> None:
+    from drive.io import csv_text
+
+    rows = [
+        {"b": 1.23456789e-9, "a": None, "extra": 1},
+        {"a": math.nan, "b": -math.inf},
+        {"a": "x,y", "b": math.inf},
+    ]
+    lines = csv_text(rows, ["a", "b"]).splitlines()
+    assert lines == ["a,b", ",1.23457e-09", "nan,-inf", '"x,y",inf']
