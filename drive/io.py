@@ -73,9 +73,10 @@ def atomic_directory(target: Path) -> Iterator[Path]:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def csv_cell(value: Any) -> str:
+def csv_cell(value: Any, *, exact: bool = False) -> str:
     """One value as a CSV cell: empty for None, floats to 6 significant digits (``nan``,
-    ``inf``, ``-inf`` spelled so), anything else as ``str``."""
+    ``inf``, ``-inf`` spelled so), or with ``exact`` the shortest text that reads back to
+    the same float; anything else as ``str``."""
     if value is None:
         return ""
     if isinstance(value, float):
@@ -83,16 +84,19 @@ def csv_cell(value: Any) -> str:
             return "nan"
         if math.isinf(value):
             return "inf" if value > 0 else "-inf"
-        return f"{value:.6g}"
+        return repr(value) if exact else f"{value:.6g}"
     return str(value)
 
 
-def csv_text(rows: Iterable[Mapping[str, Any]], columns: Sequence[str]) -> str:
+def csv_text(
+    rows: Iterable[Mapping[str, Any]], columns: Sequence[str], *, exact: bool = False
+) -> str:
     """CSV text of ``rows`` with a header of ``columns`` (keys not in ``columns`` are left
-    out, missing ones are empty), cells as :func:`csv_cell` writes them."""
+    out, missing ones are empty), cells as :func:`csv_cell` writes them (``exact``: floats
+    in full, as a study's results.csv, whose rows are reproducible bit for bit)."""
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=list(columns), lineterminator="\n")
     writer.writeheader()
     for row in rows:
-        writer.writerow({k: csv_cell(row.get(k)) for k in columns})
+        writer.writerow({k: csv_cell(row.get(k), exact=exact) for k in columns})
     return text.getvalue()

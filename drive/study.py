@@ -774,15 +774,9 @@ class Study:
     def results_csv(self) -> str:
         """``results.csv``: inputs and row of every point; numbers as Python writes them
         (shortest text that reads back to the same float), empty cells for none."""
-        import csv
-        import io
+        from drive import io as dio
 
-        text = io.StringIO()
-        writer = csv.DictWriter(text, fieldnames=self.columns(), lineterminator="\n")
-        writer.writeheader()
-        for row in self.table():
-            writer.writerow({k: _csv_cell(row.get(k)) for k in self.columns()})
-        return text.getvalue()
+        return dio.csv_text(self.table(), self.columns(), exact=True)
 
     def summary_md(self) -> str:
         """``summary.md``: what ran, where, the percentiles, the yield and the failures."""
@@ -801,14 +795,6 @@ class Study:
             dio.write_text_atomic(tmp / "results.csv", csv_text)
             dio.write_text_atomic(tmp / "summary.md", md)
         return target
-
-
-def _csv_cell(value: Any) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
 
 
 def with_level(scene: Scene, fidelity: str | None, preset: str | None) -> Scene:

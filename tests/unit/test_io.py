@@ -50,3 +50,13 @@ def test_csv_text_spells_missing_and_special_values_and_keeps_column_order() -> 
     ]
     lines = csv_text(rows, ["a", "b"]).splitlines()
     assert lines == ["a,b", ",1.23457e-09", "nan,-inf", '"x,y",inf']
+
+
+def test_exact_csv_cells_read_back_to_the_same_float() -> None:
+    from drive import io as dio
+
+    value = 0.1 + 0.2
+    assert dio.csv_cell(value) == "0.3"
+    assert float(dio.csv_cell(value, exact=True)) == value
+    text = dio.csv_text([{"a": value, "b": None}], ["a", "b"], exact=True)
+    assert text == f"a,b\n{value!r},\n"
