@@ -1,5 +1,6 @@
 """drive-sim stress on real points, through ngspice: an answer that passes every physics
-check, one whose parts are out of rating, one that leaves the transformer model's data."""
+check, one whose parts are out of rating, one that leaves the transformer model's data, and
+one that needs the retry at preset reference."""
 
 from __future__ import annotations
 
@@ -68,3 +69,33 @@ def test_hard_saturation_is_refused_after_the_run() -> None:
     assert row["verdict"] == "refused", row["reason"]
     assert validity.T1_DATA_MAX_A < row["primary_peak_A"] <= 2.5
     assert "L(I)" in row["reason"]
+
+
+def test_a_point_that_needs_the_reference_retry_is_recovered_by_it() -> None:
+    # 0.1 us pulses at 1 kHz: at accurate the D1 pulses (a few tens of ns) are too coarsely
+    # sampled for the charge and energy books to close within 2 %; the retry at reference
+    # closes them, and the point is labelled recovered by that rung. The answer moves: the
+    # charge deficit by 0.04 pp (within the accurate budget of 0.2 pp), V_C peak by 0.57 %
+    # of its 17 V (over the 0.3 % budget, 0.04 % of the target): the rejected first answer
+    # was off by more than its budget, which is what the books caught
+    from drive.pipeline import Simulation
+
+    point = stress.Point(
+        (("channels.0.charge.on_time_s", 0.1e-6), ("actuation_frequency_Hz", 1000.0)), cycles=2
+    )
+    row = stress.run_point(point)
+    assert row["verdict"] == "recovered", row["reason"]
+    assert row["recovery_rungs"] == stress.RETRY_RUNG
+    assert "at accurate" in row["retry"]
+    sc = stress.scene_for(point)
+    first = Simulation(sc).run()
+    problems = stress.physics_problems(first)
+    assert problems and all(("balance" in p or "conservation" in p) for p in problems), problems
+    ch = first.channels[0]
+    budget = sc.tolerance
+    deficit_pp = 100.0 * ch.final.charge_deficit(ch.target_V)
+    assert abs(deficit_pp - 100.0 * row["charge_deficit"]) <= budget.charge_deficit_pp
+    assert abs(ch.final.v_c_peak_V - row["v_c_peak_V"]) <= budget.v_c_peak_rel * ch.target_V
+    assert abs(ch.final.v_c_peak_V / row["v_c_peak_V"] - 1.0) <= 0.01
+    assert abs(row["energy_error"]) <= stress.ENERGY_TOLERANCE
+    assert abs(row["charge_error"]) <= stress.CHARGE_TOLERANCE
