@@ -49,25 +49,25 @@ def results_csv(rows: list[dict[str, Any]]) -> str:
     return dio.csv_text(rows, COLUMNS)
 
 
-NUMERIC = {
-    "cycles",
-    *AXES,
-    "q1_vto_V",
-    "v_c_peak_V",
-    "charge_deficit",
-    "discharge_residual",
-    "stroke_pp_m",
-    "energy_per_cycle_J",
-    "cell_energy_per_cycle_J",
-    "energy_error",
-    "charge_error",
-    "primary_peak_A",
-    "cycle_change",
-    "vs_device_v_c_peak",
-    "wall_s",
-    "ngspice_s",
-    "accepted_points",
+TEXT = {
+    "point",
+    "groups",
+    "fidelity",
+    "preset",
+    "preset_used",
+    "mcu_supply",
+    "flags",
+    "recovery_rungs",
+    "retry",
+    "out_of_rating",
+    "compared_with",
+    "verdict",
+    "reason",
+    "message",
 }
+"""The columns of results.csv that hold words; every other one is a number."""
+
+NUMERIC = set(COLUMNS) - TEXT
 
 
 def read_results_csv(text: str) -> list[dict[str, Any]]:
@@ -107,7 +107,6 @@ def heat_map_png(rows: list[dict[str, Any]], x: str, y: str) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
-    from matplotlib.patches import Patch
 
     ax_x, ax_y = AXES[x], AXES[y]
     group = f"map:{x}×{y}"
@@ -135,16 +134,7 @@ def heat_map_png(rows: list[dict[str, Any]], x: str, y: str) -> bytes:
         f"drive-sim stress: {ax_x.label} × {ax_y.label}\n(verdict, V_C peak of the last cycle)",
         fontsize=9,
     )
-    ax.legend(
-        handles=[Patch(color=COLOURS[v], label=v) for v in VERDICTS],
-        loc="upper left",
-        bbox_to_anchor=(1.01, 1.0),
-        fontsize=7,
-    )
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    return buffer.getvalue()
+    return _with_legend_png(fig, ax)
 
 
 def sweeps_png(rows: list[dict[str, Any]]) -> bytes:
@@ -153,7 +143,6 @@ def sweeps_png(rows: list[dict[str, Any]]) -> bytes:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Patch
 
     axes = [a for a in AXES.values() if any(f"sweep:{a.key}" in _groups(r) for r in rows)]
     width = max((len(a.sweep) for a in axes), default=1)
@@ -177,6 +166,14 @@ def sweeps_png(rows: list[dict[str, Any]]) -> bytes:
     ax.set_title(
         "drive-sim stress: one axis at a time around the baseline (verdict colour)", fontsize=9
     )
+    return _with_legend_png(fig, ax)
+
+
+def _with_legend_png(fig: Any, ax: Any) -> bytes:
+    """The figure as PNG bytes, with the verdicts' colour legend beside ``ax`` (closed)."""
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
     ax.legend(
         handles=[Patch(color=COLOURS[v], label=v) for v in VERDICTS],
         loc="upper left",
