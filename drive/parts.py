@@ -18,8 +18,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.integrate import cumulative_trapezoid
 
-SPICE_DIR = Path(__file__).resolve().parent.parent / "spice"
-"""The folder of the device models [path]."""
+SPICE_DIR = (Path(__file__).parent / "spice").resolve()
+"""The folder of the device models [path]: ``spice/`` at the top of the repository, linked
+into the package as ``drive/spice`` so that an installed wheel carries the models too."""
 
 
 @dataclass(frozen=True)
