@@ -832,14 +832,14 @@ def whatif() -> None:
 @click.option(
     "--fidelity",
     type=click.Choice(["reduced", "averaged", "switch", "device"]),
-    default="reduced",
+    default="averaged",
     show_default=True,
     help="Model level of the sweep's points (its benchmarked error is in the report).",
 )
 @click.option(
     "--preset",
     type=click.Choice(["reference", "accurate", "fast"]),
-    default="accurate",
+    default="fast",
     show_default=True,
     help="Accuracy preset of the ngspice levels.",
 )

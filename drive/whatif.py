@@ -21,12 +21,13 @@ How the points run: through :func:`drive.study.run_scenes` (a local process pool
 finished points cached under a content hash), one scene per (policy, area), all the
 ``fixed`` points first so that two workers never build the same reduced-model tables at
 once (the ``resonance`` points of an area reuse them: the actuation frequency is not in the
-characterisation decks). The level is ``reduced`` by default: each new capacitance needs
-one characterisation of about 35 s of device-level ngspice, after which a run takes
-milliseconds; its error, as the fidelity bench measured it, is quoted in the report from
-``drive/data/ladder.json``. A spot check then runs the device models at ``accurate`` on
-the paper's design, the optima and the smallest area, and reports how far the level's
-figures are from them there.
+characterisation decks). The level is ``averaged`` at preset ``fast`` by default
+(:data:`DEFAULT_FIDELITY`): each new capacitance needs one characterisation of the
+reduced-model tables the averaged deck is written from, about 35 s of device-level ngspice,
+after which a run takes tens of milliseconds; its error, as the fidelity bench measured it,
+is quoted in the report from ``drive/data/ladder.json``. A spot check then runs the device
+models at ``accurate`` on the paper's design, the optima and the smallest area, and reports
+how far the level's figures are from them there.
 
 The library call behind the command::
 
@@ -70,9 +71,15 @@ DEFAULT_MIN_FRACTION = 0.1
 """Smallest area of the default sweep, as a fraction of the paper's [1]."""
 DEFAULT_POINTS = 10
 """Areas of the default sweep, evenly spaced from :data:`DEFAULT_MIN_FRACTION` to 1 [1]."""
-DEFAULT_FIDELITY = "reduced"
-"""Level of the sweep's points: per-pulse tables from device-level ngspice runs, a run in
-milliseconds once the tables of a capacitance are made (~35 s each)."""
+DEFAULT_FIDELITY = "averaged"
+"""Level of the sweep's points: ngspice with the flyback averaged over its PWM period, ~30 ms
+a run once the tables of a capacitance are made (~35 s each, the same tables the reduced
+level needs). Chosen over ``reduced``, which costs the same tables: on this sweep's first
+run the reduced level overshot the regulation at small capacitance (V_C peak 238.8 V at
+0.18 nF where the device models give 219.8 V; 8.6 pp of charge deficit, 4 % of stroke),
+while ``averaged``/``fast`` stayed within 0.03 pp and 0.13 % of them there."""
+DEFAULT_PRESET = "fast"
+"""Preset of the sweep's points: the bench's fastest ngspice rung (averaged/fast)."""
 MAX_FRACTION = 2.0
 """Largest area the sweep accepts, as a fraction of the paper's [1] (the question is about
 smaller actuators; twice the area bounds what one might ask above the paper's)."""
@@ -121,7 +128,7 @@ class Spec:
     by: ScaleBy = "width"
     policies: tuple[Policy, ...] = POLICIES
     fidelity: str = DEFAULT_FIDELITY
-    preset: str = "accurate"
+    preset: str = DEFAULT_PRESET
     base: Scene = field(default_factory=lambda: _base_scene(None))
     geometry: Geometry = geo.PAPER_GEOMETRY
     quality_factor: float = QUALITY_FACTOR
@@ -236,7 +243,7 @@ def make_spec(
     by: str = "width",
     policy: str = "both",
     fidelity: str = DEFAULT_FIDELITY,
-    preset: str = "accurate",
+    preset: str = DEFAULT_PRESET,
     scene: str | None = None,
     changes: dict[str, float] | None = None,
     quality_factor: float | None = None,
@@ -484,12 +491,23 @@ def row_of(point: Point, run: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+CHECK_ERRORS = (
+    "err_charge_deficit",
+    "err_discharge_residual",
+    "err_v_c_peak_rel",
+    "err_stroke_floored",
+    "err_cell_energy_rel",
+)
+"""The spot check's error columns (:func:`check_row`)."""
+
+
 def check_row(point: Point, fast: dict[str, Any], device: dict[str, Any]) -> dict[str, Any]:
     """The spot check of one point: the sweep level's figures against the device models'.
 
     Errors: charge deficit and discharge residual absolute [fraction of the target]; V_C
     peak relative; stroke relative to the device stroke or :data:`STROKE_FLOOR_OF_REFERENCE`
-    of the reference drive's stroke, whichever is larger (the bench's scoring).
+    of the reference drive's stroke, whichever is larger (the bench's scoring); the cell's
+    energy per cycle relative (not benchmarked: the bench scores the first three only).
     """
     dev = row_of(point, device)
     out: dict[str, Any] = {
@@ -501,13 +519,18 @@ def check_row(point: Point, fast: dict[str, Any], device: dict[str, Any]) -> dic
         "device_preset": dev.get("preset"),
         "error": dev["error"] or fast.get("error") or "",
     }
-    for name in ("charge_deficit", "discharge_residual", "v_c_peak_V", "stroke_pp_m"):
+    names = (
+        "charge_deficit",
+        "discharge_residual",
+        "v_c_peak_V",
+        "stroke_pp_m",
+        "cell_energy_per_cycle_J",
+    )
+    for name in names:
         out[f"{name}_sweep"] = fast.get(name)
         out[f"{name}_device"] = dev.get(name)
     ok = not out["error"] and all(
-        out[f"{n}_{w}"] is not None
-        for n in ("charge_deficit", "discharge_residual", "v_c_peak_V", "stroke_pp_m")
-        for w in ("sweep", "device")
+        out[f"{n}_{w}"] is not None for n in names for w in ("sweep", "device")
     )
     if ok:
         floor = STROKE_FLOOR_OF_REFERENCE * (dev["reference_stroke_pp_m"] or 0.0)
@@ -519,12 +542,13 @@ def check_row(point: Point, fast: dict[str, Any], device: dict[str, Any]) -> dic
         out["err_stroke_floored"] = abs(out["stroke_pp_m_sweep"] - out["stroke_pp_m_device"]) / max(
             out["stroke_pp_m_device"], floor, 1e-30
         )
-        out["device_wall_s"] = dev.get("wall_s")
+        out["err_cell_energy_rel"] = abs(
+            out["cell_energy_per_cycle_J_sweep"] / out["cell_energy_per_cycle_J_device"] - 1.0
+        )
     else:
-        for k in ("err_charge_deficit", "err_discharge_residual", "err_v_c_peak_rel"):
+        for k in CHECK_ERRORS:
             out[k] = None
-        out["err_stroke_floored"] = None
-        out["device_wall_s"] = dev.get("wall_s")
+    out["device_wall_s"] = dev.get("wall_s")
     return out
 
 
@@ -585,7 +609,7 @@ def run(
         f"paper's, by {spec.by}, tensioner {spec.tensioner}) x {len(spec.policies)} policies "
         f"at {spec.fidelity}"
         f"{'' if spec.fidelity == 'reduced' else '/' + spec.preset}; a new capacitance costs one "
-        "reduced-model characterisation (~35 s of ngspice) the first time"
+        "characterisation of the reduced-model tables (~35 s of ngspice) the first time"
     )
     runs = run_scenes([p.scene for p in points], "whatif")
     if len(runs) != len(points):

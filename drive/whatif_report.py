@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from drive.dea import geometry as geo
+from drive.whatif import CHECK_ERRORS
 
 if TYPE_CHECKING:
     from drive.whatif import Policy, Study
@@ -329,23 +330,20 @@ def _check_lines(study: Study) -> list[str]:
         (
             "| policy | area fraction | C [nF] | stroke, sweep / device [µm] | residual, sweep / "
             "device [%] | err deficit [pp] | err residual [pp] | err V_C peak [%] | err stroke [%] "
-            "| device run [s] |"
+            "| err cell energy [%] | device run [s] |"
         ),
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     worst: dict[str, float] = {}
     for c in study.checks:
         if c["error"]:
             lines.append(
                 f"| {c['policy']} | {c['area_fraction']:g} | {_f(c['capacitance_F'], 1e9, '.3f')} "
-                f"| failed: {c['error'][:100]} | | | | | | |"
+                f"| failed: {c['error'][:100]} | | | | | | | |"
             )
             continue
-        for k in ("err_charge_deficit", "err_discharge_residual", "err_v_c_peak_rel"):
+        for k in CHECK_ERRORS:
             worst[k] = max(worst.get(k, 0.0), c[k])
-        worst["err_stroke_floored"] = max(
-            worst.get("err_stroke_floored", 0.0), c["err_stroke_floored"]
-        )
         lines.append(
             f"| {c['policy']} | {c['area_fraction']:g} | {_f(c['capacitance_F'], 1e9, '.3f')} "
             f"| {_um(c['stroke_pp_m_sweep'], '.2f')} / {_um(c['stroke_pp_m_device'], '.2f')} "
@@ -353,6 +351,7 @@ def _check_lines(study: Study) -> list[str]:
             f"{_pct(c['discharge_residual_device'], '.2f')} "
             f"| {_pct(c['err_charge_deficit'], '.3f')} | {_pct(c['err_discharge_residual'], '.3f')} "
             f"| {_pct(c['err_v_c_peak_rel'], '.3f')} | {_pct(c['err_stroke_floored'], '.2f')} "
+            f"| {_pct(c['err_cell_energy_rel'], '.2f')} "
             f"| {_f(c['device_wall_s'], 1.0, '.1f')} |"
         )
     if worst:
@@ -362,7 +361,8 @@ def _check_lines(study: Study) -> list[str]:
                 f"Worst over the points checked: deficit {worst['err_charge_deficit'] * 100:.3g} pp, "
                 f"residual {worst['err_discharge_residual'] * 100:.3g} pp, V_C peak "
                 f"{worst['err_v_c_peak_rel'] * 100:.3g} %, stroke "
-                f"{worst['err_stroke_floored'] * 100:.3g} %."
+                f"{worst['err_stroke_floored'] * 100:.3g} %, cell energy per cycle "
+                f"{worst['err_cell_energy_rel'] * 100:.3g} % (not benchmarked)."
             ),
         ]
     return lines

@@ -1,9 +1,9 @@
 """``drive-sim whatif capacitance`` on two areas with the real ngspice (issue 6, point 2).
 
-The paper's design and half its area, at 86 Hz, through the reduced model (the half area
-needs one characterisation of its tables, ~35 s of ngspice the first time on a machine)
-and the device-model spot check of both points (~5 s each); no result cache, so every
-point runs.
+The paper's design and half its area, at 86 Hz, at the study's default level (averaged,
+preset fast; the half area needs one characterisation of the reduced-model tables, ~35 s
+of ngspice the first time on a machine) and the device-model spot check of both points
+(~5 s each); no result cache, so every point runs.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ def test_both_points_ran_at_periodic_steady_state(study: whatif.Study) -> None:
     for r in study.rows:
         assert r["error"] == "", r["error"]
         assert r["steady_state"] is True
-        assert r["fidelity"] == "reduced"
+        assert (r["fidelity"], r["preset"]) == ("averaged", "fast")
         assert r["flags"] == ""
 
 
@@ -37,7 +37,7 @@ def test_the_papers_point_is_paper_demo(study: whatif.Study) -> None:
     paper = study.paper("fixed")
     assert paper["capacitance_F"] == pytest.approx(1.69e-9, rel=1e-12)
     # paper-demo at device/accurate gives 84.2 um against a 490.2 um reference drive (README);
-    # 2 % covers the reduced level's benchmarked 0.7 % and the regulation's dither
+    # 2 % covers the averaged level's benchmarked 0.72 % and the regulation's dither
     assert paper["stroke_pp_m"] == pytest.approx(84.2e-6, rel=0.02)
     assert paper["reference_stroke_pp_m"] == pytest.approx(490.2e-6, rel=1e-3)
     assert paper["v_c_peak_V"] == pytest.approx(219.2, abs=1.0)
@@ -61,11 +61,13 @@ def test_spot_check_agrees_with_the_device_models(study: whatif.Study) -> None:
     assert {c["area_fraction"] for c in study.checks} == {1.0, 0.5}
     for c in study.checks:
         assert c["error"] == "", c["error"]
-        # the bench's worst for the reduced level: 0.12 pp deficit, 0.7 % stroke; the
-        # tolerance is three times that (the dither of one run against one run)
-        assert c["err_charge_deficit"] < 0.4e-2
+        # the bench's worst for averaged/fast: 0.032 pp deficit, 0.72 % stroke; three times
+        # that (one run against one run, each with its regulation's dither)
+        assert c["err_charge_deficit"] < 0.1e-2
         assert c["err_stroke_floored"] < 0.021
-        assert c["err_discharge_residual"] < 0.02
+        assert c["err_discharge_residual"] < 0.01
+        # not benchmarked: the cell's energy per cycle, 1.5 % on this sweep's first run
+        assert c["err_cell_energy_rel"] < 0.05
 
 
 def test_the_report_is_written(study: whatif.Study, tmp_path: Path) -> None:

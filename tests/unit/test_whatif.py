@@ -78,11 +78,11 @@ def _boom(scenes: Sequence[Scene], label: str) -> list[dict[str, Any]]:
 
 
 # Specification -------------------------------------------------------------------------------
-def test_default_spec_is_ten_areas_down_to_a_tenth_both_policies_reduced() -> None:
+def test_default_spec_is_ten_areas_down_to_a_tenth_both_policies_averaged() -> None:
     spec = whatif.make_spec()
     assert spec.fractions == pytest.approx([1.0 - 0.1 * k for k in range(10)])
     assert spec.policies == ("fixed", "resonance")
-    assert spec.fidelity == "reduced"
+    assert (spec.fidelity, spec.preset) == ("averaged", "fast")
     assert spec.by == "width"
     assert spec.fixed_frequency_Hz == 86.0
     assert not spec.base.outputs.stress and spec.base.outputs.stroke
@@ -175,7 +175,7 @@ def test_plan_runs_fixed_points_first_with_the_geometry_in_each_scene() -> None:
         assert p.scene.geometry is not None
         assert p.scene.load.capacitance_F == pytest.approx(d.capacitance_F, rel=1e-12)
         assert p.scene.load.resistance_ohm == pytest.approx(d.electrode_resistance_ohm, rel=1e-12)
-        assert p.scene.fidelity == "reduced"
+        assert (p.scene.fidelity, p.scene.preset) == ("averaged", "fast")
         expected = 86.0 if p.policy == "fixed" else d.natural_frequency_Hz
         assert p.scene.actuation_frequency_Hz == pytest.approx(expected, rel=1e-12)
         assert not p.scene.outputs.stress and not p.scene.outputs.waveforms
@@ -246,6 +246,7 @@ def test_spot_check_points_and_errors() -> None:
         # sweep = device / 1.02: relative to the device stroke, 1 - 1/1.02
         assert c["err_stroke_floored"] == pytest.approx(1 - 1 / 1.02, rel=1e-9)
         assert c["err_charge_deficit"] == pytest.approx(0.0, abs=1e-15)
+        assert c["err_cell_energy_rel"] == pytest.approx(0.0, abs=1e-15)
         assert c["device_fidelity"] == "device"
 
 
@@ -325,7 +326,10 @@ def test_report_is_written_whole(tmp_path: Path) -> None:
         if name.endswith(".png"):
             assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = (out / "summary.md").read_text()
-    for needed in ("## The answer", "Fidelity of the sweep", "0.119 pp", "## Spot check"):
+    err = whatif.benchmarked_error("averaged", "fast")
+    assert err is not None
+    quoted = f"charge deficit **{err['charge_deficit_pp']:.3g} pp**"
+    for needed in ("## The answer", "Fidelity of the sweep: **averaged/fast**", quoted):
         assert needed in text
 
 
