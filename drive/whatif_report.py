@@ -207,27 +207,53 @@ def _answer(study: Study) -> list[str]:
         elif best["area_fraction"] == spec.fractions[-1]:
             edge = " (the smallest area swept: the maximum may lie below it)"
         verdicts.append(gain > 0.01)
+        where = (
+            "**the paper's own area** (fraction 1)"
+            if best["area_fraction"] == 1.0
+            else f"**{best['area_fraction']:g} of the paper's area**"
+        )
+        change = (
+            ""
+            if best is paper
+            else f", against {_um(paper['stroke_pp_m'])} µm at the paper's design "
+            f"({'+' if gain >= 0 else ''}{gain * 100:.1f} %)"
+        )
+        force = (
+            f"**{lost * 100:.0f} % less** than the paper's "
+            f"{_f(paper['blocking_force_N'], 1e3, '.1f')} mN"
+            if lost > 1e-6
+            else "the paper's own: nothing is lost"
+        )
+        smaller = [
+            r
+            for r in study.of(policy)
+            if r["area_fraction"] < best["area_fraction"] and r.get("stroke_pp_m") is not None
+        ]
+        falls = ""
+        if smaller:
+            mid = min(smaller, key=lambda r: abs(r["area_fraction"] - 0.5))
+            picks = [mid] if mid is smaller[-1] else [mid, smaller[-1]]
+            falls = (
+                " Smaller areas give less: "
+                + ", ".join(
+                    f"{_um(r['stroke_pp_m'])} µm at {r['area_fraction']:g} of the area "
+                    f"({(r['stroke_pp_m'] / best['stroke_pp_m'] - 1) * 100:+.0f} %)"
+                    for r in picks
+                )
+                + "."
+            )
         lines.append(
-            f"- **{POLICY_TEXT[policy]}**: the effective stroke is largest at "
-            f"**{best['area_fraction']:g} of the paper's area**{edge} "
+            f"- **{POLICY_TEXT[policy]}**: the effective stroke is largest at {where}{edge} "
             f"({_f(best['total_area_m2'], 1e6, '.0f')} mm², C = "
             f"{_f(best['capacitance_F'], 1e9, '.3f')} nF): **{_um(best['stroke_pp_m'])} µm** at "
-            f"{_f(best['actuation_frequency_Hz'], 1.0, '.2f')} Hz, against "
-            f"{_um(paper['stroke_pp_m'])} µm at the paper's design "
-            f"({'+' if gain >= 0 else ''}{gain * 100:.1f} %). The blocking force there is "
-            f"{_f(best['blocking_force_N'], 1e3, '.2f')} mN, "
-            + (
-                f"**{lost * 100:.0f} % less** than the paper's "
-                f"{_f(paper['blocking_force_N'], 1e3, '.1f')} mN."
-                if lost > 1e-6
-                else "the paper's own (nothing lost)."
-            )
-            + f" Stroke × frequency peaks at {speed['area_fraction']:g} of the area "
-            f"({_f(speed['stroke_x_frequency_m_per_s'], 1e3, '.2f')} mm/s, paper's design "
+            f"{_f(best['actuation_frequency_Hz'], 1.0, '.2f')} Hz{change}. The blocking force "
+            f"there is {_f(best['blocking_force_N'], 1e3, '.2f')} mN, {force}.{falls}"
+            f" Stroke × frequency peaks at {speed['area_fraction']:g} of the area "
+            f"({_f(speed['stroke_x_frequency_m_per_s'], 1e3, '.2f')} mm/s; paper's design "
             f"{_f(paper['stroke_x_frequency_m_per_s'], 1e3, '.2f')} mm/s). At the smallest area "
-            f"swept ({smallest['area_fraction']:g}) the stroke is {_um(smallest['stroke_pp_m'])} "
-            f"µm, the discharge residual {_pct(smallest['discharge_residual'])} % (paper's "
-            f"design {_pct(paper['discharge_residual'])} %), the cell gives "
+            f"swept ({smallest['area_fraction']:g}) the discharge residual is "
+            f"{_pct(smallest['discharge_residual'])} % (paper's design "
+            f"{_pct(paper['discharge_residual'])} %) and the cell gives "
             f"{_f(smallest['cell_energy_per_cycle_J'], 1e6, '.1f')} µJ a cycle, of which the "
             f"flyback takes {_f(smallest['flyback_energy_per_cycle_J'], 1e6, '.1f')} µJ (paper's "
             f"design {_f(paper['cell_energy_per_cycle_J'], 1e6, '.1f')} and "

@@ -66,7 +66,7 @@ def test_spot_check_agrees_with_the_device_models(study: whatif.Study) -> None:
         assert c["err_charge_deficit"] < 0.1e-2
         assert c["err_stroke_floored"] < 0.021
         assert c["err_discharge_residual"] < 0.01
-        # not benchmarked: the cell's energy per cycle, 1.5 % on this sweep's first run
+        # not benchmarked: the cell's energy per cycle, 1.2 % at worst in the full study's check
         assert c["err_cell_energy_rel"] < 0.05
 
 

@@ -229,7 +229,12 @@ def test_monotonic_stroke_answers_no_with_the_papers_design_the_optimum() -> Non
     text = whatif_report.summary_text(study)
     assert "**No**" in text
     assert "(the largest area swept: the maximum may lie above it)" in text
-    assert "nothing lost" in text
+    assert "nothing is lost" in text
+    assert "**the paper's own area** (fraction 1)" in text
+    # stroke 80 f at f = C/C0: at 0.5 of the width C/C0 = 0.516, the stroke -48 %
+    half = next(r for r in study.of("fixed") if r["area_fraction"] == 0.5)
+    change = (half["stroke_pp_m"] / study.paper("fixed")["stroke_pp_m"] - 1) * 100
+    assert f"at 0.5 of the area ({change:+.0f} %)" in text
 
 
 def test_spot_check_points_and_errors() -> None:
