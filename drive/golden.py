@@ -1164,8 +1164,6 @@ def update(case: Case, progress: Progress | None = None) -> tuple[Gold, list[str
     if not kept:
         notes.append("no perturbation kept: every derived tolerance is its floor")
     tolerances = derive(case, nominal, kept)
-    from drive import bench
-
     record = {
         "description": case.description,
         "how": (
@@ -1178,10 +1176,17 @@ def update(case: Case, progress: Progress | None = None) -> tuple[Gold, list[str
         "factor": case.factor,
         "perturbations": record_runs,
         "notes": notes,
-        "machine": bench.machine("drive", "spice"),
+        "machine": _machine(),
         "update_wall_s": time.perf_counter() - began,
     }
     return Gold(nominal, tolerances, record), notes
+
+
+def _machine() -> dict[str, str]:
+    """The commit, versions and machine of an update (as the bench records them)."""
+    from drive import bench
+
+    return bench.machine("drive", "spice")
 
 
 def changes(case: Case, old: Gold | None, new: Gold) -> list[str]:

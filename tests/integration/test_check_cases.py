@@ -1,0 +1,157 @@
+"""drive-sim check on the project's golden cases with real ngspice: a case passes under
+solver perturbations it was not derived from (held out: another step, another tolerance,
+another start), and fails when a part really changes (T1's Lp −10 %, C1 doubled), its lines
+naming the signal, the error and the tolerance."""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from drive import golden, scenepath
+from drive.cli import main
+
+pytestmark = pytest.mark.ngspice
+
+LP_H = 7.03e-6
+"""T1's primary inductance in spice/atb322515.lib [H]."""
+C1_F = 100e-12
+"""The output capacitor [F]."""
+
+HELD_OUT = [
+    ("stress-huge-dea-1khz", golden.Perturbation("reltol x0.9", reltol_scale=0.9)),
+    ("stress-huge-dea-1khz", golden.Perturbation("reltol x1.1", reltol_scale=1.1)),
+    ("paper-demo", golden.Perturbation("step cap 1 us", max_step_s=1e-6)),
+    ("paper-demo", golden.Perturbation("reltol x0.9", reltol_scale=0.9)),
+    ("paper-demo", golden.Perturbation("start +2 mV", nudge_V=2e-3)),
+    pytest.param(
+        "three-channel",
+        golden.Perturbation("reltol x0.9", reltol_scale=0.9),
+        marks=pytest.mark.slow,  # 20 s
+    ),
+]
+"""Perturbations that none of the cases' tolerances were derived from (their .check.toml
+files list the ones that were)."""
+
+
+def _case(name: str) -> golden.Case:
+    (case,) = golden.find_cases([name])
+    return case
+
+
+@pytest.mark.parametrize(("name", "perturbation"), HELD_OUT, ids=lambda v: getattr(v, "name", v))
+def test_a_case_passes_under_a_held_out_solver_perturbation(
+    name: str, perturbation: golden.Perturbation
+) -> None:
+    case = _case(name)
+    gold = golden.read_gold(case)
+    assert gold is not None
+    assert all(p.name != perturbation.name for p in case.perturbations)
+    sample = golden.run_case(case, perturbation)
+    outcomes = golden.compare(case, gold, sample)
+    assert len(outcomes) == len(case.items())
+    failed = [o.line() for o in outcomes if not o.passed]
+    assert not failed, "\n".join(failed)
+    # and it moved something: the perturbation is not a no-op
+    assert max(o.error / o.tolerance for o in outcomes if o.tolerance > 0) > 0.01
+
+
+def _fail_lines(case: golden.Case, changes: dict[str, float]) -> dict[str, str]:
+    gold = golden.read_gold(case)
+    assert gold is not None
+    scene = scenepath.with_changes(golden.case_scene(case), changes)
+    outcomes = golden.compare(case, gold, golden.run_case(case, scene=scene))
+    return {f"{o.kind} {o.item}": o.line() for o in outcomes if not o.passed}
+
+
+LINE = re.compile(
+    r"^FAIL (?P<case>\S+): (?P<kind>rms|envelope|point|metric) (?P<item>.+?): "
+    r"(normalised rms error (?P<e>[\d.e+-]+) \(tolerance 1\)"
+    r"|error (?P<err>[\d.e+-]+(?: \S+)?) \(tolerance (?P<tol>[\d.e+-]+(?: \S+)?)\))"
+)
+
+
+def test_the_stress_corner_fails_with_lp_ten_percent_lower() -> None:
+    case = _case("stress-huge-dea-1khz")
+    failed = _fail_lines(case, {"parts.t1_lp_H": 0.9 * LP_H})
+    # a weaker transformer charges the 20 nF DEA slower: V_C, its peak and the energy move
+    for key in (
+        "rms v(vc1)",
+        "envelope v(vc1)",
+        "metric ch1.v_c_peak_V",
+        "metric ch1.energy_per_cycle_J",
+    ):
+        assert key in failed, sorted(failed)
+    line = failed["rms v(vc1)"]
+    match = LINE.match(line)
+    assert match and match["item"] == "v(vc1)", line
+    assert float(match["e"]) > 5  # V_C 1.1 V lower at the peak against a 0.1 V noise
+    peak = LINE.match(failed["metric ch1.v_c_peak_V"])
+    assert peak and peak["err"].endswith("V") and peak["tol"].endswith("V")
+
+
+@pytest.mark.slow  # a new set of reduced-model tables for the warm start (~35 s, cached)
+def test_paper_demo_fails_with_c1_doubled() -> None:
+    case = _case("paper-demo")
+    failed = _fail_lines(case, {"parts.c1_F": 2 * C1_F})
+    # C1 doubled slows the discharge through Q2 (C1 is discharged too): V_C sits higher
+    # after it, so the residual, the stroke and V_C's waveform move
+    for key in (
+        "rms v(vc1)",
+        "envelope v(vc1)",
+        "point V_C at the discharge's end",
+        "metric ch1.discharge_residual",
+        "metric ch1.stroke_pp_m",
+    ):
+        assert key in failed, sorted(failed)
+    for line in failed.values():
+        match = LINE.match(line)
+        assert match and match["case"] == "paper-demo", line
+    stroke = LINE.match(failed["metric ch1.stroke_pp_m"])
+    assert stroke and stroke["err"].endswith("um") and stroke["tol"].endswith("nm")
+
+
+@pytest.mark.slow  # a new set of reduced-model tables for the warm start (~35 s, cached)
+def test_paper_demo_sees_lp_ten_percent_lower_in_the_energy_only() -> None:
+    """At the 3.3 V gate Q1 holds the primary near 0.37 A whatever Lp is, so a weaker
+    transformer barely moves V_C (regulated) but costs Q1 more: the flyback's energy per
+    cycle rises by about a quarter. The case catches it there and only there."""
+    case = _case("paper-demo")
+    failed = _fail_lines(case, {"parts.t1_lp_H": 0.9 * LP_H})
+    assert {"metric ch1.energy_per_cycle_J", "metric cell_energy_per_cycle_J"} <= set(failed)
+    assert not any(key.endswith("v(vc1)") or "V_C" in key for key in failed), sorted(failed)
+    energy = LINE.match(failed["metric ch1.energy_per_cycle_J"])
+    assert energy and energy["err"].endswith("uJ") and energy["tol"].endswith("uJ")
+
+
+def test_the_command_on_a_users_folder_exits_1_and_writes_the_plots(tmp_path: Path) -> None:
+    """A user's copy of the corner's case with C1 doubled in its [changes]: drive-sim check
+    on the folder fails, names the signal, and writes the overlay and difference plots."""
+    case = _case("stress-huge-dea-1khz")
+    folder = tmp_path / "cases"
+    folder.mkdir()
+    text = case.path.read_text()
+    (folder / case.path.name).write_text(text + '\n[changes]\n"parts.c1_F" = 200e-12\n')
+    for path in (case.gold_json, case.gold_npz):
+        shutil.copy(path, folder / path.name)
+    out = tmp_path / "check"
+    junit = tmp_path / "junit.xml"
+    result = CliRunner().invoke(
+        main, ["check", str(folder), "--out", str(out), "--junit", str(junit)]
+    )
+    assert result.exit_code == 1, result.stdout + result.stderr
+    assert (
+        "note stress-huge-dea-1khz: the scene differs from the gold's: parts.c1_F" in result.stdout
+    )
+    assert re.search(
+        r"^FAIL stress-huge-dea-1khz: rms v\(vc1\): normalised rms error",
+        result.stdout,
+        re.MULTILINE,
+    )
+    for name in ("overlay.png", "difference.png", "new.npz"):
+        assert (out / case.name / name).stat().st_size > 1000
+    assert "<failure" in junit.read_text()
