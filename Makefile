@@ -2,7 +2,8 @@
 #   make run   installs what is missing, then runs the main job on the default scene
 #   make test  installs what is missing, then runs the test suite, the quick bench
 #              (drive-sim bench --quick into build/bench-quick) and the quick stress grid
-#              (drive-sim stress --quick into build/stress-quick), so neither study can rot
+#              (drive-sim stress --quick into build/stress-quick), so neither study can rot,
+#              and the golden waveform checks (drive-sim check: drive/scenes/*.check.toml)
 # Both are idempotent: a second call installs nothing and starts at once.
 
 PYTHON ?= python3
@@ -34,6 +35,7 @@ test: setup
 	$(BIN)/python -m pytest
 	$(BIN)/drive-sim bench --quick --out build/bench-quick
 	$(BIN)/drive-sim stress --quick --out build/stress-quick
+	$(BIN)/drive-sim check --out build/check --junit build/check/junit.xml
 
 lint: setup
 	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test,dev]'
