@@ -153,6 +153,13 @@ def _check_one(
         return None
     for note in golden.provenance_notes(gold, sample):
         say(f"note {case.name}: {note}")
+    changed = golden.case_changes(case, gold)
+    if changed:
+        say(
+            f"note {case.name}: the case file changed since its gold was made ("
+            + "; ".join(changed)
+            + "): run drive-sim check --update if that was meant"
+        )
     outcomes = golden.compare(case, gold, sample)
     for o in outcomes:
         run.outcomes.append(o)

@@ -890,6 +890,7 @@ def write_gold(case: Case, gold: Gold) -> tuple[int, int]:
         {
             "format": FORMAT_VERSION,
             "case": case.name,
+            "case_spec": case_spec(case),
             "npz": case.gold_npz.name,
             "npz_sha256": hashlib.sha256(blob).hexdigest(),
             "signal_dtypes": dtypes,
@@ -908,6 +909,39 @@ def write_gold(case: Case, gold: Gold) -> tuple[int, int]:
     dio.write_bytes_atomic(case.gold_npz, blob)
     dio.write_text_atomic(case.gold_json, text)
     return len(text.encode()), len(blob)
+
+
+def case_spec(case: Case) -> dict[str, Any]:
+    """What of a case file shapes its gold (the scene, window, grid, the signals' and
+    points' definitions), as JSON; tolerances and perturbations aside."""
+    spec = dataclasses.asdict(case)
+    keep = ("scene", "stress_corner", "changes", "fidelity", "preset", "window", "grid_points")
+    out: dict[str, Any] = {k: spec[k] for k in keep}
+    out["signals"] = {s["name"]: {"average_s": s["average_s"]} for s in spec["signals"]}
+    out["points"] = {
+        p["name"]: {k: p[k] for k in ("signal", "at", "time_s", "offset_s", "cycle", "average_s")}
+        for p in spec["points"]
+    }
+    result: dict[str, Any] = _jsonable(out)
+    return result
+
+
+def case_changes(case: Case, gold: Gold) -> list[str]:
+    """What of the case file changed since its gold was made (so the gold may no longer
+    answer it: run ``--update``)."""
+    old = gold.record.get("case_spec")
+    if old is None:
+        return []
+    new = case_spec(case)
+    found = []
+    for key, value in new.items():
+        if key in ("signals", "points"):
+            for name, definition in value.items():
+                if name in old.get(key, {}) and old[key][name] != definition:
+                    found.append(f"{key} {name!r}: {old[key][name]} -> {definition}")
+        elif old.get(key) != value:
+            found.append(f"{key} {old.get(key)!r} -> {value!r}")
+    return found
 
 
 def _jsonable(value: Any) -> Any:

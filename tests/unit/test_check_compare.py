@@ -463,3 +463,13 @@ def test_the_projects_cases_are_found_and_their_gold_is_small() -> None:
     import drive.scene
 
     assert not any(n.endswith(".check") for n in drive.scene.builtin_names())
+
+
+def test_a_changed_case_file_is_noted(fake: tuple[FakeRuns, Path], tmp_path: Path) -> None:
+    _, case = fake
+    assert invoke(str(case), "--update", "--out", str(tmp_path / "o"))[0] == 0
+    case.write_text(CASE_TOML.replace("average_s = 20e-6", "average_s = 40e-6"))
+    code, out, _ = invoke(str(case), "--out", str(tmp_path / "o"))
+    assert code == 0  # a flat current: the wider mean moves nothing
+    note = next(ln for ln in out.splitlines() if ln.startswith("note synthetic: the case file"))
+    assert "signals 'i(v.x1.vip)': {'average_s': 2e-05} -> {'average_s': 4e-05}" in note
