@@ -144,10 +144,13 @@ class Perturbation:
 
 DEFAULT_PERTURBATIONS = (
     Perturbation("reltol x0.8", reltol_scale=0.8),
+    Perturbation("reltol x1.2", reltol_scale=1.2),
     Perturbation("start +1 mV", nudge_V=NUDGE_V),
     Perturbation("start -1 mV", nudge_V=-NUDGE_V),
 )
-"""Perturbations of a case without its own list."""
+"""Perturbations of a case without its own list (the nudges only where the scene starts
+warm). One RELTOL alone samples the noise thinly: on the stress corner's case RELTOL x0.8
+moved the cell's energy by 10 nJ where x0.9 and x1.2 moved it by 130 and 630 nJ."""
 
 
 @dataclass(frozen=True)
