@@ -971,7 +971,8 @@ def compare(case: Case, gold: Gold, new: Sample) -> list[check.Outcome]:
     for s in case.signals:
         for kind in s.checks:
             key = f"{kind} {s.name}"
-            tol = gold.tolerances.get(key)
+            fixed = s.rms_abstol if kind == "rms" else s.envelope_abstol
+            tol = _tolerance(gold, key, s.reltol, fixed)
             if tol is None or s.name not in gold.sample.signals:
                 out.append(_missing(case, kind, s.name, "no gold for it: run --update"))
                 continue
@@ -1018,14 +1019,19 @@ def compare(case: Case, gold: Gold, new: Sample) -> list[check.Outcome]:
                     )
                 )
     for p in case.points:
-        out.append(
-            _value_outcome(case, "point", p.name, p.unit, gold, gold.sample.points, new.points)
-        )
+        out.append(_value_outcome(case, "point", p, gold, gold.sample.points, new.points))
     for m in case.metrics:
-        out.append(
-            _value_outcome(case, "metric", m.name, m.unit, gold, gold.sample.metrics, new.metrics)
-        )
+        out.append(_value_outcome(case, "metric", m, gold, gold.sample.metrics, new.metrics))
     return out
+
+
+def _tolerance(gold: Gold, key: str, reltol: float, fixed: float | None) -> Tolerance | None:
+    """The tolerance of a check: the case's own where it fixes one (a change to it takes
+    effect at once), else the gold's derived one."""
+    tol = gold.tolerances.get(key)
+    if fixed is None or tol is None:
+        return tol
+    return dataclasses.replace(tol, reltol=reltol, abstol=fixed, how="fixed")
 
 
 def _tolerance_text(tol: Tolerance, unit: str) -> str:
@@ -1042,14 +1048,14 @@ def _missing(case: Case, kind: str, item: str, why: str) -> check.Outcome:
 def _value_outcome(
     case: Case,
     kind: str,
-    name: str,
-    unit: str,
+    spec: PointSpec | MetricSpec,
     gold: Gold,
     gold_values: dict[str, float | None],
     new_values: dict[str, float | None],
 ) -> check.Outcome:
+    name, unit = spec.name, spec.unit
     key = f"{kind} {name}"
-    tol = gold.tolerances.get(key)
+    tol = _tolerance(gold, key, spec.reltol, spec.abstol)
     if tol is None or name not in gold_values:
         return _missing(case, kind, name, "no gold for it: run --update")
     g, n = gold_values[name], new_values.get(name)

@@ -473,3 +473,21 @@ def test_a_changed_case_file_is_noted(fake: tuple[FakeRuns, Path], tmp_path: Pat
     assert code == 0  # a flat current: the wider mean moves nothing
     note = next(ln for ln in out.splitlines() if ln.startswith("note synthetic: the case file"))
     assert "signals 'i(v.x1.vip)': {'average_s': 2e-05} -> {'average_s': 4e-05}" in note
+
+
+def test_a_tolerance_the_case_fixes_takes_effect_without_an_update(
+    fake: tuple[FakeRuns, Path], tmp_path: Path
+) -> None:
+    runs, case = fake
+    assert invoke(str(case), "--update", "--out", str(tmp_path / "o"))[0] == 0
+    runs.mode = "shifted"
+    code, out, _ = invoke(str(case), "--out", str(tmp_path / "o"))
+    assert code == 1
+    # the user decides a 5 V point tolerance is fine: the point passes at once, the rest not
+    case.write_text(CASE_TOML.replace("offset_s = 3e-3", "offset_s = 3e-3\nabstol = 5.0"))
+    code, out, _ = invoke(str(case), "--out", str(tmp_path / "o"))
+    assert code == 1
+    line = next(ln for ln in out.splitlines() if "point V_C mid-ramp" in ln)
+    assert line.startswith("pass synthetic: point V_C mid-ramp: error ")
+    assert "(tolerance 5 V)" in line
+    assert any(ln.startswith("FAIL synthetic: rms v(vc1)") for ln in out.splitlines())
