@@ -7,6 +7,7 @@ what they return, atomically.
 from __future__ import annotations
 
 import io
+import math
 from typing import TYPE_CHECKING, Any
 
 import matplotlib
@@ -52,6 +53,10 @@ PLOTS: tuple[tuple[str, str, float, str, bool], ...] = (
 """What is plotted against the active area, one PNG each (and all in overview.png)."""
 
 AREA_LABEL = "active area, all layers as bonded [mm²]"
+
+NEAR_OPTIMUM = 0.10
+"""The answer names the largest area whose stroke is within this fraction of the maximum
+[1]: where a plateau starts, and the blocking force kept there."""
 
 
 def _png(fig: Any) -> bytes:
@@ -198,7 +203,11 @@ def _answer(study: Study) -> list[str]:
         if best is None or speed is None or paper.get("stroke_pp_m") is None:
             lines.append(f"- **{POLICY_TEXT[policy]}**: no point ran; no answer.")
             continue
-        gain = best["stroke_pp_m"] / paper["stroke_pp_m"] - 1.0
+        gain = (
+            best["stroke_pp_m"] / paper["stroke_pp_m"] - 1.0
+            if paper["stroke_pp_m"] > 0
+            else (math.inf if best["stroke_pp_m"] > 0 else 0.0)
+        )
         lost = 1.0 - best["blocking_force_N"] / paper["blocking_force_N"]
         smallest = study.of(policy)[-1]
         edge = ""
@@ -230,7 +239,7 @@ def _answer(study: Study) -> list[str]:
             if r["area_fraction"] < best["area_fraction"] and r.get("stroke_pp_m") is not None
         ]
         falls = ""
-        if smaller:
+        if smaller and best["stroke_pp_m"] > 0:
             mid = min(smaller, key=lambda r: abs(r["area_fraction"] - 0.5))
             picks = [mid] if mid is smaller[-1] else [mid, smaller[-1]]
             falls = (
@@ -242,12 +251,26 @@ def _answer(study: Study) -> list[str]:
                 )
                 + "."
             )
+        near = [
+            r
+            for r in study.of(policy)
+            if r.get("stroke_pp_m") is not None
+            and r["stroke_pp_m"] >= (1.0 - NEAR_OPTIMUM) * best["stroke_pp_m"]
+        ]
+        knee = max(near, key=lambda r: r["area_fraction"])
+        within = (
+            ""
+            if knee is best
+            else f" Within {NEAR_OPTIMUM:.0%} of that stroke from {knee['area_fraction']:g} of "
+            f"the area ({_um(knee['stroke_pp_m'])} µm, blocking force "
+            f"{_f(knee['blocking_force_N'], 1e3, '.2f')} mN)."
+        )
         lines.append(
             f"- **{POLICY_TEXT[policy]}**: the effective stroke is largest at {where}{edge} "
             f"({_f(best['total_area_m2'], 1e6, '.0f')} mm², C = "
             f"{_f(best['capacitance_F'], 1e9, '.3f')} nF): **{_um(best['stroke_pp_m'])} µm** at "
             f"{_f(best['actuation_frequency_Hz'], 1.0, '.2f')} Hz{change}. The blocking force "
-            f"there is {_f(best['blocking_force_N'], 1e3, '.2f')} mN, {force}.{falls}"
+            f"there is {_f(best['blocking_force_N'], 1e3, '.2f')} mN, {force}.{within}{falls}"
             f" Stroke × frequency peaks at {speed['area_fraction']:g} of the area "
             f"({_f(speed['stroke_x_frequency_m_per_s'], 1e3, '.2f')} mm/s; paper's design "
             f"{_f(paper['stroke_x_frequency_m_per_s'], 1e3, '.2f')} mm/s). At the smallest area "

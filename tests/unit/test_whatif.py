@@ -408,3 +408,19 @@ def test_scaled_tensioner_spec_narrows_the_frame_at_each_area() -> None:
     assert info.value.field == "--tensioner"
     study = whatif.run(spec, runner=Fake(lambda f: 80.0 * f))
     assert "Narrowed with the layers" in whatif_report.summary_text(study)
+
+
+def test_answer_names_where_the_stroke_comes_within_ten_percent_of_its_maximum() -> None:
+    # stroke saturating as the area shrinks: 100 (1 - f^2) with f = C/C0
+    study = whatif.run(
+        whatif.make_spec(min_fraction=0.1, points=10, check=False),
+        runner=Fake(lambda f: 100.0 * (1.0 - f**2)),
+    )
+    best = study.optimum("fixed", "stroke_pp_m")
+    assert best is not None and best["area_fraction"] == pytest.approx(0.1)
+    near = [r for r in study.of("fixed") if r["stroke_pp_m"] >= 0.9 * best["stroke_pp_m"]]
+    knee = max(near, key=lambda r: r["area_fraction"])
+    # C/C0 = 0.314 at 0.3 of the width: 90.2 against 98.9 at 0.1; 0.4 gives 83.4
+    assert knee["area_fraction"] == pytest.approx(0.3)
+    text = whatif_report.summary_text(study)
+    assert f"Within 10% of that stroke from {knee['area_fraction']:g} of the area" in text
