@@ -59,6 +59,16 @@ NEAR_OPTIMUM = 0.10
 [1]: where a plateau starts, and the blocking force kept there."""
 
 
+def _level(study: Study) -> str:
+    spec = study.spec
+    return spec.fidelity if spec.fidelity == "reduced" else f"{spec.fidelity}/{spec.preset}"
+
+
+def _where(row: dict[str, Any]) -> str:
+    fraction = row["area_fraction"]
+    return "the paper's own area" if fraction == 1.0 else f"{fraction:g} of the area"
+
+
 def _png(fig: Any) -> bytes:
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110)
@@ -130,7 +140,7 @@ def plots(study: Study) -> dict[str, bytes]:
     axes.flat[3].legend(fontsize=8)
     fig.suptitle(
         "TS-DEA area under the onboard driver (drive-sim whatif capacitance); "
-        f"{study.spec.fidelity} level, Q = {study.spec.quality_factor:g}"
+        f"{_level(study)} level, Q = {study.spec.quality_factor:g}"
     )
     out["overview.png"] = _png(fig)
     return out
@@ -271,7 +281,7 @@ def _answer(study: Study) -> list[str]:
             f"{_f(best['capacitance_F'], 1e9, '.3f')} nF): **{_um(best['stroke_pp_m'])} µm** at "
             f"{_f(best['actuation_frequency_Hz'], 1.0, '.2f')} Hz{change}. The blocking force "
             f"there is {_f(best['blocking_force_N'], 1e3, '.2f')} mN, {force}.{within}{falls}"
-            f" Stroke × frequency peaks at {speed['area_fraction']:g} of the area "
+            f" Stroke × frequency peaks at {_where(speed)} "
             f"({_f(speed['stroke_x_frequency_m_per_s'], 1e3, '.2f')} mm/s; paper's design "
             f"{_f(paper['stroke_x_frequency_m_per_s'], 1e3, '.2f')} mm/s). At the smallest area "
             f"swept ({smallest['area_fraction']:g}) the discharge residual is "
@@ -344,7 +354,7 @@ def _fidelity_lines(study: Study) -> list[str]:
 
     spec = study.spec
     err = benchmarked_error(spec.fidelity, spec.preset)
-    level = spec.fidelity if spec.fidelity == "reduced" else f"{spec.fidelity}/{spec.preset}"
+    level = _level(study)
     caps = [r["capacitance_F"] for r in study.rows]
     lines = [f"Fidelity of the sweep: **{level}**."]
     if err is None:
