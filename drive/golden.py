@@ -1232,8 +1232,22 @@ def _machine() -> dict[str, str]:
     return bench.machine("drive", "spice")
 
 
+FLOAT32_ROUNDING = 2.0**-23
+"""Relative rounding of a float32 gold sample [1]: a signal that moved less is unchanged."""
+
+
+def _moved(a: float | None, b: float | None, unit: str) -> str:
+    """``unchanged at x`` or ``x -> y (+d)``."""
+    if a == b or (a is not None and b is not None and math.isclose(a, b, rel_tol=1e-12)):
+        return f"unchanged at {check.format_value(b, unit)}"
+    shown = "" if unit in ("", "1") else f" {unit}"
+    delta = f" ({b - a:+.3g}{shown})" if a is not None and b is not None else ""
+    return f"{check.format_value(a, unit)} -> {check.format_value(b, unit)}{delta}"
+
+
 def changes(case: Case, old: Gold | None, new: Gold) -> list[str]:
-    """What an update changed, per item: old against new gold value and tolerance."""
+    """What an update changed, per item: the old and new gold value (a signal: how far it
+    moved) and tolerance, each ``unchanged`` where it is."""
     if old is None:
         return [f"{case.name}: new gold ({len(new.tolerances)} checks)"]
     lines = []
@@ -1242,17 +1256,20 @@ def changes(case: Case, old: Gold | None, new: Gold) -> list[str]:
         if a is None or b is None or a.shape != b.shape:
             moved = "new signal" if a is None else "grid changed"
         else:
-            d = b - a
-            moved = (
-                f"gold moved by rms {check.format_value(check.rms(d), s.unit)}, "
-                f"at most {check.format_value(float(np.max(np.abs(d))), s.unit)}"
-            )
+            d = np.abs(b - a)
+            if np.all(d <= 2 * FLOAT32_ROUNDING * np.abs(a)):
+                moved = "unchanged (within the float32 gold's rounding)"
+            else:
+                moved = (
+                    f"moved by rms {check.format_value(check.rms(b - a), s.unit)}, "
+                    f"at most {check.format_value(float(np.max(d)), s.unit)}"
+                )
         tol = []
         for kind in s.checks:
             key = f"{kind} {s.name}"
             t_old, t_new = old.tolerances.get(key), new.tolerances[key]
-            was = check.format_value(t_old.abstol, s.unit) if t_old else "none"
-            tol.append(f"{kind} abstol {was} -> {check.format_value(t_new.abstol, s.unit)}")
+            was = t_old.abstol if t_old else None
+            tol.append(f"{kind} abstol {_moved(was, t_new.abstol, s.unit)}")
         lines.append(f"{case.name}: signal {s.name}: {moved}; " + ", ".join(tol))
     for kind, specs, get in (
         ("point", case.points, lambda g: g.sample.points),
@@ -1263,10 +1280,10 @@ def changes(case: Case, old: Gold | None, new: Gold) -> list[str]:
             t_old, t_new = old.tolerances.get(key), new.tolerances[key]
             a, b = get(old).get(spec.name), get(new).get(spec.name)
             u = spec.unit
-            was = check.format_value(t_old.abstol, u) if t_old else "none"
+            was = t_old.abstol if t_old else None
             lines.append(
-                f"{case.name}: {kind} {spec.name}: {check.format_value(a, u)} -> "
-                f"{check.format_value(b, u)}; abstol {was} -> {check.format_value(t_new.abstol, u)}"
+                f"{case.name}: {kind} {spec.name}: {_moved(a, b, u)}; "
+                f"abstol {_moved(was, t_new.abstol, u)}"
             )
     return lines
 

@@ -385,9 +385,15 @@ def test_a_second_update_prints_old_against_new(
     code, out, _ = invoke(str(case), "--update", "--out", str(tmp_path / "o"))
     assert code == 0
     line = next(ln for ln in out.splitlines() if "synthetic: metric ch1.v_c_peak_V" in ln)
-    assert line.startswith("synthetic: metric ch1.v_c_peak_V: 210 V -> 210 V; abstol ")
+    assert line == (
+        "synthetic: metric ch1.v_c_peak_V: unchanged at 210 V; abstol unchanged at 300 mV"
+    )
     signal = next(ln for ln in out.splitlines() if "synthetic: signal v(vc1)" in ln)
-    assert "gold moved by rms" in signal and "rms abstol" in signal
+    # V_C scaled by 1.01 (2 V at 200 V); its noise, and so its tolerances, as before
+    assert signal.startswith("synthetic: signal v(vc1): moved by rms 2.0")
+    assert "at most 2.1" in signal and "rms abstol unchanged at" in signal
+    point = next(ln for ln in out.splitlines() if "synthetic: point V_C mid-ramp" in ln)
+    assert point.startswith("synthetic: point V_C mid-ramp: 200 V -> 202 V (+2 V); abstol ")
 
 
 def test_no_gold_fails_and_a_bad_case_file_is_an_input_error(
