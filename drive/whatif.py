@@ -442,6 +442,33 @@ class Study:
         good = [r for r in self.of(policy) if r.get(metric) is not None and not r.get("error")]
         return max(good, key=lambda r: r[metric]) if good else None
 
+    def optima(self, policy: Policy) -> Optima | None:
+        """The answer's rows under ``policy``: the paper's design, the most stroke and the
+        most stroke x frequency (None if no point ran or the paper's design has no stroke)."""
+        paper = self.paper(policy)
+        best = self.optimum(policy, "stroke_pp_m")
+        speed = self.optimum(policy, "stroke_x_frequency_m_per_s")
+        if best is None or speed is None or paper.get("stroke_pp_m") is None:
+            return None
+        return Optima(paper=paper, stroke=best, speed=speed)
+
+
+@dataclass(frozen=True)
+class Optima:
+    """The rows that answer the study under one policy (:meth:`Study.optima`)."""
+
+    paper: dict[str, Any]
+    """The paper's design (fraction 1)."""
+    stroke: dict[str, Any]
+    """The most stroke (it may be ``paper`` itself)."""
+    speed: dict[str, Any]
+    """The most stroke x frequency."""
+
+    @property
+    def force_lost(self) -> float:
+        """The fraction of the paper's blocking force lost at the most stroke [1]."""
+        return 1.0 - self.stroke["blocking_force_N"] / self.paper["blocking_force_N"]
+
 
 def _si(value: Any, scale: float) -> Any:
     return None if value is None else value * scale
@@ -702,13 +729,11 @@ def headline(study: Study) -> list[str]:
     """A few lines for the terminal: per policy the optima and the blocking force lost."""
     lines = [f"whatif capacitance: {len(study.rows)} points in {study.wall_s:.0f} s"]
     for policy in study.spec.policies:
-        paper = study.paper(policy)
-        best = study.optimum(policy, "stroke_pp_m")
-        speed = study.optimum(policy, "stroke_x_frequency_m_per_s")
-        if best is None or speed is None or paper.get("stroke_pp_m") is None:
+        optima = study.optima(policy)
+        if optima is None:
             lines.append(f"  {policy}: no point ran")
             continue
-        lost = 1.0 - best["blocking_force_N"] / paper["blocking_force_N"]
+        paper, best, speed, lost = optima.paper, optima.stroke, optima.speed, optima.force_lost
         lines.append(
             f"  {policy:9s} most stroke at {best['area_fraction']:g} of the area: "
             f"{best['stroke_pp_m'] * 1e6:.1f} um (paper's design {paper['stroke_pp_m'] * 1e6:.1f} "

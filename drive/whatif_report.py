@@ -207,18 +207,16 @@ def _answer(study: Study) -> list[str]:
     lines: list[str] = []
     verdicts = []
     for policy in spec.policies:
-        paper = study.paper(policy)
-        best = study.optimum(policy, "stroke_pp_m")
-        speed = study.optimum(policy, "stroke_x_frequency_m_per_s")
-        if best is None or speed is None or paper.get("stroke_pp_m") is None:
+        optima = study.optima(policy)
+        if optima is None:
             lines.append(f"- **{POLICY_TEXT[policy]}**: no point ran; no answer.")
             continue
+        paper, best, speed, lost = optima.paper, optima.stroke, optima.speed, optima.force_lost
         gain = (
             best["stroke_pp_m"] / paper["stroke_pp_m"] - 1.0
             if paper["stroke_pp_m"] > 0
             else (math.inf if best["stroke_pp_m"] > 0 else 0.0)
         )
-        lost = 1.0 - best["blocking_force_N"] / paper["blocking_force_N"]
         smallest = study.of(policy)[-1]
         edge = ""
         if best["area_fraction"] == spec.fractions[0]:

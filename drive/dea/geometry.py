@@ -83,21 +83,26 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 from drive.dea.params import (
+    AS_PUBLISHED,
     PAPER,
     PAPER_CALIBRATION,
     PAPER_MEASURED,
     PAPER_VOLTAGE_V,
+    TABLE2,
     VACUUM_PERMITTIVITY_F_PER_M,
     Calibration,
     TSDEAParameters,
+    check_field_names,
+    check_in_range,
+    cited_field,
+    field_info_of,
+    field_names_of,
 )
-from drive.errors import DriveError, InputError, unknown_name_error
-
-TABLE2 = "UTS-Robot paper, Table 2"
+from drive.errors import DriveError, InputError
 
 ScaleBy = Literal["width", "layers"]
 SCALE_BY: tuple[ScaleBy, ...] = ("width", "layers")
@@ -150,24 +155,22 @@ def _g(
     low: float,
     high: float,
     low_open: bool = True,
-    uncertainty: str = "as published (no tolerance given)",
+    uncertainty: str = AS_PUBLISHED,
     symbol: str = "",
     role: str = "input",
 ) -> Any:
     """A geometry field; its metadata is read by :func:`check` and by :mod:`drive.scene`."""
-    return field(
-        default=default,
-        metadata={
-            "unit": unit,
-            "source": source,
-            "uncertainty": uncertainty,
-            "low": low,
-            "high": high,
-            "low_open": low_open,
-            "symbol": symbol,
-            "role": role,
-            "doc": f"{source} [{unit}]",
-        },
+    return cited_field(
+        default,
+        unit,
+        source,
+        low=low,
+        high=high,
+        uncertainty=uncertainty,
+        low_open=low_open,
+        symbol=symbol,
+        role=role,
+        doc=f"{source} [{unit}]",
     )
 
 
@@ -311,15 +314,12 @@ class Geometry:
 
 def field_names() -> list[str]:
     """Names of the fields of :class:`Geometry`."""
-    return [f.name for f in dataclasses.fields(Geometry)]
+    return field_names_of(Geometry)
 
 
 def field_info(name: str) -> dict[str, Any]:
     """Unit, source, uncertainty, role and allowed range of one geometry field."""
-    for f in dataclasses.fields(Geometry):
-        if f.name == name:
-            return dict(f.metadata)
-    raise unknown_name_error("geometry field", name, field_names())
+    return field_info_of(Geometry, "geometry field", name)
 
 
 _INT_FIELDS = ("layer_count",)
@@ -334,17 +334,11 @@ def check(geometry: Geometry) -> None:
     for f in dataclasses.fields(geometry):
         value = getattr(geometry, f.name)
         meta = f.metadata
-        if f.name in _INT_FIELDS:
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise InputError(f.name, value, "a whole number")
-        elif isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise InputError(f.name, value, f"a number in [{meta['unit']}]")
-        low, high = meta["low"], meta["high"]
-        low_ok = value > low if meta["low_open"] else value >= low
-        if not (math.isfinite(value) and low_ok and value <= high):
-            left = "(" if meta["low_open"] else "["
-            unit = "(dimensionless)" if meta["unit"] == "1" else meta["unit"]
-            raise InputError(f.name, value, f"must lie in {left}{low:g}, {high:g}] {unit}")
+        if f.name in _INT_FIELDS and (isinstance(value, bool) or not isinstance(value, int)):
+            raise InputError(f.name, value, "a whole number")
+        check_in_range(
+            f.name, value, meta["unit"], meta["low"], meta["high"], low_open=meta["low_open"]
+        )
 
 
 def with_changes(base: Geometry, changes: dict[str, float]) -> Geometry:
@@ -355,10 +349,7 @@ def with_changes(base: Geometry, changes: dict[str, float]) -> Geometry:
     InputError
         For an unknown name (with the closest valid one) or a value out of range.
     """
-    names = set(field_names())
-    for key in changes:
-        if key not in names:
-            raise unknown_name_error("geometry field", key, names)
+    check_field_names(Geometry, "geometry field", changes)
     values: dict[str, Any] = {}
     for key, value in changes.items():
         if key == "layer_count":

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -27,17 +28,25 @@ VACUUM_PERMITTIVITY_F_PER_M = 8.85e-12
 TABLE2 = "UTS-Robot paper, Table 2"
 
 
-def _p(
-    default: float,
+AS_PUBLISHED = "as published (no tolerance given)"
+"""The uncertainty of a value the paper gives without a tolerance."""
+
+
+def cited_field(
+    default: Any,
     unit: str,
     source: str,
     *,
     low: float,
     high: float,
-    low_inclusive: bool = False,
-    uncertainty: str = "as published (no tolerance given)",
-    symbol: str = "",
+    uncertainty: str = AS_PUBLISHED,
+    **extra: Any,
 ) -> Any:
+    """A dataclass field whose metadata holds its unit, source, uncertainty and range.
+
+    ``extra`` adds keys after those (how the lower bound counts, a symbol, ...); shared by
+    :class:`TSDEAParameters` and :class:`drive.dea.geometry.Geometry`.
+    """
     return field(
         default=default,
         metadata={
@@ -46,9 +55,31 @@ def _p(
             "uncertainty": uncertainty,
             "low": low,
             "high": high,
-            "low_inclusive": low_inclusive,
-            "symbol": symbol,
+            **extra,
         },
+    )
+
+
+def _p(
+    default: float,
+    unit: str,
+    source: str,
+    *,
+    low: float,
+    high: float,
+    low_inclusive: bool = False,
+    uncertainty: str = AS_PUBLISHED,
+    symbol: str = "",
+) -> Any:
+    return cited_field(
+        default,
+        unit,
+        source,
+        low=low,
+        high=high,
+        uncertainty=uncertainty,
+        low_inclusive=low_inclusive,
+        symbol=symbol,
     )
 
 
@@ -114,7 +145,15 @@ class TSDEAParameters:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            _check_range(f.name, getattr(self, f.name), f.metadata)
+            meta = f.metadata
+            check_in_range(
+                f.name,
+                getattr(self, f.name),
+                meta["unit"],
+                meta["low"],
+                meta["high"],
+                low_open=not meta["low_inclusive"],
+            )
 
     # Derived geometry -----------------------------------------------------
     @property
@@ -138,15 +177,46 @@ class TSDEAParameters:
         return self.layer_thickness_m / (self.prestretch_x * self.prestretch_y)
 
 
-def _check_range(name: str, value: object, meta: Any) -> None:
+def check_in_range(
+    name: str, value: object, unit: str, low: float, high: float, *, low_open: bool
+) -> None:
+    """Raise :class:`InputError` naming ``name`` unless ``value`` is a finite number in
+    ``(low, high]`` (``[low, high]`` unless ``low_open``), in ``unit``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(name, value, f"a number in [{meta['unit']}]")
-    low, high = meta["low"], meta["high"]
-    lo_ok = value >= low if meta["low_inclusive"] else value > low
-    if not (math.isfinite(value) and lo_ok and value <= high):
-        bracket = "[" if meta["low_inclusive"] else "("
-        unit = "(dimensionless)" if meta["unit"] == "1" else meta["unit"]
-        raise InputError(name, value, f"must lie in {bracket}{low:g}, {high:g}] {unit}")
+        raise InputError(name, value, f"a number in [{unit}]")
+    low_ok = value > low if low_open else value >= low
+    if not (math.isfinite(value) and low_ok and value <= high):
+        left = "(" if low_open else "["
+        shown = "(dimensionless)" if unit == "1" else unit
+        raise InputError(name, value, f"must lie in {left}{low:g}, {high:g}] {shown}")
+
+
+def field_names_of(cls: Any) -> list[str]:
+    """Names of the fields of the dataclass ``cls``."""
+    return [f.name for f in dataclasses.fields(cls)]
+
+
+def field_info_of(cls: Any, kind: str, name: str) -> dict[str, Any]:
+    """The metadata of the field ``name`` of the dataclass ``cls``.
+
+    Raises
+    ------
+    InputError
+        For an unknown name, as a ``kind`` (with the closest valid one).
+    """
+    for f in dataclasses.fields(cls):
+        if f.name == name:
+            return dict(f.metadata)
+    raise unknown_name_error(kind, name, field_names_of(cls))
+
+
+def check_field_names(cls: Any, kind: str, names: Iterable[str]) -> None:
+    """Raise :class:`InputError` (as a ``kind``, with the closest valid name) for the
+    first of ``names`` that is not a field of the dataclass ``cls``."""
+    known = set(field_names_of(cls))
+    for name in names:
+        if name not in known:
+            raise unknown_name_error(kind, name, known)
 
 
 @dataclass(frozen=True)
@@ -208,15 +278,12 @@ PAPER_FREQUENCY_HZ = 86.0
 
 def parameter_names() -> list[str]:
     """Names of the fields of :class:`TSDEAParameters`."""
-    return [f.name for f in dataclasses.fields(TSDEAParameters)]
+    return field_names_of(TSDEAParameters)
 
 
 def parameter_info(name: str) -> dict[str, Any]:
     """Unit, source, uncertainty and allowed range of one parameter."""
-    for f in dataclasses.fields(TSDEAParameters):
-        if f.name == name:
-            return dict(f.metadata)
-    raise unknown_name_error("parameter", name, parameter_names())
+    return field_info_of(TSDEAParameters, "parameter", name)
 
 
 def with_overrides(base: TSDEAParameters, overrides: dict[str, float]) -> TSDEAParameters:
@@ -227,8 +294,5 @@ def with_overrides(base: TSDEAParameters, overrides: dict[str, float]) -> TSDEAP
     InputError
         For an unknown name (with the closest valid one) or a value out of range.
     """
-    names = set(parameter_names())
-    for key in overrides:
-        if key not in names:
-            raise unknown_name_error("parameter", key, names)
+    check_field_names(TSDEAParameters, "parameter", overrides)
     return dataclasses.replace(base, **overrides)
