@@ -504,6 +504,27 @@ def _study_progress(message: str) -> None:
         click.echo(message, err=True)
 
 
+def _study_run_options(
+    preset: str | None,
+    requirements: tuple[str, ...],
+    jobs: int | None,
+    scheduler: str | None,
+    quality_factor: float | None,
+    time_budget: float,
+) -> dict[str, Any]:
+    """The keyword arguments every study command passes on to :mod:`drive.study` from the
+    options of :func:`_study_options`."""
+    return {
+        "preset": preset,
+        "require": requirements,
+        "jobs": jobs,
+        "scheduler": scheduler,
+        "progress": _study_progress,
+        "quality_factor": quality_factor,
+        "timeout_s": time_budget,
+    }
+
+
 def _run_study(kind: str, out: Path | None, make: Callable[[Any], Any], cache: Any) -> None:
     try:
         try:
@@ -615,19 +636,10 @@ def sweep(
         _fail(err)
         return
 
+    common = _study_run_options(preset, requirements, jobs, scheduler, quality_factor, time_budget)
+
     def make(cache: Any) -> Any:
-        return study_mod.sweep(
-            base,
-            sweep_spec,
-            preset=preset,
-            require=requirements,
-            jobs=jobs,
-            scheduler=scheduler,
-            cache_dir=cache,
-            progress=_study_progress,
-            quality_factor=quality_factor,
-            timeout_s=time_budget,
-        )
+        return study_mod.sweep(base, sweep_spec, cache_dir=cache, **common)
 
     _run_study("sweep", out, make, cache)
 
@@ -708,6 +720,8 @@ def montecarlo(
         _fail(err)
         return
 
+    common = _study_run_options(preset, requirements, jobs, scheduler, quality_factor, time_budget)
+
     def make(cache: Any) -> Any:
         return study_mod.montecarlo(
             base,
@@ -715,14 +729,8 @@ def montecarlo(
             seed=seed,
             tolerances=chosen,
             distribution=distribution,
-            preset=preset,
-            require=requirements,
-            jobs=jobs,
-            scheduler=scheduler,
             cache_dir=cache,
-            progress=_study_progress,
-            quality_factor=quality_factor,
-            timeout_s=time_budget,
+            **common,
         )
 
     _run_study("montecarlo", out, make, cache)
