@@ -404,14 +404,22 @@ def study_runner(
     jobs: int | None = None,
     cache_dir: Any = study.DEFAULT_CACHE,
     progress: Progress | None = None,
+    quality_factor: float | None = None,
 ) -> PointRunner:
     """The default :data:`PointRunner`: :func:`drive.study.run_scenes` (a local process pool
     or nothing but this process with ``jobs = 1``; finished points cached in ``cache_dir``,
-    whose default is the study cache and None is no cache)."""
+    whose default is the study cache and None is no cache), the stroke at ``quality_factor``
+    [1] (None: the model's default)."""
 
     def run(scenes: Sequence[Scene], label: str) -> list[dict[str, Any]]:
         return study.run_scenes(
-            scenes, jobs=jobs, cache_dir=cache_dir, progress=progress, label=label, keep_preset=True
+            scenes,
+            jobs=jobs,
+            cache_dir=cache_dir,
+            progress=progress,
+            label=label,
+            keep_preset=True,
+            quality_factor=quality_factor,
         )
 
     return run
@@ -629,7 +637,9 @@ def run(
     # by the caller (a test's fake) runs no ngspice, so none is asked for its version
     info = bench.machine("drive", "spice") if runner is None else {"runner": repr(runner)}
     points = plan(spec)
-    run_scenes = runner or study_runner(jobs=jobs, cache_dir=cache_dir, progress=progress)
+    run_scenes = runner or study_runner(
+        jobs=jobs, cache_dir=cache_dir, progress=progress, quality_factor=spec.quality_factor
+    )
     areas = len(spec.fractions)
     say(
         f"whatif capacitance: {areas} areas ({spec.fractions[-1]:g}-{spec.fractions[0]:g} of the "

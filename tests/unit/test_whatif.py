@@ -424,3 +424,23 @@ def test_answer_names_where_the_stroke_comes_within_ten_percent_of_its_maximum()
     assert knee["area_fraction"] == pytest.approx(0.3)
     text = whatif_report.summary_text(study)
     assert f"Within 10% of that stroke from {knee['area_fraction']:g} of the area" in text
+
+
+def test_the_default_runner_runs_the_points_at_the_specs_quality_factor(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # the report states Q; the stroke must be computed at it, and the cache keyed by it
+    from drive import study
+
+    seen: list[Any] = []
+
+    def fake_run_scenes(scenes: Sequence[Scene], **kwargs: Any) -> list[dict[str, Any]]:
+        seen.append(kwargs.get("quality_factor"))
+        return []
+
+    monkeypatch.setattr(study, "run_scenes", fake_run_scenes)
+    spec = whatif.make_spec(quality_factor=12.0)
+    assert spec.quality_factor == 12.0
+    runner = whatif.study_runner(jobs=1, cache_dir=None, quality_factor=spec.quality_factor)
+    runner([], "whatif")
+    assert seen == [12.0]
