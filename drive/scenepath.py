@@ -13,6 +13,7 @@ scene is validated as a scene file would be (ranges, timing), and an error names
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -84,12 +85,35 @@ def get_path(data: Mapping[str, Any], path: str) -> Any:
 def with_changes(scene: Scene, changes: Mapping[str, Any] | Iterable[tuple[str, Any]]) -> Scene:
     """A new validated scene: ``scene`` with each (path, value) set (None removes a field).
 
-    Raises :class:`~drive.errors.InputError` naming the field when a value is refused."""
+    Raises :class:`~drive.errors.InputError` naming the field when a value is refused, when
+    a path leads nowhere in the scene's table (an index past the list, a key under a
+    number), or when the scene overrides the value it was given (the load's R and C of a
+    scene with ``[geometry]`` follow from the geometry): a change that would silently not
+    happen is an error."""
     data = scene_table(scene)
-    items = changes.items() if isinstance(changes, Mapping) else changes
+    items = list(changes.items() if isinstance(changes, Mapping) else changes)
     for path, value in items:
-        set_path(data, path, value)
-    return scene_mod.from_dict(data)
+        try:
+            set_path(data, path, value)
+        except (IndexError, ValueError, TypeError, AttributeError):
+            raise InputError(
+                path, value, "a path to a field of the scene (e.g. channels.0.charge.on_time_s)"
+            ) from None
+    changed = scene_mod.from_dict(data)
+    table = scene_table(changed)
+    for path, value in items:
+        if value is None or isinstance(value, bool) or not isinstance(value, int | float):
+            continue
+        got = get_path(table, path)
+        if isinstance(got, int | float) and math.isclose(got, value, rel_tol=1e-12, abs_tol=0):
+            continue
+        why = (
+            "this field follows from the scene's [geometry] (change the geometry instead)"
+            if scene.geometry is not None and normalise(path).startswith("load.")
+            else "the scene overrides this field"
+        )
+        raise InputError(path, value, f"no value: {why}; it is {got!r} here")
+    return changed
 
 
 @dataclass(frozen=True)

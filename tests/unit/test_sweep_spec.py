@@ -339,3 +339,30 @@ def test_cli_vary_draws_only_the_users_field(
     assert all(s.parts == BASE.parts and s.cell == BASE.cell for s in seen)
     header = (tmp_path / "o" / "results.csv").read_text().splitlines()[0]
     assert header.startswith("point,load.resistance_ohm,channel,")
+
+
+def test_a_change_that_would_not_happen_is_refused_naming_the_field() -> None:
+    # on a scene with [geometry] the load's R and C follow from it: a sweep of C would run
+    # every point at the geometry's C while results.csv listed the asked values
+    from drive import scene as scene_mod
+    from drive import scenepath
+
+    table = scenepath.scene_table(scene_mod.resolve("paper-demo"))
+    table["geometry"] = {"layer_count": 2}
+    shaped = scene_mod.from_dict(table)
+    with pytest.raises(InputError) as err:
+        scenepath.with_changes(shaped, {"load.capacitance_F": 1e-9})
+    assert err.value.field == "load.capacitance_F" and "[geometry]" in str(err.value)
+    # other fields of the same scene still change
+    assert (
+        scenepath.with_changes(
+            shaped, {"cell.open_circuit_voltage_V": 4.0}
+        ).cell.open_circuit_voltage_V
+        == 4.0
+    )
+    # a path past the channels' list is an input error, not a crash
+    with pytest.raises(InputError) as err:
+        scenepath.with_changes(
+            scene_mod.resolve("paper-demo"), {"channels.3.charge.on_time_s": 1e-6}
+        )
+    assert err.value.field == "channels.3.charge.on_time_s"
