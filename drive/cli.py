@@ -662,8 +662,8 @@ def sweep(
     type=click.Choice(["truncnormal", "uniform"]),
     default="truncnormal",
     show_default=True,
-    help="How datasheet limits are read: normal with the limits at ±3 sigma, truncated; "
-    "or uniform between them.",
+    help="How datasheet limits are read: normal with each limit at 3 sigma of its side of "
+    "the centre, truncated; or uniform between them.",
 )
 @click.option(
     "--vary",

@@ -57,7 +57,8 @@ def _what_ran(study: Any) -> list[str]:
             + (
                 "uniform between them"
                 if s["distribution"] == "uniform"
-                else "a normal distribution with the limits at ±3 sigma, truncated at them"
+                else "a normal distribution peaked at the centre with each limit at 3 sigma of "
+                "its own side, truncated at them"
             )
             + " (the state of charge is always uniform):"
         )

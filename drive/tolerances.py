@@ -3,10 +3,12 @@ much, and where the figure comes from.
 
 Each :class:`Tolerance` spreads one scene field between two limits around a centre. Where a
 datasheet gives only limits (the usual case), the true distribution of a production lot is
-not known; :func:`sample` draws either a normal distribution centred on the centre with the
-limits at ±3 σ, truncated at the limits (``truncnormal``, the default: most parts near
-typical, none outside the datasheet), or a uniform one between the limits (``uniform``, a
-harsher reading: every value the datasheet allows equally likely). The state of charge is
+not known; :func:`sample` draws either a normal distribution peaked at the centre with
+each limit at 3 σ of its own side, truncated at the limits (``truncnormal``, the default:
+most parts near typical, none outside the datasheet; where the centre is not midway, as for
+the MOSFET thresholds centred on the models, the two sides have their own σ, a split
+normal), or a uniform one between the limits (``uniform``, a harsher reading: every value
+the datasheet allows equally likely). The state of charge is
 an operating condition, not a part tolerance, and is always uniform.
 
 Draws are reproducible: each tolerance has its own random stream, seeded by the study's
@@ -187,14 +189,29 @@ def stream(seed: int, name: str) -> np.random.Generator:
 
 
 def _draw(u: np.ndarray, low: float, centre: float, high: float, distribution: str) -> np.ndarray:
-    """Map uniform numbers in [0, 1) onto the distribution (inverse CDF)."""
+    """Map uniform numbers in [0, 1) onto the distribution (inverse CDF).
+
+    ``truncnormal``: a split normal peaked at ``centre``, σ = (centre − low)/3 below it and
+    (high − centre)/3 above (:data:`SIGMAS_TO_LIMIT`), each side cut at its limit; the two
+    halves' weights are in proportion to their σ, so the density is continuous at the
+    centre."""
     if distribution == "uniform":
         return low + u * (high - low)
     from scipy import stats
 
-    sigma = (high - low) / (2 * SIGMAS_TO_LIMIT)
-    a, b = (low - centre) / sigma, (high - centre) / sigma
-    values: np.ndarray = stats.truncnorm.ppf(u, a, b, loc=centre, scale=sigma)
+    sigma_low = (centre - low) / SIGMAS_TO_LIMIT
+    sigma_high = (high - centre) / SIGMAS_TO_LIMIT
+    if sigma_low + sigma_high <= 0.0:
+        return np.full_like(u, centre, dtype=float)
+    p_low = sigma_low / (sigma_low + sigma_high)
+    edge = float(stats.norm.cdf(-SIGMAS_TO_LIMIT))  # mass beyond 3 σ on one side
+    below = u < p_low
+    # within each half, the truncated half-normal's CDF runs from the limit to the centre
+    v_low = np.where(below, u / p_low if p_low > 0 else 0.0, 0.0)
+    v_high = np.where(below, 0.0, (u - p_low) / (1.0 - p_low) if p_low < 1 else 0.0)
+    z_low = stats.norm.ppf(edge + v_low * (0.5 - edge))
+    z_high = stats.norm.ppf(0.5 + v_high * (0.5 - edge))
+    values = np.where(below, centre + sigma_low * z_low, centre + sigma_high * z_high)
     return np.clip(values, low, high)
 
 

@@ -329,8 +329,18 @@ def test_draws_stay_within_the_limits(distribution: str) -> None:
             quarter = np.histogram(values, bins=4, range=(low, high))[0] / len(values)
             assert np.all(np.abs(quarter - 0.25) < 0.03), tol.name
         else:
-            sigma = (high - low) / 6
-            assert abs(np.median(values) - centre) < 0.1 * sigma, tol.name
+            # split normal, each limit at 3 sigma of its own side: the share of draws below
+            # the centre is sigma_low / (sigma_low + sigma_high), and the outer third of each
+            # side (2-3 sigma) holds (Phi(3) - Phi(2)) / (Phi(3) - 1/2) = 4.3 % of that side
+            s_low, s_high = (centre - low) / 3, (high - centre) / 3
+            p_low = s_low / (s_low + s_high)
+            below = values < centre
+            assert abs(below.mean() - p_low) < 0.03, tol.name
+            for side, sigma, inside in ((below, s_low, -1), (~below, s_high, 1)):
+                if side.sum() < 500:
+                    continue
+                outer = inside * (values[side] - centre) > 2 * sigma
+                assert abs(outer.mean() - 0.0428) < 0.02, (tol.name, outer.mean())
 
 
 def test_relative_tolerances_scale_the_scene_or_the_model_default() -> None:
