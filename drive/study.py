@@ -101,11 +101,11 @@ DEFAULT_CACHE: Any = object()
 """Marker of :func:`run_scenes`'s default ``cache_dir`` (:func:`default_cache_dir`)."""
 
 
-def _tree_digest(root: Path, patterns: Sequence[str]) -> str:
+def _tree_digest(root: Path, patterns: Sequence[str], skip: Sequence[str] = ()) -> str:
     digest = hashlib.sha256()
     files = sorted({p for pattern in patterns for p in root.rglob(pattern) if p.is_file()})
     for path in files:
-        if "__pycache__" in path.parts:
+        if "__pycache__" in path.parts or any(path.name.endswith(s) for s in skip):
             continue
         digest.update(path.relative_to(root).as_posix().encode() + b"\0")
         digest.update(path.read_bytes() + b"\0")
@@ -127,9 +127,21 @@ def code_digest() -> str:
     data (the ladder, the shipped reduced-model tables). A version number alone would not
     change when the code does; this does, for every change that could move a number."""
     package = Path(__file__).resolve().parent
-    return hashlib.sha256(
-        f"{__version__}\n{_tree_digest(package, ['*.py', '*.json', '*.toml'])}".encode()
-    ).hexdigest()
+    # the golden cases and their gold (drive-sim check) change no figure of a point
+    tree = _tree_digest(package, ["*.py", "*.json", "*.toml"], skip=(".gold.json", ".check.toml"))
+    return hashlib.sha256(f"{__version__}\n{tree}".encode()).hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def engine_version() -> str:
+    """The ngspice version the points run on ("none" without ngspice): an upgrade can move
+    a figure, so it is part of every key."""
+    from drive import engine
+
+    try:
+        return engine.ngspice_version()
+    except DriveError:
+        return "none"
 
 
 def resolve(scene: Scene, *, keep_preset: bool = False) -> Scene:
@@ -148,8 +160,8 @@ def resolve(scene: Scene, *, keep_preset: bool = False) -> Scene:
 def point_key(scene: Scene, quality_factor: float) -> str:
     """The cache key of a point [hex]: a SHA-256 of the resolved scene (every field but its
     ``name`` and ``description``, which no figure depends on), the fidelity and preset that
-    run, the stroke's quality factor, the cache format, the tool (:func:`code_digest`) and
-    the device models (:func:`model_digest`).
+    run, the stroke's quality factor, the cache format, the tool (:func:`code_digest`), the
+    device models (:func:`model_digest`) and the ngspice version (:func:`engine_version`).
 
     ``scene`` must be resolved already (:func:`resolve`)."""
     data = dataclasses.asdict(scene)
@@ -162,6 +174,7 @@ def point_key(scene: Scene, quality_factor: float) -> str:
             "quality_factor": quality_factor,
             "tool": code_digest(),
             "models": model_digest(),
+            "ngspice": engine_version(),
         },
         sort_keys=True,
         allow_nan=True,
