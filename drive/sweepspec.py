@@ -243,10 +243,20 @@ def build_spec(
         raise InputError(
             "--param", "none", "at least one parameter, e.g. --param load.capacitance_F=0.5n:2n:5"
         )
+    from drive.study import ROW_COLUMNS
+
     seen: set[str] = set()
     out = []
     for path, values in items:
         leaf = scenepath.leaf(base, path, "--param")
+        if leaf.path in ROW_COLUMNS:
+            # its column would stand twice in results.csv, the row's value over the input's
+            raise InputError(
+                "--param",
+                path,
+                f"a field other than {leaf.path!r}: set it for every point with "
+                f"--{leaf.path} (compare levels and presets with drive-sim bench)",
+            )
         if leaf.path in seen:
             raise InputError("--param", path, "each parameter once")
         seen.add(leaf.path)

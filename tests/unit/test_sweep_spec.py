@@ -366,3 +366,12 @@ def test_a_change_that_would_not_happen_is_refused_naming_the_field() -> None:
             scene_mod.resolve("paper-demo"), {"channels.3.charge.on_time_s": 1e-6}
         )
     assert err.value.field == "channels.3.charge.on_time_s"
+
+
+@pytest.mark.parametrize("path", ["preset", "fidelity"])
+def test_the_level_and_preset_are_options_not_sweep_parameters(path: str) -> None:
+    # a swept `preset` would stand twice in results.csv (input and row), the row's over it
+    base = scene_mod.resolve("paper-demo")
+    with pytest.raises(InputError) as err:
+        sweepspec.build_spec(base, {path: ["fast", "accurate"]}, "grid")
+    assert err.value.field == "--param" and f"--{path}" in str(err.value)
