@@ -895,7 +895,7 @@ def sweep(
         or malformed range, a value a scene refuses (the field, the value, the allowed range
         and the point), a bad requirement.
     """
-    from drive import bench, sweepspec
+    from drive import sweepspec
 
     start = time.perf_counter()
     if scheduler is not None:
@@ -909,6 +909,49 @@ def sweep(
     reqs = _requirements(base, require)
     points = spec.points()
     scenes = sweepspec.scenes_for(base, points)
+    own = {"params": {p: list(v) for p, v in spec.params}, "combine": spec.combine}
+    return _run_study(
+        "sweep",
+        base,
+        list(spec.paths),
+        points,
+        scenes,
+        reqs,
+        own,
+        start,
+        jobs=jobs,
+        scheduler=scheduler,
+        cache_dir=cache_dir,
+        progress=progress,
+        quality_factor=quality_factor,
+        timeout_s=timeout_s,
+        keep_preset=preset is not None,
+    )
+
+
+def _run_study(
+    kind: str,
+    base: Scene,
+    paths: list[str],
+    points: list[dict[str, Any]],
+    scenes: Sequence[Scene],
+    reqs: list[Any],
+    own_settings: dict[str, Any],
+    start: float,
+    *,
+    jobs: int | None,
+    scheduler: str | None,
+    cache_dir: Path | None,
+    progress: Progress | None,
+    quality_factor: float | None,
+    timeout_s: float,
+    keep_preset: bool,
+) -> Study:
+    """Run a sweep's or a Monte Carlo's scenes and make its :class:`Study`: the machine
+    taken before the points run, the settings the kind's own (``own_settings``) then those
+    every study records; ``start`` the study's :func:`time.perf_counter` at its start."""
+    from drive import bench
+
     info = bench.machine("drive", "spice")
     rows = run_scenes(
         scenes,
@@ -918,20 +961,17 @@ def sweep(
         progress=progress,
         quality_factor=quality_factor,
         timeout_s=timeout_s,
-        keep_preset=preset is not None,
-        label="sweep",
+        keep_preset=keep_preset,
+        label=kind,
     )
     settings = {
-        "params": {p: list(v) for p, v in spec.params},
-        "combine": spec.combine,
+        **own_settings,
         "fidelity": base.fidelity,
         "preset": base.preset,
         "quality_factor": quality_factor,
         **_execution(jobs, scheduler, cache_dir),
     }
-    return Study(
-        "sweep", base, spec.paths, points, rows, reqs, settings, time.perf_counter() - start, info
-    )
+    return Study(kind, base, paths, points, rows, reqs, settings, time.perf_counter() - start, info)
 
 
 def montecarlo(
@@ -975,7 +1015,7 @@ def montecarlo(
     Study
         Inputs (the drawn values) and rows per sample.
     """
-    from drive import bench, sweepspec
+    from drive import sweepspec
     from drive import tolerances as tol_mod
 
     start = time.perf_counter()
@@ -989,19 +1029,7 @@ def montecarlo(
     reqs = _requirements(base, require)
     points = tol_mod.sample(base, chosen, samples, seed, distribution)
     scenes = sweepspec.scenes_for(base, points, "sample")
-    info = bench.machine("drive", "spice")
-    rows = run_scenes(
-        scenes,
-        jobs=jobs,
-        scheduler=scheduler,
-        cache_dir=cache_dir,
-        progress=progress,
-        quality_factor=quality_factor,
-        timeout_s=timeout_s,
-        keep_preset=preset is not None,
-        label="montecarlo",
-    )
-    settings = {
+    own = {
         "samples": samples,
         "seed": seed,
         "distribution": distribution,
@@ -1014,12 +1042,21 @@ def montecarlo(
             }
             for t in chosen
         },
-        "fidelity": base.fidelity,
-        "preset": base.preset,
-        "quality_factor": quality_factor,
-        **_execution(jobs, scheduler, cache_dir),
     }
-    paths = list(dict.fromkeys(t.path for t in chosen))
-    return Study(
-        "montecarlo", base, paths, points, rows, reqs, settings, time.perf_counter() - start, info
+    return _run_study(
+        "montecarlo",
+        base,
+        list(dict.fromkeys(t.path for t in chosen)),
+        points,
+        scenes,
+        reqs,
+        own,
+        start,
+        jobs=jobs,
+        scheduler=scheduler,
+        cache_dir=cache_dir,
+        progress=progress,
+        quality_factor=quality_factor,
+        timeout_s=timeout_s,
+        keep_preset=preset is not None,
     )
