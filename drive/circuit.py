@@ -33,6 +33,14 @@ PWM_OFFSET_S = 3 * EDGE_TIME_S
 charge window's 10 ns edge)."""
 
 
+ACCURATE_XMU = 0.45
+"""XMU of the ``accurate`` preset's trapezoidal rule [1] (0.5: plain trapezoidal; lower
+mixes in backward Euler's damping). Chosen on the bench scenes from 0.40, 0.45 and 0.47
+(reports/bench/README.md, "How accurate was chosen"): at 0.40 a 0.59 % stroke error on the
+MCU-on-cell scene (too much damping), at 0.47 0.84 % on the 0.4 nF DEA (edge ringing), at
+0.45 at most 0.21 % on every scene and at most 0.34 % over ±1 and ±2 mV nudged starts."""
+
+
 @dataclass(frozen=True)
 class AccuracyPreset:
     """ngspice settings of an accuracy preset.
@@ -63,6 +71,11 @@ class AccuracyPreset:
     max_step_per_period: float | None = None
     """TMAX as a fraction of the actuation period [1] (the ``averaged`` level, which has no
     PWM edges to resolve); None: no such cap."""
+    trtol: float | None = None
+    """ngspice TRTOL, the factor on the truncation-error tolerance [1]; None: ngspice's 7."""
+    xmu: float | None = None
+    """ngspice XMU, the trapezoidal rule's damping (0.5 none, 0 backward Euler) [1], with
+    ``method = "trap"`` only; None: ngspice's 0.5."""
 
     def halved(self) -> AccuracyPreset:
         """The same settings with the step cap and tolerances halved (the convergence
@@ -82,17 +95,27 @@ class AccuracyPreset:
 
 PRESETS: dict[str, AccuracyPreset] = {
     "reference": AccuracyPreset("reference", reltol=1e-4, max_step_per_pwm=1 / 200, method="gear"),
-    "accurate": AccuracyPreset("accurate", reltol=1e-3, max_step_per_pwm=None, method="gear"),
+    "accurate": AccuracyPreset(
+        "accurate", reltol=1e-3, max_step_per_pwm=None, method="trap", xmu=ACCURATE_XMU
+    ),
     "fast": AccuracyPreset("fast", reltol=3e-3, max_step_per_pwm=None, method="gear"),
 }
 """The settings of each preset. What each costs and errs is measured by ``drive-sim bench``
 (reports/bench/README.md): the figures quoted in the README come from there.
 
-Why gear everywhere: the trapezoidal rule does not damp the transformer's undamped ringing
-and ran over 10 minutes on paper-demo at ``accurate`` tolerances. Why no step cap tied to
-the PWM period below ``reference``: the PULSE sources put breakpoints on every edge and the
+Why ``accurate`` is the trapezoidal rule, slightly damped (:data:`ACCURATE_XMU`), and the
+others Gear: the charge per pulse depends on where in the drain's ring (the magnetizing
+inductance with the secondary's capacitance reflected to the primary, about 2 MHz, Q ~ 75
+in these models) the next turn-on falls, which at 150 kHz is some 11 ring periods after the
+last. Gear damps that ring numerically and shifts its phase: at reltol 1e-3 it turned 150 kHz
+pulses on at the wrong phase of the ring (drain 4.7 V against the reference's 0.7 V), each
+pulse took 3.5 % less peak current and the stroke came out 0.57 % high. The damped
+trapezoidal rule keeps the ring's phase and cost fewer points (1.7x faster on the bench
+scenes); undamped (xmu 0.5) it rings on the switching edges. Why no step cap tied to the PWM
+period below ``reference``: the PULSE sources put breakpoints on every edge and the
 truncation-error control resolves the switching; a cap of 1/40 of the PWM period cost 58,000
-points in the quiet discharge half of each cycle alone."""
+points in the quiet discharge half of each cycle alone. ``reference`` stays Gear with a step
+cap: it is a different integrator from the default, so their agreement is a check."""
 
 AVERAGED_PRESETS: dict[str, AccuracyPreset] = {
     "reference": AccuracyPreset(
@@ -391,10 +414,15 @@ def analysis_lines(
         return [".options acct", f".tran 1u {tstop:.9g}"]
     pwm = min(1.0 / c.charge.pwm_frequency_Hz for c in scene.active_channels)
     tstep = scene.period_s * preset.print_step_per_period
+    extra = ""
+    if preset.trtol is not None:
+        extra += f" trtol={preset.trtol:g}"
+    if preset.xmu is not None:
+        extra += f" xmu={preset.xmu:g}"
     lines = [
         (
             f".options reltol={preset.reltol:g} abstol={preset.abstol_A:g} vntol={preset.vntol_V:g} "
-            f"method={preset.method} acct"
+            f"method={preset.method}{extra} acct"
         )
     ]
     if not save_all:

@@ -72,7 +72,8 @@ LADDER: tuple[Remedy, ...] = (
     ),
 )
 """The remedies in the order they are added. Cheapest and least intrusive first: Gear is
-already the presets' method (the rung matters for decks a user wrote with trap); stepping
+the method of ``reference`` and ``fast``, the first rung's change for ``accurate``'s damped
+trapezoidal rule (and for decks a user wrote with trap); stepping
 the operating point costs nothing once it is found; a smaller step multiplies the points."""
 
 MAX_TRIES = 1 + len(LADDER)

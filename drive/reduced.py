@@ -109,11 +109,15 @@ correction is extrapolated linearly."""
 CHAR_MAX_STEP_PER_PWM = 1 / 100
 """TMAX of the pulse deck as a fraction of the PWM period [1]."""
 
-CHAR_PRESET = "accurate"
-"""ngspice tolerances of the characterisation decks, whatever the scene's preset: one table
+CHAR_PRESET = circuit.AccuracyPreset(
+    "characterisation", reltol=1e-3, max_step_per_pwm=CHAR_MAX_STEP_PER_PWM, method="gear"
+)
+"""ngspice settings of the characterisation decks, whatever the scene's preset: one table
 per set of parts and drive (a reference run's warm start reuses it; at reltol 1e-4 a
 prototype's pulses differed by up to 10 % from these, which the bench's reduced-model
-errors against the reference include)."""
+errors against the reference include). Gear at reltol 1e-3 under a step cap of a 100th of
+the PWM period; the ``accurate`` preset's settings until it moved to the damped trapezoidal
+rule, kept here so that the tables (and the levels calibrated from them) did not move."""
 
 SHIPPED_DIR = Path(__file__).resolve().parent / "data" / "reduced"
 """Characterisations shipped with the package for the built-in scenes (written by
@@ -392,7 +396,7 @@ def _pulse_deck(scene: Scene, channel: Channel) -> tuple[str, list[_PulseInstanc
         )
         ics.append(f"v(o{i})={inst.v0_V:.9g} v(c{i})={inst.v0_V:.9g}")
         saves += [f"v(o{i})", f"i(v.x{i}.vid)", f"i(v.x{i}.vip)", f"v(x{i}.s2)"]
-    preset = circuit.PRESETS[CHAR_PRESET]
+    preset = CHAR_PRESET
     tmax = period * CHAR_MAX_STEP_PER_PWM
     stop = 2 * period + offset
     lines += [
