@@ -75,6 +75,18 @@ cycle whose V_C ends within 0.044 V of where it began at 220 V. At 2e-3 the star
 "periodic" cycle may sit 0.44 V off, which moved a 0.4 nF scene's stroke by 0.4 %: more
 than the convergence check resolves."""
 
+REFERENCE_MAX_CYCLES = 3
+"""Most cycles a regulated reference run simulates [1]. Its steady-state test compares V_C
+at the starts of successive cycles to :data:`REFERENCE_TOLERANCE` (0.044 V), about the
+step one pulse more or less puts on V_C: whether a cycle passes is as much the dither's
+draw as the state's, and runs took 1 to 8 cycles (at 20-140 s each) on the same scenes.
+Past 3 the run ends on its last cycle (``steady_state`` false in results.csv); its metrics
+then sit within the dither of a periodic cycle's."""
+
+QUICK_REFERENCE_MAX_CYCLES = 2
+""":data:`REFERENCE_MAX_CYCLES` of ``--quick``, which must stay under 3 minutes: its 0.5 nF
+scene's reference runs (14 s a cycle) dither the most and ran to the cap."""
+
 RUN_TIMEOUT_S = 1800.0
 """Wall-time budget of each ngspice run of the bench [s]; a run over it is a failed row."""
 
@@ -211,11 +223,18 @@ class Case:
         return self.label or self.scene.name
 
 
-def _steady(scene: Scene, cycles: int | None = None, tolerance: float | None = None) -> Scene:
+def _steady(
+    scene: Scene,
+    cycles: int | None = None,
+    tolerance: float | None = None,
+    max_cycles: int | None = None,
+) -> Scene:
     """A warm, steady-state run; ``cycles`` fixes the count (cycles = max_cycles)."""
     d = scene.duration
     if tolerance is not None:
         d = dataclasses.replace(d, tolerance=tolerance)
+    if max_cycles is not None:
+        d = dataclasses.replace(d, max_cycles=max_cycles)
     if cycles is None:
         duration = dataclasses.replace(d, mode="steady_state", warm_start=True)
     else:
@@ -233,12 +252,100 @@ def _naive(scene: Scene) -> Scene:
     return dataclasses.replace(scene, duration=duration)
 
 
-def grid_cases(scenes: dict[str, Scene]) -> list[Case]:
+TWIN_GROUP = "convergence"
+"""``group`` of the open-loop twins' rows (:func:`twin_cases`)."""
+
+
+def _reduced_peak(scene: Scene) -> float:
+    """V_C peak of the reduced model's periodic cycle of a scene [V]."""
+    from drive import reduced
+
+    quiet = dataclasses.replace(
+        scene,
+        fidelity="reduced",
+        outputs=dataclasses.replace(scene.outputs, stroke=False, stress=False, plots=False),
+    )
+    return float(reduced.simulate(quiet).channels[0].final.v_c_peak_V)
+
+
+def _most_pulses(scene: Scene) -> int:
+    """The longest burst the scene's charge window holds (its validation: burst_pulses x
+    PWM period <= window) [1]."""
+    ch = scene.active_channels[0]
+    return max(1, math.floor(scene.charge_window_s(ch) * ch.charge.pwm_frequency_Hz * (1 + 1e-9)))
+
+
+def twin_pulses(scene: Scene) -> int:
+    """The pulses per cycle of the scene's open-loop twin [1]: the fewest whose burst, in the
+    reduced model's periodic cycle, brings V_C to the regulated scene's V_C peak (so the
+    twin delivers the charge the regulation does, back to back, and its V_C swings over the
+    same range); every pulse that fits the window where no burst reaches it (a scene whose
+    regulation never cuts a pulse). A bisection of reduced runs, ~0.5 s."""
+    goal = _reduced_peak(scene)
+    high = _most_pulses(scene)
+    if _reduced_peak(burst_twin(scene, high)) < goal:
+        return high
+    low = 0  # (no burst of 0 pulses: the bound is never run)
+    while high - low > 1:
+        mid = (low + high) // 2
+        if _reduced_peak(burst_twin(scene, mid)) >= goal:
+            high = mid
+        else:
+            low = mid
+    return high
+
+
+def burst_twin(scene: Scene, pulses: int) -> Scene:
+    """The scene's open-loop twin: the same parts, load and drive, but each cycle's charge a
+    burst of ``pulses`` PWM pulses (:func:`twin_pulses`) instead of the regulation. No
+    comparator decides a pulse, so its metrics are smooth functions of the numerics: where
+    halving the reference's step and tolerances moves a regulated scene's metrics by the
+    dither of pulse skipping, on the twin it moves them only by the step's own error."""
+    data = scenepath.scene_table(scene)
+    for c in data["channels"]:
+        c["charge"]["mode"] = "burst"
+        c["charge"]["burst_pulses"] = pulses
+    data["description"] = f"{scene.description}; open loop, bursts of {pulses} pulses"
+    return scene_mod.from_dict(data)
+
+
+TWIN_CYCLES = 1
+"""Cycles each run of a twin simulates, from the twin's reduced periodic state [1]: the
+reference and the halved reference start from the same state and run the same time, so
+what differs is the numerics alone (no steady-state loop to stop at another cycle)."""
+
+
+def twin_cases(scenes: dict[str, Scene], progress: Progress, *, quick: bool = False) -> list[Case]:
+    """The reference and the halved reference of each scene's open-loop twin (the
+    convergence check without pulse-skipping dither); none for a scene whose regulation
+    never cuts a pulse (every pulse of the window fires: the scene is its own twin, and
+    its regulated reference runs are the check). None with ``quick``: the quick bench keeps
+    under 3 minutes (the twins' code runs in tests/unit/test_bench.py on shipped tables, and
+    tests/integration/test_ladder_ordering.py halves the reference on an open-loop burst).
+    Needs the reduced model's tables."""
+    cases: list[Case] = []
+    if quick:
+        return cases
+    for name, sc in scenes.items():
+        n = twin_pulses(sc)
+        if n >= _most_pulses(sc):
+            progress(f"convergence twin of {name}: none, the regulation cuts no pulse")
+            continue
+        twin = _steady(burst_twin(sc, n), cycles=TWIN_CYCLES)
+        what = f"open loop, bursts of {n} pulses"
+        progress(f"convergence twin of {name}: {what}")
+        for preset in ("reference", "reference/2"):
+            cases.append(Case(TWIN_GROUP, twin, "device", preset, what, label=name))
+    return cases
+
+
+def grid_cases(scenes: dict[str, Scene], *, quick: bool = False) -> list[Case]:
     """Every (fidelity, preset) on every scene, the naive baseline and the reference."""
     cases = []
+    most = QUICK_REFERENCE_MAX_CYCLES if quick else REFERENCE_MAX_CYCLES
     for sc in scenes.values():
         s = _steady(sc)
-        tight = _steady(sc, tolerance=REFERENCE_TOLERANCE)
+        tight = _steady(sc, tolerance=REFERENCE_TOLERANCE, max_cycles=most)
         cases.append(Case("grid", tight, "device", "reference"))
         cases.append(Case("grid", tight, "device", "reference/2"))
         for label, nudge in ENSEMBLE.items():
@@ -307,7 +414,7 @@ def plan(quick: bool) -> tuple[dict[str, Scene], list[Case]]:
     """The bench's scenes and cases."""
     scenes = bench_scenes(quick)
     base = next(iter(scenes.values()))
-    cases = grid_cases(scenes) + skip_cases(base, quick) + scaling_cases(base, quick)
+    cases = grid_cases(scenes, quick=quick) + skip_cases(base, quick) + scaling_cases(base, quick)
     return scenes, cases
 
 
@@ -478,9 +585,11 @@ def _warm_worker() -> None:
 
 def _cost_guess(case: Case) -> float:
     """A rough cost for scheduling the longest cases first [s]."""
-    cost = {"reference/2": 200.0, **dict.fromkeys(ENSEMBLE, 80.0), "naive": 45.0}.get(
+    cost = {"reference/2": 300.0, **dict.fromkeys(ENSEMBLE, 120.0), "naive": 45.0}.get(
         case.preset, 5.0
     )
+    if case.group == TWIN_GROUP:
+        cost /= 2.0  # one cycle, where the regulated references run one to eight
     if case.fidelity in ("reduced", "averaged"):
         cost = 0.1
     if case.options.get("mcu_clock"):
@@ -691,6 +800,42 @@ def convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def twin_convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The halved reference against the reference on each scene's open-loop twin (same
+    start, same cycle), against a tenth of the accurate budgets: the issue's convergence
+    criterion where no comparator decides a pulse. ``ok`` None when a run failed."""
+    out = []
+    for row in rows:
+        if row["group"] != TWIN_GROUP or row["preset"] != "reference":
+            continue
+        half = next(
+            (
+                r
+                for r in rows
+                if r["group"] == TWIN_GROUP
+                and r["scene"] == row["scene"]
+                and r["preset"] == "reference/2"
+            ),
+            None,
+        )
+        tenth = {c: BUDGETS["accurate"][c] / 10 for c in ERROR_COLUMNS}
+        entry: dict[str, Any] = {
+            "scene": row["scene"],
+            "variant": row.get("variant", ""),
+            "limits": tenth,
+            "reference": row,
+            "halved": half,
+            "values": dict.fromkeys(ERROR_COLUMNS),
+            "ok": None,
+        }
+        if half is not None and not row.get("error") and not half.get("error"):
+            changes = _errors(half, row)
+            entry["values"] = {c: changes.get(c) for c in ERROR_COLUMNS}
+            entry["ok"] = all(v is not None and v <= tenth[c] for c, v in entry["values"].items())
+        out.append(entry)
+    return out
+
+
 # Outputs -----------------------------------------------------------------------------
 def results_csv(rows: list[dict[str, Any]]) -> str:
     """``results.csv``: one row per run, SI units except where the name says."""
@@ -777,6 +922,7 @@ def run_bench(
     # timed run builds tables in its warm start; their cost is not reported
     extra = {f"{c.scene_label} {c.variant}": c.scene for c in cases if c.group != "grid"}
     calibrate(extra, jobs, lambda _: None)
+    cases += twin_cases(scenes, progress, quick=quick)
     rows = execute(cases, jobs, progress)
     rows += parallel_probe(next(iter(scenes.values())), progress)
     for row in rows:
@@ -786,7 +932,9 @@ def run_bench(
     rung_list = rungs(rows)
     target_rows = targets(rows, rung_list)
     info["bench_wall_s"] = f"{time.perf_counter() - start:.0f}"
-    readme = readme_text(rows, rung_list, target_rows, convergence(rows), info, quick, jobs)
+    readme = readme_text(
+        rows, rung_list, target_rows, convergence(rows), info, quick, jobs, twin_convergence(rows)
+    )
     with dio.atomic_directory(out) as tmp:
         dio.write_text_atomic(tmp / "results.csv", results_csv(rows))
         dio.write_bytes_atomic(tmp / "pareto.png", plots.pareto_png(rows))
@@ -809,8 +957,10 @@ def readme_text(
     info: dict[str, str],
     quick: bool,
     jobs: int,
+    twins: list[dict[str, Any]] | None = None,
 ) -> str:
     """``README.md`` of the bench folder: what ran, where, and what the figures mean."""
+    twins = twins or []
     scenes = sorted({r["scene"] for r in rows if r["group"] == "grid"})
     lines = [
         "# drive-sim bench: run time against error",
@@ -885,9 +1035,67 @@ def readme_text(
             f"{_pct(e['err_v_c_peak_rel'])} | {_pct(e['err_stroke_floored'])} | "
             f"{r['speedup_vs_accurate']:.1f}x | {r['scenes']} | {r['failed']} |"
         )
+    ref_preset = circuit.PRESETS["reference"]
     lines += [
         "",
         "## Has the reference converged?",
+        "",
+        (
+            f"The reference is the device models at preset `reference` ({ref_preset.method}"
+            f"{'' if ref_preset.xmu is None else f' xmu {ref_preset.xmu:g}'}, reltol "
+            f"{ref_preset.reltol:g}, a step cap of 1/{1 / (ref_preset.max_step_per_pwm or 1):g} "
+            "of the PWM period). The criterion: halving its step cap and tolerances moves the "
+            "charge deficit, V_C peak and stroke by less than a tenth of the `accurate` budgets. "
+            "On a regulated scene no run can show that: whether a pulse fires near the "
+            "threshold turns on microvolts, so a 1 mV change of the start moves the metrics "
+            "by the dither below, as halving does. The check is therefore made on each "
+            "scene's **open-loop twin**: the same parts, load, drive and PWM, but each cycle's "
+            "charge a burst of N pulses back to back (N the fewest whose burst brings V_C to "
+            "the regulated scene's V_C peak in the reduced model, so the twin delivers the "
+            "regulation's charge over the same V_C range), no comparator; "
+            f"{TWIN_CYCLES} cycle from the twin's periodic state (reduced model), the "
+            "reference and the halved reference from the same state. A scene whose "
+            "regulation cuts no pulse is its own twin: its regulated runs are the check."
+        ),
+        "",
+        (
+            "| scene | twin | V_C peak [V] | charge deficit [pp] | V_C peak [%] | stroke [%] "
+            "| wall_s (reference, halved) | converged |"
+        ),
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for t in twins:
+        v, lim = t["values"], t["limits"]
+        ref_row, half = t["reference"], t["halved"] or {}
+        verdict = "failed" if t["ok"] is None else "yes" if t["ok"] else "NO"
+        walls = ", ".join(
+            f"{r['wall_s']:.0f}" if r.get("wall_s") is not None else "-" for r in (ref_row, half)
+        )
+        peak = ref_row.get("v_c_peak_V")
+        lines.append(
+            f"| {t['scene']} | {t['variant']} | {'' if peak is None else f'{peak:.2f}'} | "
+            f"{_pct(v['err_charge_deficit_pp'], 1.0, '.4f')} "
+            f"(≤ {lim['err_charge_deficit_pp']:g}) | {_pct(v['err_v_c_peak_rel'], 100, '.4f')} "
+            f"(≤ {lim['err_v_c_peak_rel'] * 100:g}) | "
+            f"{_pct(v['err_stroke_floored'], 100, '.4f')} "
+            f"(≤ {lim['err_stroke_floored'] * 100:g}) | {walls} | {verdict} |"
+        )
+    twinned = {t["scene"] for t in twins}
+    own = [c for c in conv if c["scene"] not in twinned]
+    for c in own:
+        lines.append(
+            f"| {c['scene']} | none: the regulation cuts no pulse (its regulated runs below) "
+            f"| | | | | | {'yes' if c['ok'] else 'NO'} |"
+        )
+    strict = [bool(t["ok"]) for t in twins] + [bool(c["ok"]) for c in own]
+    lines += [
+        "",
+        (
+            f"Converged on every scene: **{'yes' if strict and all(strict) else 'NO'}** "
+            f"({sum(strict)} of {len(strict)} scenes)."
+        ),
+        "",
+        "The regulated scenes themselves:",
         "",
         (
             "How far the reference moves when its step cap and tolerances are halved "

@@ -94,7 +94,9 @@ class AccuracyPreset:
 
 
 PRESETS: dict[str, AccuracyPreset] = {
-    "reference": AccuracyPreset("reference", reltol=1e-4, max_step_per_pwm=1 / 200, method="gear"),
+    "reference": AccuracyPreset(
+        "reference", reltol=5e-5, max_step_per_pwm=1 / 800, method="trap", xmu=0.5
+    ),
     "accurate": AccuracyPreset(
         "accurate", reltol=1e-3, max_step_per_pwm=None, method="trap", xmu=ACCURATE_XMU
     ),
@@ -103,8 +105,8 @@ PRESETS: dict[str, AccuracyPreset] = {
 """The settings of each preset. What each costs and errs is measured by ``drive-sim bench``
 (reports/bench/README.md): the figures quoted in the README come from there.
 
-Why ``accurate`` is the trapezoidal rule, slightly damped (:data:`ACCURATE_XMU`), and the
-others Gear: the charge per pulse depends on where in the drain's ring (the magnetizing
+Why the trapezoidal rule for ``reference`` (plain) and ``accurate`` (slightly damped,
+:data:`ACCURATE_XMU`), and Gear for ``fast``: the charge per pulse depends on where in the drain's ring (the magnetizing
 inductance with the secondary's capacitance reflected to the primary, about 2 MHz, Q ~ 75
 in these models) the next turn-on falls, which at 150 kHz is some 11 ring periods after the
 last. Gear damps that ring numerically and shifts its phase: at reltol 1e-3 it turned 150 kHz
@@ -114,8 +116,12 @@ trapezoidal rule keeps the ring's phase and cost fewer points (1.7x faster on th
 scenes); undamped (xmu 0.5) it rings on the switching edges. Why no step cap tied to the PWM
 period below ``reference``: the PULSE sources put breakpoints on every edge and the
 truncation-error control resolves the switching; a cap of 1/40 of the PWM period cost 58,000
-points in the quiet discharge half of each cycle alone. ``reference`` stays Gear with a step
-cap: it is a different integrator from the default, so their agreement is a check."""
+points in the quiet discharge half of each cycle alone. ``reference`` has one, 1/800 of the
+PWM period (5 ns at 250 kHz), and reltol 5e-5: the cap, not reltol, set how far an open-loop
+burst's V_C moved when they were halved (reports/bench/README.md, "Has the reference
+converged?"). Gear at reltol 1e-4 under a 1/200 cap, the reference until then, moved an
+open-loop burst's V_C by 0.19 % when halved: its per-pulse charge had not converged, which
+regulated scenes hide by firing a pulse more or less."""
 
 AVERAGED_PRESETS: dict[str, AccuracyPreset] = {
     "reference": AccuracyPreset(

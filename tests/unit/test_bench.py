@@ -214,3 +214,59 @@ def test_bench_scenes_are_valid_variants_of_the_default_scene() -> None:
         ("reduced", "-"),
         ("switch", "fast"),
     } <= presets
+
+
+def test_the_open_loop_twin_delivers_the_regulated_charge_in_one_burst() -> None:
+    # the reduced model on the shipped tables of the paper's scene: no ngspice run
+    from drive import reduced
+
+    sc = bench.bench_scenes(False)["paper-demo"]
+    n = bench.twin_pulses(sc)
+    twin = bench.burst_twin(sc, n)
+    ch = twin.active_channels[0]
+    assert ch.charge.mode == "burst" and ch.charge.burst_pulses == n
+    # same parts and drive: the twin reads the regulated scene's tables
+    assert reduced.cache_name(twin, ch) == reduced.cache_name(sc, sc.active_channels[0])
+    goal = bench._reduced_peak(sc)
+    # the fewest pulses that reach the regulated peak: one fewer falls short
+    assert bench._reduced_peak(twin) >= goal > bench._reduced_peak(bench.burst_twin(sc, n - 1))
+    # the regulated cycle starts near 191 V (Q2's weak discharge) and the pulses bring
+    # ~0.14 V each to 1.79 nF: some 200 pulses, a fraction of the window's 1453
+    assert 150 < n < 300 < bench._most_pulses(sc) == 1453
+
+
+def test_twins_are_skipped_where_the_regulation_cuts_no_pulse_and_in_quick() -> None:
+    scenes = bench.bench_scenes(False)
+    flat = {"cell-3.0V": scenes["cell-3.0V"]}  # V_C stalls near 125 V: every pulse fires
+    said: list[str] = []
+    assert bench.twin_cases(flat, said.append) == []
+    assert "cuts no pulse" in said[0]
+    assert bench.twin_cases({"paper-demo": scenes["paper-demo"]}, said.append, quick=True) == []
+    cases = bench.twin_cases({"paper-demo": scenes["paper-demo"]}, said.append)
+    assert [c.preset for c in cases] == ["reference", "reference/2"]
+    assert all(c.group == bench.TWIN_GROUP and c.scene.duration.max_cycles == 1 for c in cases)
+
+
+def twin_row(preset: str, peak: float, deficit_pp: float, stroke: float) -> dict[str, object]:
+    r = row("a", "device", preset, 30.0, peak, deficit_pp, stroke)
+    r["group"] = bench.TWIN_GROUP
+    r["variant"] = "open loop, bursts of 9 pulses"
+    return r
+
+
+def test_twin_convergence_holds_the_halving_to_a_tenth_of_the_budgets() -> None:
+    rows = [
+        twin_row("reference", 220.0, 0.0, 100.0),
+        twin_row("reference/2", 220.05, -0.02, 100.04),
+    ]
+    (entry,) = bench.twin_convergence(rows)
+    assert entry["values"]["err_v_c_peak_rel"] == pytest.approx(0.05 / 220)  # 0.023 % <= 0.03 %
+    assert entry["values"]["err_stroke_floored"] == pytest.approx(0.0004)
+    assert entry["ok"] is True
+    rows[1]["charge_deficit_pp"] = -0.03  # 0.03 pp > 0.02 pp
+    assert bench.twin_convergence(rows)[0]["ok"] is False
+    rows[1]["error"] = "NgspiceTimeout: over 1800 s"
+    assert bench.twin_convergence(rows)[0]["ok"] is None
+    # the twins' rows are no grid runs: no errors are filled into them, no rung is made
+    bench.fill_errors(rows)
+    assert "err_v_c_peak_rel" not in rows[0] and bench.rungs(rows) == []

@@ -46,11 +46,19 @@ def test_reference_preset_caps_the_step_from_the_pwm_period() -> None:
     demo = scene.resolve("paper-demo")
     lines = circuit.analysis_lines(demo, 1, circuit.PRESETS["reference"])
     tran = lines[-1].split()
-    assert float(tran[-1]) == pytest.approx(4e-6 / 200)
-    assert "method=gear" in lines[0] and "reltol=0.0001" in lines[0]
+    assert float(tran[-1]) == pytest.approx(4e-6 / 800)
+    assert "method=trap" in lines[0] and "xmu=0.5" in lines[0] and "reltol=5e-05" in lines[0]
     halved = circuit.analysis_lines(demo, 1, circuit.PRESETS["reference"].halved())
-    assert float(halved[-1].split()[-1]) == pytest.approx(4e-6 / 400)
-    assert "reltol=5e-05" in halved[0]
+    assert float(halved[-1].split()[-1]) == pytest.approx(4e-6 / 1600)
+    assert "reltol=2.5e-05" in halved[0] and "method=trap" in halved[0]
+
+
+def test_accurate_preset_is_the_damped_trapezoidal_rule_without_a_step_cap() -> None:
+    demo = scene.resolve("paper-demo")
+    lines = circuit.analysis_lines(demo, 1, circuit.PRESETS["accurate"])
+    assert len(lines[-1].split()) == 3  # no TMAX of our own
+    assert "method=trap" in lines[0] and f"xmu={circuit.ACCURATE_XMU:g}" in lines[0]
+    assert "reltol=0.001" in lines[0] and "trtol" not in lines[0]
 
 
 def test_fast_preset_leaves_the_step_to_ngspice() -> None:

@@ -13,7 +13,17 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from drive import analysis, engine, guards, pipeline, reduced, stress, stress_report, validity
+from drive import (
+    analysis,
+    circuit,
+    engine,
+    guards,
+    pipeline,
+    reduced,
+    stress,
+    stress_report,
+    validity,
+)
 from drive.analysis import CycleMetrics, StressCheck, Waveforms
 from drive.cli import main
 from drive.errors import InputError
@@ -268,11 +278,15 @@ def test_a_scene_the_driver_cannot_produce_names_its_field() -> None:
 
 def test_the_retry_estimate_follows_the_reference_step_cap() -> None:
     base = stress.scene_for(stress.Point(()))
-    # 6 x a 10 s first run beats the 0.58 M step caps of 11.6 ms (26 s at 45 k points/s)
-    assert stress.retry_estimate_s(base, 10.0) == pytest.approx(60.0)
+    cap = 4e-6 * circuit.PRESETS["reference"].max_step_per_pwm  # type: ignore[operator]
+    # 6 x a 30 s first run beats the 2.3 M step caps of 5 ns in 11.6 ms (103 s at 45 k points/s)
+    assert stress.retry_estimate_s(base, 30.0) == pytest.approx(180.0)
+    # a 1 s first run: the caps' points
+    steps = circuit.stop_time(base, base.duration.cycles) / cap
+    assert stress.retry_estimate_s(base, 1.0) == pytest.approx(2 * steps / 45e3, rel=1e-3)
     slow = stress.scene_for(stress.Point((("actuation_frequency_Hz", 1.0),)))
-    # one 1 s cycle: 50 M step caps of 20 ns, 2 points each at 45 k/s
-    assert stress.retry_estimate_s(slow, 13.0) == pytest.approx(2 * 50e6 / 45e3, rel=1e-3)
+    # one 1 s cycle: 200 M step caps of 5 ns, 2 points each at 45 k/s
+    assert stress.retry_estimate_s(slow, 13.0) == pytest.approx(2 * 1.0 / cap / 45e3, rel=1e-3)
 
 
 # run_point with a stand-in for the pipeline -------------------------------------------------------
