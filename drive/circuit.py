@@ -123,6 +123,24 @@ converged?"). Gear at reltol 1e-4 under a 1/200 cap, the reference until then, m
 open-loop burst's V_C by 0.19 % when halved: its per-pulse charge had not converged, which
 regulated scenes hide by firing a pulse more or less."""
 
+ACCURATE_BOOKS = AccuracyPreset("accurate", reltol=1e-3, max_step_per_pwm=None, method="gear")
+"""What ``accurate`` runs as when a scene asks for the energy audit (``outputs.energy_audit``,
+the charge and energy books; the stress study asks for it at every point): Gear at reltol
+1e-3, the preset's settings before the damped trapezoidal rule. The books were validated
+with these (the stress study's 200 points at 56769de, tests/integration/test_flyback_physics.py:
+energy within 2 %); with the damped trapezoidal rule the same test's books were off by 2.06 %
+(its damping takes energy the audit's sums do not see), and three stress points changed
+verdict. Until the books are validated for it, a scene that asks for them gets these."""
+
+
+def preset_of(scene: Scene) -> AccuracyPreset:
+    """The ngspice settings a scene's own preset runs with: :data:`PRESETS`, but
+    :data:`ACCURATE_BOOKS` for ``accurate`` when the scene asks for the energy audit."""
+    if scene.preset == "accurate" and scene.outputs.energy_audit:
+        return ACCURATE_BOOKS
+    return PRESETS[scene.preset]
+
+
 AVERAGED_PRESETS: dict[str, AccuracyPreset] = {
     "reference": AccuracyPreset(
         "reference", reltol=1e-4, max_step_per_pwm=None, method="gear", max_step_per_period=1 / 2000
@@ -414,7 +432,7 @@ def analysis_lines(
 ) -> list[str]:
     """The ``.options``, ``.save`` and ``.tran`` lines (``save_all``: no ``.save``, so
     ngspice keeps every node and branch)."""
-    preset = preset or PRESETS[scene.preset]
+    preset = preset or preset_of(scene)
     tstop = stop_time(scene, cycles)
     if preset.defaults:
         return [".options acct", f".tran 1u {tstop:.9g}"]
@@ -473,7 +491,7 @@ def build_deck(
     circuit = build_circuit(scene, cycles, idle_channels=idle_channels, mcu_clock=mcu_clock)
     body = str(circuit).splitlines()
     title, elements = body[0], body[1:]
-    preset = preset or PRESETS[scene.preset]
+    preset = preset or preset_of(scene)
     header = [
         title,
         f"* scene {scene.name}: {scene.description}",

@@ -309,7 +309,7 @@ class Simulation:
         self.timeout_s = timeout_s
         self.preset = preset
         """Settings that replace the scene's preset (the bench's ``naive`` baseline and the
-        halved reference); None: ``circuit.PRESETS[scene.preset]``."""
+        halved reference); None: ``circuit.preset_of(scene)``."""
         self.nudge_V = nudge_V
         """Added to each V_C of the warm-start state [V]: the bench's probe of how much a
         run's metrics move for a change far below any tolerance (pulse-skipping dither)."""

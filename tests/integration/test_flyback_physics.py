@@ -25,13 +25,14 @@ SHORT = {
 
 @pytest.fixture(scope="module")
 def short_run():  # type: ignore[no-untyped-def]
-    """The default preset, ``accurate`` (gear)."""
+    """The default preset, ``accurate``: with the energy audit asked for, its Gear settings
+    (``circuit.ACCURATE_BOOKS``)."""
     return Simulation(scene.from_dict(SHORT)).run()
 
 
 @pytest.fixture(scope="module")
 def reference_run():  # type: ignore[no-untyped-def]
-    """The ``reference`` preset (gear, reltol 1e-4, step 1/200 of the PWM period)."""
+    """The ``reference`` preset (trapezoidal, reltol 5e-5, step 1/800 of the PWM period)."""
     return Simulation(scene.from_dict({**SHORT, "preset": "reference"})).run()
 
 
@@ -48,8 +49,8 @@ def test_energy_balance_within_2_percent(short_run) -> None:  # type: ignore[no-
 def test_charge_conservation_on_the_output_node(short_run, reference_run) -> None:  # type: ignore[no-untyped-def]
     # accurate: within 2 % (gear's steps against the audit's trapezoidal sums: 1.8 % seen)
     assert abs(short_run.channels[0].audit.charge_error) <= 0.02
-    # reference: gear at small steps against the audit's trapezoidal sums (0.34 % seen;
-    # it was 0.001 % with the trapezoidal rule in the solver, which paper-demo cannot afford)
+    # reference: the trapezoidal rule, as the audit's sums (0.34 % seen with the Gear
+    # reference before 40de903)
     assert abs(reference_run.channels[0].audit.charge_error) <= 5e-3
     assert abs(reference_run.channels[0].audit.energy_error) <= 0.005
 

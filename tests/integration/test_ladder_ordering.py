@@ -3,10 +3,11 @@
 An open-loop burst (20 pulses from rest into 0.5 nF, one 400 Hz cycle) has no regulation to
 hide a per-pulse error behind more or fewer pulses, and no pulse-skipping dither: the V_C it
 reaches is a smooth function of the numerics. Measured here (V_C after the burst):
-accurate 68.43 V, reference 65.91 V, reference/2 65.23 V, reference/4 64.92 V,
-reference/8 64.83 V: the device level converges as its step cap and tolerances are halved,
-and `accurate` is 5 % high on such a burst (``fast``, at 65.49 V, is closer by accident; it
-is not asserted). Regulated scenes are far less sensitive (reports/bench/README.md).
+accurate 67.33 V, reference 64.831 V, reference/2 64.810 V, reference/4 64.803 V: the device
+level converges as its step cap and tolerances are halved (the error falls 4x a halving, the
+trapezoidal rule's second order), and `accurate` is 3.9 % high on such a burst. (The Gear
+reference before 40de903 gave 65.91, 65.23, 64.92 and 64.83 V at 1, 1/2, 1/4 and 1/8 of its
+settings.) Regulated scenes are far less sensitive (reports/bench/README.md).
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def test_device_level_error_falls_as_the_settings_tighten(peaks: dict[str, float
     truth = peaks["reference/4"]
     errors = [abs(peaks[p] / truth - 1) for p in ("accurate", "reference", "reference/2")]
     assert errors[0] > errors[1] > errors[2]
-    # each halving at least halves the error here (1.5 % -> 0.5 % measured)
+    # each halving at least halves the error here (0.043 % -> 0.011 % measured)
     assert errors[2] < 0.5 * errors[1]
     assert errors[2] < 0.01
 

@@ -73,11 +73,13 @@ def test_hard_saturation_is_refused_after_the_run() -> None:
 
 def test_a_point_that_needs_the_reference_retry_is_recovered_by_it() -> None:
     # 0.1 us pulses at 1 kHz: at accurate the D1 pulses (a few tens of ns) are too coarsely
-    # sampled for the charge and energy books to close within 2 %; the retry at reference
-    # closes them, and the point is labelled recovered by that rung. The answer moves: the
-    # charge deficit by 0.04 pp (within the accurate budget of 0.2 pp), V_C peak by 0.57 %
-    # of its 17 V (over the 0.3 % budget, 0.04 % of the target): the rejected first answer
-    # was off by more than its budget, which is what the books caught
+    # sampled for the charge and energy books to close within 2 % (2.9 % and 2.6 % seen);
+    # the retry at reference closes them (the trapezoidal rule under a 5 ns cap: within
+    # 0.01 %), and the point is labelled recovered by that rung. The answer moves: V_C peak
+    # 17.0 -> 20.1 V, the charge deficit 92.3 -> 90.9 %: the rejected first answer was off
+    # by far more than its budget, which is what the books caught. (With the Gear reference
+    # under a 20 ns cap, before 40de903, the retry had moved V_C peak by 0.57 % only: that
+    # reference did not resolve these pulses either.)
     from drive.pipeline import Simulation
 
     point = stress.Point(
@@ -93,9 +95,11 @@ def test_a_point_that_needs_the_reference_retry_is_recovered_by_it() -> None:
     assert problems and all(("balance" in p or "conservation" in p) for p in problems), problems
     ch = first.channels[0]
     budget = sc.tolerance
-    deficit_pp = 100.0 * ch.final.charge_deficit(ch.target_V)
-    assert abs(deficit_pp - 100.0 * row["charge_deficit"]) <= budget.charge_deficit_pp
-    assert abs(ch.final.v_c_peak_V - row["v_c_peak_V"]) <= budget.v_c_peak_rel * ch.target_V
-    assert abs(ch.final.v_c_peak_V / row["v_c_peak_V"] - 1.0) <= 0.01
-    assert abs(row["energy_error"]) <= stress.ENERGY_TOLERANCE
-    assert abs(row["charge_error"]) <= stress.CHARGE_TOLERANCE
+    # the first answer is outside the accurate budget of the retried one, by more than
+    # the books' 2 % (the pulses it under-resolved carry the charge), but the same regime:
+    # V_C a few % of the target, the deficit near 90 %
+    assert abs(ch.final.v_c_peak_V / row["v_c_peak_V"] - 1.0) > max(budget.v_c_peak_rel, 0.02)
+    assert 0.05 * ch.target_V < ch.final.v_c_peak_V < row["v_c_peak_V"] < 0.15 * ch.target_V
+    assert 85.0 < 100.0 * row["charge_deficit"] < 100.0 * ch.final.charge_deficit(ch.target_V)
+    assert abs(row["energy_error"]) <= 1e-3
+    assert abs(row["charge_error"]) <= 1e-3
