@@ -163,3 +163,16 @@ def test_every_channel_pulses_until_the_end_of_the_run() -> None:
     assert counts == {1: 4, 2: 4, 3: 3}
     single = circuit.build_deck(scene.resolve("paper-demo"), 3)
     assert sum(ln.startswith("Vpwm1_") for ln in single.splitlines()) == 3
+
+
+def test_accurate_keeps_gear_for_a_scene_that_asks_for_the_energy_books() -> None:
+    demo = scene.resolve("paper-demo")
+    books = dataclasses.replace(demo, outputs=dataclasses.replace(demo.outputs, energy_audit=True))
+    assert circuit.preset_of(demo) is circuit.PRESETS["accurate"]
+    assert circuit.preset_of(books) is circuit.ACCURATE_BOOKS
+    assert "method=trap" in circuit.analysis_lines(demo, 1)[0]
+    options = circuit.analysis_lines(books, 1)[0]
+    assert "method=gear" in options and "xmu" not in options and "reltol=0.001" in options
+    # other presets are the table's whatever the outputs
+    ref = dataclasses.replace(books, preset="reference")
+    assert circuit.preset_of(ref) is circuit.PRESETS["reference"]
