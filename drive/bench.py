@@ -278,8 +278,9 @@ def _most_pulses(scene: Scene) -> int:
 def twin_pulses(scene: Scene) -> int:
     """The pulses per cycle of the scene's open-loop twin [1]: the fewest whose burst, in the
     reduced model's periodic cycle, brings V_C to the regulated scene's V_C peak (so the
-    twin delivers the charge the regulation does, back to back, and its V_C swings over the
-    same range); every pulse that fits the window where no burst reaches it (a scene whose
+    twin delivers the charge the regulation does, back to back, by the reduced model's
+    count: the device models' bursts have delivered less, so their twins peak below the
+    regulated V_C, 180-220 V against 219 V on the bench scenes); every pulse that fits the window where no burst reaches it (a scene whose
     regulation never cuts a pulse). A bisection of reduced runs, ~0.5 s."""
     goal = _reduced_peak(scene)
     high = _most_pulses(scene)
@@ -327,7 +328,11 @@ def twin_cases(scenes: dict[str, Scene], progress: Progress, *, quick: bool = Fa
     if quick:
         return cases
     for name, sc in scenes.items():
-        n = twin_pulses(sc)
+        try:
+            n = twin_pulses(sc)
+        except DriveError as err:  # the reduced model cannot size it: no twin, said why
+            progress(f"convergence twin of {name}: none, the reduced model failed: {err}")
+            continue
         if n >= _most_pulses(sc):
             progress(f"convergence twin of {name}: none, the regulation cuts no pulse")
             continue
@@ -589,7 +594,7 @@ def _cost_guess(case: Case) -> float:
         case.preset, 5.0
     )
     if case.group == TWIN_GROUP:
-        cost /= 2.0  # one cycle, where the regulated references run one to eight
+        cost /= 2.0  # one cycle, where the regulated references run up to the cap
     if case.fidelity in ("reduced", "averaged"):
         cost = 0.1
     if case.options.get("mcu_clock"):
@@ -1052,7 +1057,8 @@ def readme_text(
             "scene's **open-loop twin**: the same parts, load, drive and PWM, but each cycle's "
             "charge a burst of N pulses back to back (N the fewest whose burst brings V_C to "
             "the regulated scene's V_C peak in the reduced model, so the twin delivers the "
-            "regulation's charge over the same V_C range), no comparator; "
+            "regulation's charge by the reduced model's count; the device models' bursts "
+            "deliver less, so the twins peak lower, as the table shows), no comparator; "
             f"{TWIN_CYCLES} cycle from the twin's periodic state (reduced model), the "
             "reference and the halved reference from the same state. A scene whose "
             "regulation cuts no pulse is its own twin: its regulated runs are the check."
@@ -1082,17 +1088,27 @@ def readme_text(
         )
     twinned = {t["scene"] for t in twins}
     own = [c for c in conv if c["scene"] not in twinned]
+    why = (
+        "none in `--quick` (its regulated runs below)"
+        if quick
+        else "none: the regulation cuts no pulse (its regulated runs below)"
+    )
     for c in own:
-        lines.append(
-            f"| {c['scene']} | none: the regulation cuts no pulse (its regulated runs below) "
-            f"| | | | | | {'yes' if c['ok'] else 'NO'} |"
-        )
+        lines.append(f"| {c['scene']} | {why} | | | | | | {'yes' if c['ok'] else 'NO'} |")
     strict = [bool(t["ok"]) for t in twins] + [bool(c["ok"]) for c in own]
+    scenes_run = {r["scene"] for r in rows if r["group"] == "grid"}
+    unchecked = sorted(scenes_run - twinned - {c["scene"] for c in own})
     lines += [
         "",
         (
-            f"Converged on every scene: **{'yes' if strict and all(strict) else 'NO'}** "
-            f"({sum(strict)} of {len(strict)} scenes)."
+            f"Converged on every scene: **{'yes' if strict and all(strict) and not unchecked else 'NO'}** "
+            f"({sum(strict)} of {len(scenes_run)} scenes"
+            + (
+                f"; not checked, a reference run failed: {', '.join(unchecked)}"
+                if unchecked
+                else ""
+            )
+            + ")."
         ),
         "",
         "The regulated scenes themselves:",
@@ -1182,8 +1198,8 @@ def readme_text(
         "## Files",
         "",
         (
-            "- `results.csv`: one row per run (columns as in the tables; `group` is grid, skip or "
-            "scaling; empty cells are figures that do not apply)."
+            "- `results.csv`: one row per run (columns as in the tables; `group` is grid, skip, "
+            "scaling or convergence (the open-loop twins); empty cells are figures that do not apply)."
         ),
         "- `pareto.png`: wall time against each error, one mark per grid run.",
         (

@@ -112,8 +112,8 @@ in these models) the next turn-on falls, which at 150 kHz is some 11 ring period
 last. Gear damps that ring numerically and shifts its phase: at reltol 1e-3 it turned 150 kHz
 pulses on at the wrong phase of the ring (drain 4.7 V against the reference's 0.7 V), each
 pulse took 3.5 % less peak current and the stroke came out 0.57 % high. The damped
-trapezoidal rule keeps the ring's phase and cost fewer points (1.7x faster on the bench
-scenes); undamped (xmu 0.5) it rings on the switching edges. Why no step cap tied to the PWM
+trapezoidal rule keeps the ring's phase and takes fewer points (1.3-1.7x fewer on the
+bench scenes); undamped (xmu 0.5) it rings on the switching edges. Why no step cap tied to the PWM
 period below ``reference``: the PULSE sources put breakpoints on every edge and the
 truncation-error control resolves the switching; a cap of 1/40 of the PWM period cost 58,000
 points in the quiet discharge half of each cycle alone. ``reference`` has one, 1/800 of the

@@ -567,8 +567,10 @@ def perturbed_settings(scene: Scene, p: Perturbation) -> tuple[Scene, Any]:
     changed = p.reltol_scale != 1.0 or p.max_step_s is not None or p.print_step_scale != 1.0
     if not changed:
         return scene, None
-    table = circuit.AVERAGED_PRESETS if scene.fidelity == "averaged" else circuit.PRESETS
-    base = table[scene.preset]
+    if scene.fidelity == "averaged":
+        base = circuit.AVERAGED_PRESETS[scene.preset]
+    else:  # the settings the unperturbed run has (Gear for accurate with the energy audit)
+        base = circuit.preset_of(scene)
     preset = dataclasses.replace(
         base,
         name=f"{base.name} ({p.name})",

@@ -118,8 +118,8 @@ def check(result: Result) -> list[Flag]:
                     Flag(
                         "ringing",
                         f"channel {k}: V_C alternates step to step over {run} time points: "
-                        "numerical ringing of the integrator (use Gear integration, the "
-                        "presets' method)",
+                        "numerical ringing of the integrator (Gear integration damps it: "
+                        "preset fast, or the recovery ladder's first rung)",
                     )
                 )
     cell = result.cell_energy_per_cycle_J

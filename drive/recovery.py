@@ -72,8 +72,9 @@ LADDER: tuple[Remedy, ...] = (
     ),
 )
 """The remedies in the order they are added. Cheapest and least intrusive first: Gear is
-the method of ``reference`` and ``fast``, the first rung's change for ``accurate``'s damped
-trapezoidal rule (and for decks a user wrote with trap); stepping
+the method of ``fast`` (and of ``accurate`` when the energy audit is asked for), the first
+rung's change for the trapezoidal rule of ``reference`` and ``accurate`` (and for decks a user
+wrote with trap); stepping
 the operating point costs nothing once it is found; a smaller step multiplies the points."""
 
 MAX_TRIES = 1 + len(LADDER)

@@ -46,8 +46,8 @@ at 112.5 V, -0.4 pC at 125 V). Its V_C then climbs slowly through the charge win
 (+54 mV, time constant 1.5 ms). The device models instead give a burst of +75 mV from the
 first ~35 pulses, while the rail is still high, and nothing after that. So the stroke
 comes out 10-21 % low. The device models do not settle this corner either: run to their
-own periodic state, they give V_C 112.8 V and 0.095 um at ``accurate`` (the preset the
-tables come from) and 123.5 V and 0.107 um at ``reference``. Above the ceiling the
+own periodic state, they give V_C 112.8 V and 0.095 um at ``accurate`` with Gear (the
+settings the tables come from, :data:`CHAR_PRESET`) and 123.5 V and 0.107 um at ``reference``. Above the ceiling the
 tabulated charge moves by 1-2 pC with the deck's companion instances or TMAX, while the
 stall is set by the leak of ~0.05 pC per PWM period.
 """

@@ -235,6 +235,7 @@ def test_the_open_loop_twin_delivers_the_regulated_charge_in_one_burst() -> None
     assert 150 < n < 300 < bench._most_pulses(sc) == 1453
 
 
+@pytest.mark.ngspice  # cell-3.0V's reduced tables are not shipped: a fresh cache makes them
 def test_twins_are_skipped_where_the_regulation_cuts_no_pulse_and_in_quick() -> None:
     scenes = bench.bench_scenes(False)
     flat = {"cell-3.0V": scenes["cell-3.0V"]}  # V_C stalls near 125 V: every pulse fires
