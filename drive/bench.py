@@ -954,6 +954,15 @@ def _pct(v: float | None, scale: float = 100.0, fmt: str = ".3f") -> str:
     return f"{v * scale:{fmt}}"
 
 
+def _change_cells(values: dict[str, Any], limits: dict[str, float]) -> str:
+    """The deficit, V_C peak and stroke cells of a convergence table: each change beside its
+    limit (a tenth of the accurate budget), joined by the table's separators."""
+    return " | ".join(
+        f"{_pct(values[c], scale, '.4f')} (≤ {limits[c] * scale:g})"
+        for c, scale in zip(ERROR_COLUMNS, (1.0, 100.0, 100.0), strict=True)
+    )
+
+
 def readme_text(
     rows: list[dict[str, Any]],
     rung_list: list[dict[str, Any]],
@@ -1080,11 +1089,7 @@ def readme_text(
         peak = ref_row.get("v_c_peak_V")
         lines.append(
             f"| {t['scene']} | {t['variant']} | {'' if peak is None else f'{peak:.2f}'} | "
-            f"{_pct(v['err_charge_deficit_pp'], 1.0, '.4f')} "
-            f"(≤ {lim['err_charge_deficit_pp']:g}) | {_pct(v['err_v_c_peak_rel'], 100, '.4f')} "
-            f"(≤ {lim['err_v_c_peak_rel'] * 100:g}) | "
-            f"{_pct(v['err_stroke_floored'], 100, '.4f')} "
-            f"(≤ {lim['err_stroke_floored'] * 100:g}) | {walls} | {verdict} |"
+            f"{_change_cells(v, lim)} | {walls} | {verdict} |"
         )
     twinned = {t["scene"] for t in twins}
     own = [c for c in conv if c["scene"] not in twinned]
@@ -1132,11 +1137,7 @@ def readme_text(
     for c in conv:
         v, lim, fl = c["values"], c["limits"], c["floor"]
         lines.append(
-            f"| {c['scene']} | {_pct(v['err_charge_deficit_pp'], 1.0, '.4f')} "
-            f"(≤ {lim['err_charge_deficit_pp']:g}) | {_pct(v['err_v_c_peak_rel'], 100, '.4f')} "
-            f"(≤ {lim['err_v_c_peak_rel'] * 100:g}) | "
-            f"{_pct(v['err_stroke_floored'], 100, '.4f')} "
-            f"(≤ {lim['err_stroke_floored'] * 100:g}) | {c['verdict']} | "
+            f"| {c['scene']} | {_change_cells(v, lim)} | {c['verdict']} | "
             f"{_pct(fl['err_charge_deficit_pp'], 1.0, '.4f')} pp / "
             f"{_pct(fl['err_v_c_peak_rel'], 100, '.4f')} % / "
             f"{_pct(fl['err_stroke_floored'], 100, '.4f')} % |"

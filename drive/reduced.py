@@ -47,8 +47,8 @@ at 112.5 V, -0.4 pC at 125 V). Its V_C then climbs slowly through the charge win
 first ~35 pulses, while the rail is still high, and nothing after that. So the stroke
 comes out 10-21 % low. The device models do not settle this corner either: run to their
 own periodic state, they give V_C 112.8 V and 0.095 um at ``accurate`` with Gear (the
-settings the tables come from, :data:`CHAR_PRESET`) and 123.5 V and 0.107 um at ``reference``. Above the ceiling the
-tabulated charge moves by 1-2 pC with the deck's companion instances or TMAX, while the
+settings the tables come from, :data:`CHAR_PRESET`) and 123.5 V and 0.107 um at the Gear
+``reference`` of before 40de903. Above the ceiling the tabulated charge moves by 1-2 pC with the deck's companion instances or TMAX, while the
 stall is set by the leak of ~0.05 pC per PWM period.
 """
 
@@ -397,7 +397,8 @@ def _pulse_deck(scene: Scene, channel: Channel) -> tuple[str, list[_PulseInstanc
         ics.append(f"v(o{i})={inst.v0_V:.9g} v(c{i})={inst.v0_V:.9g}")
         saves += [f"v(o{i})", f"i(v.x{i}.vid)", f"i(v.x{i}.vip)", f"v(x{i}.s2)"]
     preset = CHAR_PRESET
-    tmax = period * CHAR_MAX_STEP_PER_PWM
+    assert preset.max_step_per_pwm is not None
+    tmax = period * preset.max_step_per_pwm
     stop = 2 * period + offset
     lines += [
         (
