@@ -47,6 +47,10 @@ class Attempt:
     recovery: recovery.Recovered | None = None
     """How ngspice got its answer (None for runs not in ngspice): the tries of the
     recovery ladder when the deck as built did not converge."""
+    start: str = ""
+    """Where a reduced-model run began (``"rest"``, ``"floor"``: the discharge floor of the
+    target, ``"given"``: a state passed in, ``"rest after floor"``: the floor guess failed
+    its first cycle); empty for ngspice runs, whose start the warm-up attempts say."""
 
     @property
     def recovered(self) -> bool:
@@ -231,6 +235,7 @@ class Result:
                         "raw_bytes": a.stats.raw_bytes,
                         "max_cycle_change": a.max_change,
                         "recovery": None if a.recovery is None else a.recovery.describe(),
+                        "start": a.start or None,
                     }
                     for a in self.attempts
                 ],

@@ -1244,10 +1244,41 @@ class _Run:
     wall_s: float
     characterisation_s: float
     characterised_now: bool
+    start: str = "rest"
+    """Where the cycle loop began: ``"rest"``, ``"given"`` (an initial state passed in),
+    ``"floor"`` (:func:`_floor_state`, the guess of a warm steady-state scene) or
+    ``"rest after floor"`` (the guess's first cycle was thrown away, its time is in
+    ``wall_s``)."""
 
 
 def _rest_state(model: _Channel) -> _State:
     return _State(0.0, 0.0, 0.0, model.v_idle_charge, True)
+
+
+FLOOR_REACH = 0.95
+"""Fraction of the target V_C must reach in the first cycle from :func:`_floor_state`
+for the guess to stand [1]. A regulated V_C peak lies within a pulse or two and the sense
+lag of the target (219 V for 220 V on the paper's scene); a flyback that stops well short
+of it (125 V on a 3.0 V cell) has a periodic cycle of its own, far from the guess."""
+
+
+def _floor_state(model: _Channel, target_V: float) -> _State:
+    """A guess of the periodic cycle's start of a regulated channel: V_C where the
+    tabulated quasi-static discharge leaves it after the discharge window when it starts at
+    the target (a regulated charge phase ends there), the output on the discharge path, the
+    comparator enabled.
+
+    From rest a run spends its first cycles climbing to the periodic state (1.4-2.1 ms of
+    Python a cycle); from this guess the steady-state test usually holds after two or three.
+    Where the flyback cannot lift V_C back to the target (its ceiling is below this floor,
+    e.g. a 3.0 V cell) the guess is far off: :func:`_run` sees it after one cycle and starts
+    again from rest.
+    """
+    f_top = float(np.interp(target_V, model.dis_vc, model.dis_f))
+    f_end = max(f_top - model.timing.discharge_on_s, 0.0)
+    v_c = float(np.interp(f_end, model.dis_f, model.dis_vc))
+    v_out = float(np.interp(v_c, model.dis_vc, model.dis_u))
+    return _State(v_out, v_c, v_out, model.v_idle_charge, True)
 
 
 def _join(blocks: list[tuple[int, np.ndarray]]) -> dict[str, np.ndarray]:
@@ -1270,7 +1301,14 @@ def _run(
     scene: Scene,
     progress: Progress | None,
     initial: dict[str, float] | None = None,
+    *,
+    from_floor: bool = True,
 ) -> _Run:
+    """The cycle loop of every channel of ``scene``.
+
+    Starts from ``initial`` when given, else from :func:`_floor_state` for a warm
+    steady-state scene (``from_floor``), else from rest.
+    """
     chz_cost = 0.0
     fresh = False
     models: dict[int, _Channel] = {}
@@ -1282,8 +1320,14 @@ def _run(
         models[ch.id] = _Channel(scene, ch, chz)
     start = time.perf_counter()
     states: dict[int, _State] = {}
+    guess = (
+        from_floor
+        and not initial
+        and scene.duration.mode == "steady_state"
+        and scene.duration.warm_start
+    )
     for k, model in models.items():
-        st = _rest_state(model)
+        st = _floor_state(model, scene.target_voltage_V) if guess else _rest_state(model)
         if initial:
             v_c = initial.get(f"vc{k}", 0.0)
             v_out = initial.get(f"out{k}", v_c)
@@ -1299,7 +1343,7 @@ def _run(
         limit = duration.cycles
     else:
         # from rest the first cycle is the start-up (the full run's warm-up cycle)
-        limit = duration.max_cycles + (0 if initial else 1)
+        limit = duration.max_cycles + (0 if initial or guess else 1)
     steady = False
     change: float | None = None
     period = scene.period_s
@@ -1331,6 +1375,25 @@ def _run(
                     model.timing.charge_window_s,
                 )
             )
+        if guess and j == 0:
+            # the guess assumed the charge lifts V_C back to the target: where the first
+            # cycle's peak stays short of it (the flyback's ceiling is below the target,
+            # the periodic cycle is not the regulated one), or the charge hardly lifts V_C
+            # while it sinks over the cycle (a ceiling below the floor), start from rest
+            sink = duration.tolerance * scene.target_voltage_V
+            for k, model in models.items():
+                first_cycle = metrics[k][0]
+                lift = first_cycle.v_c_peak_V - first_cycle.v_c_start_V
+                short = first_cycle.v_c_peak_V < FLOOR_REACH * scene.target_voltage_V
+                if short or (
+                    lift < model.ch.charge.hysteresis_V
+                    and states[k].v_c < first_cycle.v_c_start_V - sink
+                ):
+                    spent = time.perf_counter() - start
+                    again = _run(scene, progress, initial, from_floor=False)
+                    again.wall_s += spent
+                    again.start = "rest after floor"
+                    return again
         if j >= 1:
             change = max(
                 analysis.cycle_change(m[-1], m[-2], scene.target_voltage_V)
@@ -1341,7 +1404,8 @@ def _run(
                 break
     samples = {k: _join(b) for k, b in blocks.items()}
     wall = time.perf_counter() - start
-    return _Run(models, samples, metrics, states, steady, change, wall, chz_cost, fresh)
+    begun = "given" if initial else "floor" if guess else "rest"
+    return _Run(models, samples, metrics, states, steady, change, wall, chz_cost, fresh, begun)
 
 
 def _waveforms(scene: Scene, run: _Run) -> Waveforms:
@@ -1459,7 +1523,9 @@ def simulate(
     progress : callable, optional
         Receives one-line progress messages.
     initial_V : dict, optional
-        Start state in the form of :func:`periodic_state` (default: from rest).
+        Start state in the form of :func:`periodic_state` (default: a warm steady-state
+        scene starts from the discharge floor of the target, :func:`_floor_state`, others
+        from rest; ``attempts[-1].start`` says which).
 
     Returns
     -------
@@ -1511,6 +1577,7 @@ def simulate(
             run.change,
             "reduced",
             fidelity="reduced",
+            start=run.start,
         )
     )
     vbus = wave["v(vbus)"]

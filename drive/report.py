@@ -77,7 +77,12 @@ def header_lines(result: Result) -> list[str]:
     warm = [a for a in result.attempts if a.warm_up]
     if scene.fidelity == "reduced":
         engine_text = "reduced model (Python)"
-        start = ""
+        start = {
+            "rest": " from rest",
+            "given": " from a given state",
+            "floor": " from the discharge floor of the target",
+            "rest after floor": " from rest (a start from the discharge floor failed its first cycle)",
+        }.get(result.attempts[-1].start, "")
     else:
         engine_text = f"preset {scene.preset}, ngspice {last.ngspice_version}"
         if not warm:

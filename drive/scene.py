@@ -189,7 +189,9 @@ class Duration:
     """steady_state only: start ngspice from the periodic state of the reduced model (one
     cycle from rest at the ``fast`` preset where the reduced model cannot run), so no
     start-up is simulated at the scene's settings; a run that is not yet periodic continues
-    from where it ended. False: start from rest."""
+    from where it ended. The reduced model itself starts from the discharge floor of the
+    target (from rest where the flyback cannot lift V_C back to it). False: start from
+    rest."""
     tolerance: float = _f(
         2e-3,
         low=0.0,

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drive import reduced, scene
+from drive import reduced, report, scene
 
 SHORT = {
     "name": "short-reduced",
@@ -414,3 +414,87 @@ def test_shipped_tables_are_used_when_the_users_cache_is_empty(
     demo = scene.resolve("paper-demo")
     tables = reduced.characterise(demo, demo.active_channels[0])
     assert tables.cached and tables.cost_s > 0  # the cost of making them, when they were made
+
+
+# the warm start from the discharge floor ---------------------------------------------------
+def _steady(**duration: object) -> scene.Scene:
+    d = {"mode": "steady_state", "max_cycles": 12, "warm_start": True, **duration}
+    return scene.from_dict({**SHORT, "name": "steady-reduced", "duration": d})
+
+
+def _fake(monkeypatch: pytest.MonkeyPatch, sc: scene.Scene, **kw: float) -> None:
+    fake = _synthetic(sc, **kw)
+    monkeypatch.setattr(
+        reduced, "characterise", lambda *a, **k: dataclasses.replace(fake, cached=True)
+    )
+
+
+def test_floor_guess_is_the_target_less_the_discharge_windows_ramp() -> None:
+    """A constant 20 uA sink (the synthetic Q2) over the discharge window from the target:
+    V_C falls by I t / (C + C1); the output rides on V_C (no current in the electrode
+    resistance at the end of a quasi-static discharge, to within I R = 8 V)."""
+    sc = _steady()
+    model = _model(sc, q2_A=20e-6)
+    floor = reduced._floor_state(model, sc.target_voltage_V)
+    drop = 20e-6 * model.timing.discharge_on_s / (sc.load.capacitance_F + model.c_out)
+    assert 10.0 < drop < sc.target_voltage_V  # the test means something: a real ramp
+    assert floor.v_c == pytest.approx(sc.target_voltage_V - drop, rel=0.01)
+    assert floor.v_out == pytest.approx(floor.v_c, abs=20e-6 * sc.load.resistance_ohm * 1.01)
+    assert floor.enabled
+
+
+def test_a_run_from_the_floor_reaches_the_same_periodic_cycle_sooner(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The synthetic flyback's 2.2 V pulses dither V_C peak by ~1 % from cycle to cycle:
+    periodicity is asked to 1 % here (the scenes' 0.2 % would take either run to its cycle
+    limit on dither alone)."""
+    sc = _steady(tolerance=0.01)
+    _fake(monkeypatch, sc, q2_A=20e-6)
+    warm = reduced._run(sc, None)
+    cold = reduced._run(sc, None, from_floor=False)
+    assert warm.start == "floor" and cold.start == "rest"
+    assert warm.steady and cold.steady
+    n_warm, n_cold = len(warm.metrics[1]), len(cold.metrics[1])
+    assert n_warm == 2 and n_cold == 3  # from rest the first cycle is start-up
+    # the guess is where the periodic cycle starts, to within the dither (a regulated
+    # peak overshoots the target by a pulse, which the guess leaves out)
+    assert warm.metrics[1][0].v_c_start_V == pytest.approx(cold.metrics[1][-1].v_c_start_V, abs=3.0)
+    # both end within the periodicity tolerance of each other
+    tol = sc.duration.tolerance * sc.target_voltage_V
+    a, b = warm.metrics[1][-1], cold.metrics[1][-1]
+    assert a.v_c_peak_V == pytest.approx(b.v_c_peak_V, abs=2 * tol)
+    assert a.v_c_start_V == pytest.approx(b.v_c_start_V, abs=2 * tol)
+    assert a.charge_deficit(220.0) == pytest.approx(b.charge_deficit(220.0), abs=2 * tol / 220.0)
+    result = reduced.simulate(sc)
+    assert result.attempts[-1].start == "floor"
+    assert result.as_dict()["runs"][-1]["start"] == "floor"
+
+
+def test_fixed_runs_and_cold_scenes_start_from_rest(monkeypatch: pytest.MonkeyPatch) -> None:
+    _fake(monkeypatch, _steady(), q2_A=20e-6)
+    assert reduced._run(_steady(warm_start=False), None).start == "rest"
+    assert reduced._run(scene.from_dict(SHORT), None).start == "rest"
+    assert reduced._run(_steady(), None, {"vc1": 100.0}).start == "given"
+
+
+def test_a_flyback_that_cannot_lift_v_c_to_the_floor_starts_again_from_rest(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A flyback a hundredth of the synthetic one (80 pC a pulse: 0.13 V on 0.6 nF) lifts
+    V_C by 13 V in a charge window, to 191 V from the floor's 179 V, short of the 220 V
+    target, while Q2 sinks it by tens of volts: the guess's first cycle is thrown away, and
+    the run is the run from rest."""
+    sc = _steady(max_cycles=4)
+    _fake(monkeypatch, sc, q_scale=0.01, q2_A=20e-6)
+    run = reduced._run(sc, None)
+    cold = reduced._run(sc, None, from_floor=False)
+    assert run.start == "rest after floor"
+    got = [(c.v_c_start_V, c.v_c_peak_V) for c in run.metrics[1]]
+    want = [(c.v_c_start_V, c.v_c_peak_V) for c in cold.metrics[1]]
+    assert got == want
+    assert max(p for _, p in got) < 0.5 * sc.target_voltage_V  # far below the floor guess
+    result = reduced.simulate(dataclasses.replace(sc, fidelity="reduced"))
+    assert "from rest (a start from the discharge floor failed its first cycle)" in "\n".join(
+        report.header_lines(result)
+    )
