@@ -1599,8 +1599,15 @@ def simulate(
 def periodic_state(scene: Scene, *, progress: Progress | None = None) -> dict[str, float]:
     """Node voltages at the start of a periodic cycle, from a reduced run to steady state,
     in the form of ``Simulation._end_state`` (``vcK``, ``outK``, ``xK.sn`` [V]): the
-    initial condition of a warm-started ngspice run."""
-    run = _run(scene, progress)
+    initial condition of a warm-started ngspice run.
+
+    The run starts from rest, not from :func:`_floor_state`: it costs milliseconds against
+    the seconds of the ngspice run it starts, and the device-level results (and the golden
+    cases' gold) keep the warm start they were made with. From the floor the state differs
+    within the periodicity tolerance, which moved a golden discharge residual of the
+    three-channel case by 1.5e-4 V (1.7e-4 of it, tolerance 1e-4).
+    """
+    run = _run(scene, progress, from_floor=False)
     state: dict[str, float] = {}
     for k, st in run.states.items():
         state[f"vc{k}"] = st.v_c

@@ -476,6 +476,9 @@ def test_fixed_runs_and_cold_scenes_start_from_rest(monkeypatch: pytest.MonkeyPa
     assert reduced._run(_steady(warm_start=False), None).start == "rest"
     assert reduced._run(scene.from_dict(SHORT), None).start == "rest"
     assert reduced._run(_steady(), None, {"vc1": 100.0}).start == "given"
+    # the warm start of ngspice runs comes from rest (device results keep their start)
+    cold = reduced._run(_steady(), None, from_floor=False)
+    assert reduced.periodic_state(_steady())["vc1"] == cold.states[1].v_c
 
 
 def test_a_flyback_that_cannot_lift_v_c_to_the_floor_starts_again_from_rest(
