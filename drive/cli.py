@@ -314,7 +314,7 @@ def run(
 @click.option(
     "--quick",
     is_flag=True,
-    help="A small grid (two short scenes, a few skips, two scaling points): under 2 minutes.",
+    help="A small grid (two short scenes, a few skips, two scaling points): under 3 minutes (2.5 min on 2 cores).",
 )
 @click.option(
     "--out",
