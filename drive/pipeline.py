@@ -50,7 +50,9 @@ class Attempt:
     start: str = ""
     """Where a reduced-model run began (``"rest"``, ``"floor"``: the discharge floor of the
     target, ``"given"``: a state passed in, ``"rest after floor"``: the floor guess failed
-    its first cycle); empty for ngspice runs, whose start the warm-up attempts say."""
+    its first cycle, whose time and steps are counted here but not its cycle); empty for
+    ngspice runs, whose start the warm-up attempts say (the reduced warm-up of an ngspice
+    run is a run from rest)."""
 
     @property
     def recovered(self) -> bool:
@@ -510,6 +512,7 @@ class Simulation:
                     "",
                     warm_up=True,
                     fidelity="reduced",
+                    start="rest",
                 )
             )
             self.progress(f"warm start: periodic state of the reduced model ({wall:.2f} s)")

@@ -1247,8 +1247,8 @@ class _Run:
     start: str = "rest"
     """Where the cycle loop began: ``"rest"``, ``"given"`` (an initial state passed in),
     ``"floor"`` (:func:`_floor_state`, the guess of a warm steady-state scene) or
-    ``"rest after floor"`` (the guess's first cycle was thrown away, its time is in
-    ``wall_s``)."""
+    ``"rest after floor"`` (the guess's first cycle was thrown away; its time is in
+    ``wall_s`` and its PWM slots in the channels' ``steps``, it is not in ``metrics``)."""
 
 
 def _rest_state(model: _Channel) -> _State:
@@ -1268,11 +1268,16 @@ def _floor_state(model: _Channel, target_V: float) -> _State:
     the target (a regulated charge phase ends there), the output on the discharge path, the
     comparator enabled.
 
+    It is the state at Q2's turn-off taken as the state at the next cycle's start: the
+    stretch with Q2 off before it, the leakage there, the charge C1 shares with the DEA as
+    Q2 turns on (:meth:`_Channel._quasi_static`) and the regulated peak's overshoot of the
+    target are left out. A guess only: the cycles run from it decide.
+
     From rest a run spends its first cycles climbing to the periodic state (1.4-2.1 ms of
     Python a cycle); from this guess the steady-state test usually holds after two or three.
-    Where the flyback cannot lift V_C back to the target (its ceiling is below this floor,
-    e.g. a 3.0 V cell) the guess is far off: :func:`_run` sees it after one cycle and starts
-    again from rest.
+    Where the flyback cannot lift V_C back to the target (a 3.0 V cell: V_C stalls near
+    125 V) the guess is far off: :func:`_run` sees it after one cycle and starts again from
+    rest (:func:`_guess_failed`).
     """
     f_top = float(np.interp(target_V, model.dis_vc, model.dis_f))
     f_end = max(f_top - model.timing.discharge_on_s, 0.0)
@@ -1307,7 +1312,8 @@ def _run(
     """The cycle loop of every channel of ``scene``.
 
     Starts from ``initial`` when given, else from :func:`_floor_state` for a warm
-    steady-state scene (``from_floor``), else from rest.
+    steady-state scene whose channels all regulate (``from_floor``; a burst's charge does
+    not end at the target), else from rest.
     """
     chz_cost = 0.0
     fresh = False
@@ -1319,93 +1325,140 @@ def _run(
             fresh = True
         models[ch.id] = _Channel(scene, ch, chz)
     start = time.perf_counter()
-    states: dict[int, _State] = {}
+    duration = scene.duration
+    given = initial is not None
     guess = (
         from_floor
-        and not initial
-        and scene.duration.mode == "steady_state"
-        and scene.duration.warm_start
+        and not given
+        and duration.mode == "steady_state"
+        and duration.warm_start
+        and all(ch.charge.mode == "regulate" for ch in scene.active_channels)
     )
+    begun = "given" if given else "floor" if guess else "rest"
+    while True:
+        states = _start_states(scene, models, initial, guess)
+        records: dict[int, list[float]] = {k: [] for k in models}
+        blocks: dict[int, list[tuple[int, np.ndarray]]] = {k: [] for k in models}
+        metrics: dict[int, list[CycleMetrics]] = {k: [] for k in models}
+        if duration.mode == "fixed":
+            limit = duration.cycles
+        else:
+            # from rest the first cycle is the start-up (the full run's warm-up cycle); the
+            # floor guess's first cycle is a guess too
+            limit = duration.max_cycles + (0 if given else 1)
+        steady = False
+        change: float | None = None
+        period = scene.period_s
+        retry = False
+        for j in range(limit):
+            for k, model in models.items():
+                rec = records[k]
+                t0 = model.timing.start_s + j * period
+                first = len(rec) // _WIDTH
+                if first and rec[-_WIDTH] >= t0:
+                    first -= 1
+                states[k], _ = model.run_cycle(states[k], t0, rec)
+                rows = _rows(rec[first * _WIDTH :])
+                blocks[k].append((first, rows))
+                # strided columns: cycle_metrics copies what it keeps (window), so its
+                # figures are those of contiguous arrays
+                wave = Waveforms(
+                    rows[:, 0],
+                    {
+                        f"v(vc{k})": rows[:, 2],
+                        "v(vbus)": rows[:, 4],
+                        f"i(v.x{k}.vip)": rows[:, 5],
+                    },
+                )
+                metrics[k].append(
+                    analysis.cycle_metrics(
+                        wave,
+                        k,
+                        t0,
+                        period,
+                        j,
+                        scene.target_voltage_V,
+                        scene.load.capacitance_F,
+                        model.timing.charge_window_s,
+                    )
+                )
+            if guess and j == 0 and _guess_failed(scene, models, metrics, states):
+                retry = True
+                break
+            if j >= 1:
+                change = max(
+                    analysis.cycle_change(m[-1], m[-2], scene.target_voltage_V)
+                    for m in metrics.values()
+                )
+                if duration.mode == "steady_state" and change <= duration.tolerance:
+                    steady = True
+                    break
+        if not retry:
+            break
+        # start again from rest; the thrown-away cycle's time and PWM slots stay counted
+        guess = False
+        begun = "rest after floor"
+    samples = {k: _join(b) for k, b in blocks.items()}
+    wall = time.perf_counter() - start
+    return _Run(
+        models,
+        samples,
+        metrics,
+        states,
+        steady,
+        change,
+        wall,
+        chz_cost,
+        fresh,
+        begun,
+    )
+
+
+def _start_states(
+    scene: Scene,
+    models: dict[int, _Channel],
+    initial: dict[str, float] | None,
+    guess: bool,
+) -> dict[int, _State]:
+    """Each channel's state at the run's start: ``initial`` when given (``vcK``, ``outK``,
+    ``xK.sn`` [V]), else the floor guess, else rest."""
+    states: dict[int, _State] = {}
     for k, model in models.items():
         st = _floor_state(model, scene.target_voltage_V) if guess else _rest_state(model)
-        if initial:
+        if initial is not None:
             v_c = initial.get(f"vc{k}", 0.0)
             v_out = initial.get(f"out{k}", v_c)
             st = _State(v_out, v_c, initial.get(f"x{k}.sn", v_out), st.v_bus, True)
             vt = scene.target_voltage_V
             st.enabled = st.v_sn < vt - model.ch.charge.hysteresis_V
         states[k] = st
-    records: dict[int, list[float]] = {k: [] for k in models}
-    blocks: dict[int, list[tuple[int, np.ndarray]]] = {k: [] for k in models}
-    metrics: dict[int, list[CycleMetrics]] = {k: [] for k in models}
-    duration = scene.duration
-    if duration.mode == "fixed":
-        limit = duration.cycles
-    else:
-        # from rest the first cycle is the start-up (the full run's warm-up cycle)
-        limit = duration.max_cycles + (0 if initial or guess else 1)
-    steady = False
-    change: float | None = None
-    period = scene.period_s
-    for j in range(limit):
-        for k, model in models.items():
-            rec = records[k]
-            t0 = model.timing.start_s + j * period
-            first = len(rec) // _WIDTH
-            if first and rec[-_WIDTH] >= t0:
-                first -= 1
-            states[k], _ = model.run_cycle(states[k], t0, rec)
-            rows = _rows(rec[first * _WIDTH :])
-            blocks[k].append((first, rows))
-            # strided columns: cycle_metrics copies what it keeps (window), so its figures
-            # are those of contiguous arrays
-            wave = Waveforms(
-                rows[:, 0],
-                {f"v(vc{k})": rows[:, 2], "v(vbus)": rows[:, 4], f"i(v.x{k}.vip)": rows[:, 5]},
-            )
-            metrics[k].append(
-                analysis.cycle_metrics(
-                    wave,
-                    k,
-                    t0,
-                    period,
-                    j,
-                    scene.target_voltage_V,
-                    scene.load.capacitance_F,
-                    model.timing.charge_window_s,
-                )
-            )
-        if guess and j == 0:
-            # the guess assumed the charge lifts V_C back to the target: where the first
-            # cycle's peak stays short of it (the flyback's ceiling is below the target,
-            # the periodic cycle is not the regulated one), or the charge hardly lifts V_C
-            # while it sinks over the cycle (a ceiling below the floor), start from rest
-            sink = duration.tolerance * scene.target_voltage_V
-            for k, model in models.items():
-                first_cycle = metrics[k][0]
-                lift = first_cycle.v_c_peak_V - first_cycle.v_c_start_V
-                short = first_cycle.v_c_peak_V < FLOOR_REACH * scene.target_voltage_V
-                if short or (
-                    lift < model.ch.charge.hysteresis_V
-                    and states[k].v_c < first_cycle.v_c_start_V - sink
-                ):
-                    spent = time.perf_counter() - start
-                    again = _run(scene, progress, initial, from_floor=False)
-                    again.wall_s += spent
-                    again.start = "rest after floor"
-                    return again
-        if j >= 1:
-            change = max(
-                analysis.cycle_change(m[-1], m[-2], scene.target_voltage_V)
-                for m in metrics.values()
-            )
-            if duration.mode == "steady_state" and change <= duration.tolerance:
-                steady = True
-                break
-    samples = {k: _join(b) for k, b in blocks.items()}
-    wall = time.perf_counter() - start
-    begun = "given" if initial else "floor" if guess else "rest"
-    return _Run(models, samples, metrics, states, steady, change, wall, chz_cost, fresh, begun)
+    return states
+
+
+def _guess_failed(
+    scene: Scene,
+    models: dict[int, _Channel],
+    metrics: dict[int, list[CycleMetrics]],
+    states: dict[int, _State],
+) -> bool:
+    """True when the first cycle from :func:`_floor_state` shows the guess does not hold
+    for some channel.
+
+    The guess assumed the charge lifts V_C back to the target. It fails where the first
+    cycle's V_C peak stays short of :data:`FLOOR_REACH` of the target (the flyback's ceiling
+    is below the target: the periodic cycle is not the regulated one), or where the charge
+    lifts V_C by less than the hysteresis while V_C sinks over the cycle by more than the
+    periodicity tolerance (a ceiling below the floor).
+    """
+    sink = scene.duration.tolerance * scene.target_voltage_V
+    for k, model in models.items():
+        first_cycle = metrics[k][0]
+        lift = first_cycle.v_c_peak_V - first_cycle.v_c_start_V
+        if first_cycle.v_c_peak_V < FLOOR_REACH * scene.target_voltage_V:
+            return True
+        if lift < model.ch.charge.hysteresis_V and states[k].v_c < first_cycle.v_c_start_V - sink:
+            return True
+    return False
 
 
 def _waveforms(scene: Scene, run: _Run) -> Waveforms:

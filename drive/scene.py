@@ -189,8 +189,9 @@ class Duration:
     """steady_state only: start ngspice from the periodic state of the reduced model (one
     cycle from rest at the ``fast`` preset where the reduced model cannot run), so no
     start-up is simulated at the scene's settings; a run that is not yet periodic continues
-    from where it ended. The reduced model itself starts from the discharge floor of the
-    target (from rest where the flyback cannot lift V_C back to it). False: start from
+    from where it ended. A run at the reduced level (Python) of a regulated scene starts
+    from the discharge floor of the target instead (from rest where the flyback cannot lift
+    V_C back to it); the ngspice warm state is still found from rest. False: start from
     rest."""
     tolerance: float = _f(
         2e-3,

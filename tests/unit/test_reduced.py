@@ -431,15 +431,17 @@ def _fake(monkeypatch: pytest.MonkeyPatch, sc: scene.Scene, **kw: float) -> None
 
 def test_floor_guess_is_the_target_less_the_discharge_windows_ramp() -> None:
     """A constant 20 uA sink (the synthetic Q2) over the discharge window from the target:
-    V_C falls by I t / (C + C1); the output rides on V_C (no current in the electrode
-    resistance at the end of a quasi-static discharge, to within I R = 8 V)."""
+    V_C falls by I t / (C + C1); on the quasi-static path the sink's current flows through
+    the electrode resistance, so the output sits I R = 8.2 V below V_C."""
     sc = _steady()
     model = _model(sc, q2_A=20e-6)
     floor = reduced._floor_state(model, sc.target_voltage_V)
     drop = 20e-6 * model.timing.discharge_on_s / (sc.load.capacitance_F + model.c_out)
     assert 10.0 < drop < sc.target_voltage_V  # the test means something: a real ramp
     assert floor.v_c == pytest.approx(sc.target_voltage_V - drop, rel=0.01)
-    assert floor.v_out == pytest.approx(floor.v_c, abs=20e-6 * sc.load.resistance_ohm * 1.01)
+    assert floor.v_c - floor.v_out == pytest.approx(20e-6 * sc.load.resistance_ohm, rel=1e-3)
+    assert floor.v_sn == floor.v_out
+    assert floor.v_bus == model.v_idle_charge
     assert floor.enabled
 
 
@@ -501,3 +503,58 @@ def test_a_flyback_that_cannot_lift_v_c_to_the_floor_starts_again_from_rest(
     assert "from rest (a start from the discharge floor failed its first cycle)" in "\n".join(
         report.header_lines(result)
     )
+
+
+def test_a_flyback_that_hardly_lifts_v_c_while_it_sinks_starts_again_from_rest(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A 0.2 ms discharge takes V_C only 6.7 V below the target (the floor at 97 % of it),
+    and a flyback of 4 pC a pulse lifts it by ~0.7 V a charge window, under the 1 V
+    hysteresis, while the discharge sinks it: the second test of the guess throws it away.
+    The tables' cost is still reported (the tables are made once, before the cycles)."""
+    sc = _steady(max_cycles=3)
+    sc = dataclasses.replace(
+        sc,
+        channels=tuple(
+            dataclasses.replace(ch, discharge=dataclasses.replace(ch.discharge, on_time_s=0.2e-3))
+            for ch in sc.channels
+        ),
+    )
+    fake = dataclasses.replace(_synthetic(sc, q_scale=0.0005, q2_A=20e-6), cost_s=1.5)
+    monkeypatch.setattr(reduced, "characterise", lambda *a, **k: fake)
+    model = _model(sc, q2_A=20e-6)
+    floor = reduced._floor_state(model, sc.target_voltage_V)
+    assert floor.v_c > reduced.FLOOR_REACH * sc.target_voltage_V  # not the first test
+    run = reduced._run(sc, None)
+    assert run.start == "rest after floor"
+    assert run.characterised_now and run.characterisation_s == 1.5
+    cold = reduced._run(sc, None, from_floor=False)
+    assert [c.v_c_peak_V for c in run.metrics[1]] == [c.v_c_peak_V for c in cold.metrics[1]]
+
+
+def test_a_floor_start_with_one_cycle_allowed_can_still_be_steady(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The steady test compares two cycles: max_cycles = 1 from the floor runs two (from
+    rest, too, the first cycle is not counted against the limit)."""
+    sc = _steady(cycles=1, max_cycles=1, tolerance=0.01)
+    _fake(monkeypatch, sc, q2_A=20e-6)
+    run = reduced._run(sc, None)
+    assert run.start == "floor"
+    assert len(run.metrics[1]) == 2 and run.steady
+
+
+def test_bursts_start_from_rest(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A burst's charge does not end at the target: no floor guess."""
+    sc = _steady()
+    sc = dataclasses.replace(
+        sc,
+        channels=tuple(
+            dataclasses.replace(
+                ch, charge=dataclasses.replace(ch.charge, mode="burst", burst_pulses=40)
+            )
+            for ch in sc.channels
+        ),
+    )
+    _fake(monkeypatch, sc, q2_A=20e-6)
+    assert reduced._run(sc, None).start == "rest"
