@@ -39,6 +39,7 @@ tensioner: ``λ_y = l_a_y / L_a_y``.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -217,8 +218,11 @@ def tensioner_force(
 
 
 # Force balance ---------------------------------------------------------------
+@functools.lru_cache(maxsize=64)
 def _locking_length_m(params: TSDEAParameters) -> float:
-    """The layer length at which the Gent denominator reaches zero [m]."""
+    """The layer length at which the Gent denominator reaches zero [m] (memoised: each
+    force balance needs it, 65 of them for an oscillator's static table; the parameters
+    are frozen)."""
     lx = params.prestretch_x
 
     def denom(ly: float) -> float:

@@ -271,3 +271,17 @@ def test_twin_convergence_holds_the_halving_to_a_tenth_of_the_budgets() -> None:
     # the twins' rows are no grid runs: no errors are filled into them, no rung is made
     bench.fill_errors(rows)
     assert "err_v_c_peak_rel" not in rows[0] and bench.rungs(rows) == []
+
+
+def test_the_reduced_models_first_runs_are_reported_against_accurate() -> None:
+    rows = grid()
+    for r in rows:
+        if r["fidelity"] == "reduced":
+            r["first_run_s"] = 0.04 if r["scene"] == "a" else 0.025
+    text = bench._first_runs(rows)
+    # a: 10 s / 40 ms = 250x (the worst), b: 10 s / 25 ms = 400x
+    assert "250x faster than `accurate` at worst (a, 40.0 ms)" in text
+    assert "median 400x" in text
+    for r in rows:
+        r.pop("first_run_s", None)
+    assert "no first run recorded" in bench._first_runs(rows)
