@@ -77,3 +77,29 @@ def test_characterisation_is_cached_once_for_both(
     for _, red in runs.values():
         assert red.attempts[-1].stats.ngspice_version == "reduced model"
         assert red.attempts[-1].stats.wall_s < 1.0
+
+
+def test_a_floor_start_reaches_the_periodic_cycle_of_ngspice(private_cache: Path) -> None:
+    """A warm steady-state scene: the reduced run starts from the discharge floor of the
+    target, ngspice from the reduced model's periodic state found from rest; their periodic
+    cycles agree within the reduced level's budgets. (At 120 Hz: at 250 Hz, far above the
+    resonance, the reduced stroke of the 2.2 um ripple is 2.05 % low from the floor and from
+    rest alike, 2.200 and 2.196 um against ngspice's 2.246 um.)"""
+    data = {
+        **SCENES["short-120Hz"],
+        "name": "short-120Hz-steady",
+        "duration": {"mode": "steady_state", "cycles": 1, "max_cycles": 4, "warm_start": True},
+    }
+    sc = scene.from_dict(data)
+    red = reduced.simulate(sc)
+    assert red.attempts[-1].start == "floor"
+    assert red.steady_state and red.cycles_simulated <= 3
+    full = Simulation(sc).run()
+    assert full.steady_state
+    f, r = full.channels[0], red.channels[0]
+    target = sc.target_voltage_V
+    assert 100 * abs(r.final.charge_deficit(target) - f.final.charge_deficit(target)) <= 1.0
+    assert r.final.v_c_peak_V == pytest.approx(f.final.v_c_peak_V, rel=0.02)
+    assert r.final.v_c_start_V == pytest.approx(f.final.v_c_start_V, abs=0.02 * target)
+    assert f.stroke_pp_m is not None and r.stroke_pp_m is not None
+    assert r.stroke_pp_m == pytest.approx(f.stroke_pp_m, rel=0.02)
