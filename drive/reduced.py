@@ -1273,8 +1273,9 @@ def _floor_state(model: _Channel, target_V: float) -> _State:
     Q2 turns on (:meth:`_Channel._quasi_static`) and the regulated peak's overshoot of the
     target are left out. A guess only: the cycles run from it decide.
 
-    From rest a run spends its first cycles climbing to the periodic state (1.4-2.1 ms of
-    Python a cycle); from this guess the steady-state test usually holds after two or three.
+    From rest a run spends its first cycles climbing to the periodic state (0.8-1.8 ms of
+    Python a cycle in the bench at 7b02442); from this guess the steady-state test held
+    after two or three cycles on every bench scene it stood for.
     Where the flyback cannot lift V_C back to the target (a 3.0 V cell: V_C stalls near
     125 V) the guess is far off: :func:`_run` sees it after one cycle and starts again from
     rest (:func:`_guess_failed`).
@@ -1335,20 +1336,20 @@ def _run(
         and all(ch.charge.mode == "regulate" for ch in scene.active_channels)
     )
     begun = "given" if given else "floor" if guess else "rest"
+    if duration.mode == "fixed":
+        limit = duration.cycles
+    else:
+        # from rest the first cycle is the start-up (the full run's warm-up cycle); the
+        # floor guess's first cycle is a guess too
+        limit = duration.max_cycles + (0 if given else 1)
+    period = scene.period_s
     while True:
         states = _start_states(scene, models, initial, guess)
         records: dict[int, list[float]] = {k: [] for k in models}
         blocks: dict[int, list[tuple[int, np.ndarray]]] = {k: [] for k in models}
         metrics: dict[int, list[CycleMetrics]] = {k: [] for k in models}
-        if duration.mode == "fixed":
-            limit = duration.cycles
-        else:
-            # from rest the first cycle is the start-up (the full run's warm-up cycle); the
-            # floor guess's first cycle is a guess too
-            limit = duration.max_cycles + (0 if given else 1)
         steady = False
         change: float | None = None
-        period = scene.period_s
         retry = False
         for j in range(limit):
             for k, model in models.items():
