@@ -1658,8 +1658,9 @@ def periodic_state(scene: Scene, *, progress: Progress | None = None) -> dict[st
     The run starts from rest, not from :func:`_floor_state`: it costs milliseconds against
     the seconds of the ngspice run it starts, and the device-level results (and the golden
     cases' gold) keep the warm start they were made with. From the floor the state differs
-    within the periodicity tolerance, which moved a golden discharge residual of the
-    three-channel case by 1.5e-4 V (1.7e-4 of it, tolerance 1e-4).
+    within the periodicity tolerance, which moved the golden discharge residual of the
+    three-channel case (a fraction of V_C, 0.8674) by 1.5e-4, 1.7e-4 of it (tolerance 1e-4
+    of it).
     """
     run = _run(scene, progress, from_floor=False)
     state: dict[str, float] = {}
