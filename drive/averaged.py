@@ -88,7 +88,7 @@ from dataclasses import dataclass
 import numpy as np
 from PySpice.Spice.Netlist import Circuit
 
-from drive import circuit, parts, reduced
+from drive import circuit, deckguard, parts, reduced
 from drive.scene import Channel, Scene
 
 REGULATION_BAND_V = 0.01
@@ -440,7 +440,7 @@ def build_deck(
     ``initial_V`` as for :func:`drive.circuit.build_deck`; only the ``vck`` and ``outk``
     entries apply (this level has no sense node)."""
     preset = preset or circuit.AVERAGED_PRESETS[scene.preset]
-    c = Circuit(f"drive-sim {scene.name} (averaged)")
+    c = Circuit(f"drive-sim {deckguard.comment_text(scene.name)} (averaged)")
     circuit.add_supply(c, scene)
     subckts: list[str] = []
     for ch in scene.active_channels:
@@ -460,7 +460,7 @@ def build_deck(
         )
     header = [
         title,
-        f"* scene {scene.name}: {scene.description}",
+        deckguard.comment_line(f"scene {scene.name}: {scene.description}"),
         (
             f"* {cycles} cycles at {scene.actuation_frequency_Hz:g} Hz, averaged level, "
             f"preset {preset.name}"

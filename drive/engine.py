@@ -21,6 +21,7 @@ import shutil
 import signal
 import subprocess
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,12 +29,17 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from drive import deckguard
 from drive.errors import DriveError
 
 NGSPICE = "ngspice"
 
 POLL_S = 0.25
 """How often a waiting run wakes to let Python act on signals [s]."""
+
+_LIVE: dict[int, Path] = {}
+"""The ngspice runs of this process: process group id -> its temporary folder."""
+_LIVE_LOCK = threading.Lock()
 
 
 class NgspiceError(DriveError):
@@ -50,6 +56,10 @@ class ConvergenceError(NgspiceError):
 
 class NgspiceTimeout(NgspiceError):
     """The run exceeded its time budget and was ended."""
+
+
+class RawFileError(NgspiceError):
+    """ngspice's raw file is cut short or malformed (a full disk or TMPDIR, a killed run)."""
 
 
 @dataclass(frozen=True)
@@ -95,8 +105,29 @@ def read_raw(path: Path) -> RawData:
 
     Vector names are lower-cased, as ngspice prints them (``v(out)``,
     ``i(v.x1.vip)``, ``time``).
+
+    Raises
+    ------
+    RawFileError
+        When the file cannot be read, or is cut short or malformed anywhere.
     """
-    blob = Path(path).read_bytes()
+    try:
+        blob = Path(path).read_bytes()
+    except OSError as err:
+        raise RawFileError(f"cannot read ngspice's raw file {path}: {err.strerror}") from None
+    try:
+        return _parse_raw(blob, path)
+    except RawFileError:
+        raise
+    except (ValueError, KeyError, IndexError, TypeError) as err:
+        raise RawFileError(
+            f"ngspice's raw file {path} ({len(blob)} bytes) is cut short or malformed "
+            f"({err}); a full disk or TMPDIR does this: free some space and rerun"
+        ) from None
+
+
+def _parse_raw(blob: bytes, path: Path) -> RawData:
+    """The body of :func:`read_raw`: any lookup or conversion that fails raises."""
     header: dict[str, str] = {}
     names: list[str] = []
     units: list[str] = []
@@ -123,7 +154,11 @@ def read_raw(path: Path) -> RawData:
             in_vars = True
         elif key in ("Binary", "Values"):
             if "complex" in header.get("Flags", ""):
-                raise NgspiceError(f"{path}: complex data is not supported here")
+                raise RawFileError(f"{path}: complex data is not supported here")
+            if n_vars < 1 or n_points < 0 or len(names) != n_vars:
+                raise RawFileError(
+                    f"{path}: the header names {len(names)} of {n_vars} vectors, {n_points} points"
+                )
             if key == "Binary":
                 values = np.frombuffer(blob, dtype="<f8", count=n_vars * n_points, offset=pos)
             else:
@@ -132,7 +167,7 @@ def read_raw(path: Path) -> RawData:
                     [float(t) for k, t in enumerate(tokens) if k % (n_vars + 1) != 0], dtype=float
                 )
             if values.size != n_vars * n_points:
-                raise NgspiceError(
+                raise RawFileError(
                     f"{path}: raw file holds {values.size} values, header says "
                     f"{n_vars} x {n_points}"
                 )
@@ -206,29 +241,47 @@ def run_deck(deck: str, *, timeout_s: float = 600.0, keep_dir: Path | None = Non
     Parameters
     ----------
     deck : str
-        A complete, self-contained netlist ending in ``.end`` (any ``.include`` must use an
-        absolute path: the deck runs in a private temporary folder).
+        A complete, self-contained netlist ending in ``.end``, the model files inlined:
+        :func:`drive.deckguard.check_deck` refuses ``.include``, ``.control`` and the rest
+        before ngspice starts.
     timeout_s : float
         Wall-time budget [s]; past it the process group is killed and
         :class:`NgspiceTimeout` raised.
     keep_dir : Path, optional
         When given, the deck and the log are copied there (the raw file is not).
     """
+    deckguard.check_deck(deck)  # no command, no file read: before anything starts
     version = ngspice_version()  # raises NgspiceMissing with the install hint
     exe = shutil.which(NGSPICE)
     assert exe is not None
+    try:
+        return _run(exe, version, deck, timeout_s, keep_dir)
+    except OSError as err:
+        where = f" ({err.filename})" if err.filename else ""
+        raise NgspiceError(
+            f"cannot run ngspice: {err.strerror or err}{where}; the temporary folder is "
+            f"{tempfile.gettempdir()} (set TMPDIR to a folder with free space)"
+        ) from None
+
+
+def _run(exe: str, version: str, deck: str, timeout_s: float, keep_dir: Path | None) -> RunOutput:
+    """:func:`run_deck` once its checks have passed."""
     with tempfile.TemporaryDirectory(prefix="drive-sim-") as tmp:
         work = Path(tmp)
         (work / "deck.cir").write_text(deck if deck.endswith("\n") else deck + "\n")
         start = time.perf_counter()
         proc = subprocess.Popen(
-            [str(exe), "-b", "-r", "out.raw", "deck.cir"],
+            # -n: no .spiceinit from the working or the home folder, so a run depends on
+            # the deck alone
+            [str(exe), "-n", "-b", "-r", "out.raw", "deck.cir"],
             cwd=work,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
             start_new_session=True,
         )
+        with _LIVE_LOCK:
+            _LIVE[proc.pid] = work
         deadline = time.monotonic() + timeout_s
         try:
             while True:
@@ -250,6 +303,9 @@ def run_deck(deck: str, *, timeout_s: float = 600.0, keep_dir: Path | None = Non
         except BaseException:
             _kill(proc)
             raise
+        finally:
+            with _LIVE_LOCK:
+                _LIVE.pop(proc.pid, None)
         wall = time.perf_counter() - start
         if keep_dir is not None:
             keep_dir.mkdir(parents=True, exist_ok=True)
@@ -275,10 +331,35 @@ def _int(value: float | None) -> int | None:
     return None if value is None else int(value)
 
 
+def abort_all() -> None:
+    """End every ngspice run of this process and remove its temporary folder, at once.
+
+    For a signal handler that is about to end the process (a worker told to stop): no
+    exception has to travel up through the run for its clean-up to happen."""
+    with _LIVE_LOCK:
+        live = list(_LIVE.items())
+        _LIVE.clear()
+    for pid, work in live:
+        try:
+            os.killpg(pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        shutil.rmtree(work, ignore_errors=True)
+
+
+KILL_WAIT_S = 10.0
+"""How long to wait for a killed ngspice to be reaped [s]; SIGKILL cannot be caught, so
+only a process stuck in the kernel (a hung disk) takes longer."""
+
+
 def _kill(proc: subprocess.Popen[str]) -> None:
-    """End ngspice's whole process group and close its pipe."""
+    """End ngspice's whole process group and close its pipe (never waiting unbounded)."""
     try:
         os.killpg(proc.pid, signal.SIGKILL)
     except ProcessLookupError:
         pass
-    proc.communicate()
+    try:
+        proc.communicate(timeout=KILL_WAIT_S)
+    except subprocess.TimeoutExpired:
+        if proc.stdout is not None:
+            proc.stdout.close()

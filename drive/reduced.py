@@ -72,7 +72,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from drive import analysis, circuit, engine, io, parts
+from drive import analysis, circuit, deckguard, engine, io, parts
 from drive.analysis import CycleMetrics, Waveforms
 from drive.dea import dynamics
 from drive.scene import Channel, Scene
@@ -1498,7 +1498,9 @@ def _waveforms(scene: Scene, run: _Run) -> Waveforms:
 def describe(scene: Scene) -> str:
     """The short text that stands for the deck of a reduced run."""
     lines = [
-        f"* drive-sim reduced model of scene {scene.name} (no ngspice deck at this level)",
+        deckguard.comment_line(
+            f"drive-sim reduced model of scene {scene.name} (no ngspice deck at this level)"
+        ),
         "* per-PWM-pulse map: exact linear stepping of C1 + DEA + sense lag + rail between",
         "* pulses, pulse charge tables from device-level ngspice characterisation decks,",
         "* quasi-static Q2 discharge from its DC I(Vds) at the scene's gate drive.",

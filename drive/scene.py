@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 from drive.dea.geometry import Geometry
+from drive.deckguard import check_slug, slug_of
 from drive.errors import DriveError, InputError, unknown_name_error
 
 ChargeMode = Literal["regulate", "burst"]
@@ -242,7 +243,12 @@ class Scene:
     """A whole scene."""
 
     name: str = "scene"
+    """A safe name (:data:`drive.deckguard.SLUG`: letters, digits, ``._-``, at most 64): it
+    names the report folder ``reports/<name>``. Absent: the scene file's stem, with every
+    other character made a ``-``."""
     description: str = ""
+    """Text for people, at most :data:`DESCRIPTION_MAX` characters; a deck carries it as one
+    comment line of printable ASCII (:func:`drive.deckguard.comment_line`)."""
     actuation_frequency_Hz: float = _f(86.0, low=0.1, high=10e3)
     target_voltage_V: float = _f(220.0, low=0.0, high=600.0, low_open=True)
     channels: tuple[Channel, ...] = (Channel(),)
@@ -455,11 +461,27 @@ def _check_timing(scene: Scene) -> None:
             )
 
 
+DESCRIPTION_MAX = 2000
+"""Longest scene description [characters]."""
+
+
 def from_dict(data: dict[str, Any], name: str | None = None) -> Scene:
-    """Build and validate a scene from a parsed TOML table."""
+    """Build and validate a scene from a parsed TOML table.
+
+    ``name`` (a file's stem) names the scene when the table does not; it is made a safe
+    name first (:func:`drive.deckguard.slug_of`). A ``name`` in the table must already be
+    one, or it is refused."""
     scene = _build(Scene, data, "")
-    if name is not None and "name" not in data:
-        scene = replace(scene, name=name)
+    if "name" in data:
+        check_slug("name", scene.name)
+    elif name is not None:
+        scene = replace(scene, name=slug_of(name))
+    if len(scene.description) > DESCRIPTION_MAX:
+        raise InputError(
+            "description",
+            scene.description[:40] + "...",
+            f"at most {DESCRIPTION_MAX} characters (it has {len(scene.description)})",
+        )
     _check_timing(scene)
     if scene.geometry is not None:
         scene = with_geometry(scene, scene.geometry)
