@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from drive import circuit, scenepath
+from drive import circuit, scenepath, workers
 from drive import io as dio
 from drive import scene as scene_mod
 from drive.errors import DriveError
@@ -509,7 +509,7 @@ def calibrate(scenes: dict[str, Scene], jobs: int, progress: Progress) -> dict[s
     starts of the ngspice runs reuse it), ``jobs`` at once. Returns each scene's
     characterisation cost [s]: the ngspice time it took when it was made, cached or not."""
     times = {}
-    with cf.ProcessPoolExecutor(max_workers=jobs) as pool:
+    with workers.process_pool(jobs, warm_up=None) as pool:
         futures = {pool.submit(_characterise, sc): name for name, sc in scenes.items()}
         for fut in cf.as_completed(futures):
             name = futures[fut]
@@ -529,7 +529,7 @@ def execute(cases: list[Case], jobs: int, progress: Progress) -> list[dict[str, 
     order = sorted(range(len(cases)), key=lambda i: -_cost_guess(cases[i]))
     rows: list[dict[str, Any] | None] = [None] * len(cases)
     start = time.perf_counter()
-    with cf.ProcessPoolExecutor(max_workers=jobs, initializer=_warm_worker) as pool:
+    with workers.process_pool(jobs) as pool:
         futures = {pool.submit(run_case, cases[i]): i for i in order}
         for n, fut in enumerate(cf.as_completed(futures), 1):
             i = futures[fut]
@@ -587,14 +587,6 @@ def parallel_probe(base: Scene, progress: Progress) -> list[dict[str, Any]]:
             }
         )
     return out
-
-
-def _warm_worker() -> None:
-    """Import what a run needs before any run is timed: a user's process pays this once
-    (about half a second), not per run, so the bench's times leave it out."""
-    from drive import engine, ladder, pipeline, reduced  # noqa: F401
-
-    engine.ngspice_version()
 
 
 def _cost_guess(case: Case) -> float:

@@ -10,7 +10,9 @@ import csv
 import io
 import json
 import math
+import signal
 import sys
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -19,7 +21,8 @@ import click
 import numpy as np
 
 from drive import __version__
-from drive.errors import DriveError, InputError
+from drive import io as dio
+from drive.errors import DriveError, InputError, Terminated
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -28,6 +31,66 @@ def _fail(err: DriveError) -> None:
     kind = "input error" if isinstance(err, InputError) else "error"
     click.echo(f"drive-sim: {kind}: {err}", err=True)
     sys.exit(err.exit_code)
+
+
+def _interrupted(message: str) -> None:
+    """Report an interruption once and exit: 143 after SIGTERM, 130 after Ctrl-C."""
+    terminated = isinstance(sys.exc_info()[1], Terminated)
+    word = "terminated (SIGTERM)" if terminated else "interrupted"
+    click.echo(f"drive-sim: {word}: {message}", err=True)
+    sys.exit(143 if terminated else 130)
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
+def _os_error(err: OSError) -> DriveError:
+    """A file system failure (disk full, permission denied) as a run failure, naming the
+    path; every write is atomic, so what was there before is still there."""
+    where = f" {err.filename}" if err.filename else ""
+    return DriveError(
+        f"cannot write{where}: {err.strerror or err}; nothing there was replaced (every "
+        "file and report folder is written whole or not at all)"
+    )
+
+
+class _OutFolder(click.ParamType):
+    """A report folder, refused at parse time (exit 2, nothing changed) where replacing it
+    whole would lose what is not ours: see :func:`drive.io.check_out_folder`."""
+
+    name = "folder"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Path:
+        option = "--out" if param is None else param.opts[0]
+        try:
+            return dio.check_out_folder(Path(value), option)
+        except InputError as err:
+            self.fail(err.allowed, param, ctx)
+
+
+OUT_FOLDER = _OutFolder()
+
+
+class _Main(click.Group):
+    """The command group: SIGTERM handled as Ctrl-C is, and any documented failure or
+    file system error turned into one line and its exit code, never a traceback."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        main_thread = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            _interrupted("stopped before the end; nothing written")
+        except DriveError as err:
+            _fail(err)
+        except OSError as err:
+            _fail(_os_error(err))
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+        return None
 
 
 def _parse_overrides(pairs: tuple[str, ...]) -> dict[str, float]:
@@ -45,7 +108,7 @@ def _parse_overrides(pairs: tuple[str, ...]) -> dict[str, float]:
     return overrides
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="drive-sim")
 def main() -> None:
     """drive-sim: can a 2-gram flyback charge a DEA at resonance?
@@ -153,7 +216,7 @@ def _jsonable(data: dict[str, Any]) -> dict[str, Any]:
 )
 @click.option(
     "--out",
-    type=click.Path(path_type=Path),
+    type=OUT_FOLDER,
     default=Path("reports/dea"),
     show_default=True,
     help="Folder for --sweep-voltage.",
@@ -211,7 +274,7 @@ def dea(
 @click.option("--json", "as_json", is_flag=True, help="Print the figures as JSON (SI units).")
 @click.option(
     "--out",
-    type=click.Path(path_type=Path),
+    type=OUT_FOLDER,
     default=None,
     help="Report folder [default: reports/<scene name>].",
 )
@@ -289,15 +352,14 @@ def run(
             timeout_s=time_budget,
         )
         folder = None
-        target = out if out is not None else Path("reports") / sc.name
+        target = out if out is not None else dio.default_report_folder(sc.name)
         try:
             result = sim.run()
             if not no_report:
                 folder = result.report(target)
         except KeyboardInterrupt:
             kept = "" if no_report else f"; {target} is as it was before"
-            click.echo(f"drive-sim: interrupted: ngspice ended, nothing written{kept}", err=True)
-            sys.exit(130)
+            _interrupted(f"ngspice ended, nothing written{kept}")
     except DriveError as err:
         _fail(err)
         return
@@ -318,7 +380,7 @@ def run(
 )
 @click.option(
     "--out",
-    type=click.Path(path_type=Path),
+    type=OUT_FOLDER,
     default=None,
     help="Folder for results.csv, pareto.png, README.md and ladder.json, replaced whole "
     "[default: reports/bench, or build/bench-quick with --quick, so a quick run never "
@@ -380,7 +442,7 @@ def bench(quick: bool, out: Path | None, jobs: int, strict: bool) -> None:
 )
 @click.option(
     "--out",
-    type=click.Path(path_type=Path, file_okay=False),
+    type=OUT_FOLDER,
     default=None,
     help="Folder for results.csv, the heat maps, sweeps.png and README.md, replaced whole "
     "[default: reports/stress, or build/stress-quick with --quick, so a quick run never "
@@ -411,8 +473,7 @@ def stress(quick: bool, out: Path | None, jobs: int) -> None:
     try:
         study = stress_mod.run_study(out, quick=quick, jobs=jobs, progress=progress)
     except KeyboardInterrupt:
-        click.echo(f"drive-sim: interrupted: nothing written; {out} is as it was before", err=True)
-        sys.exit(130)
+        _interrupted(f"nothing written; {out} is as it was before")
     except DriveError as err:
         _fail(err)
         return
@@ -471,7 +532,7 @@ def _study_options(f: F) -> F:
         click.option("--no-cache", is_flag=True, help="Run every point; cache nothing."),
         click.option(
             "--out",
-            type=click.Path(path_type=Path, file_okay=False),
+            type=OUT_FOLDER,
             default=None,
             help="Folder for results.csv and summary.md, replaced whole "
             "[default: reports/<command>/<scene name>].",
@@ -529,7 +590,7 @@ def _run_study(kind: str, out: Path | None, make: Callable[[Any], Any], cache: A
     try:
         try:
             result = make(cache)
-            target = out if out is not None else Path("reports") / kind / result.base.name
+            target = out if out is not None else dio.default_report_folder(kind, result.base.name)
             folder = result.write(target)
         except KeyboardInterrupt:
             where = (
@@ -537,8 +598,7 @@ def _run_study(kind: str, out: Path | None, make: Callable[[Any], Any], cache: A
                 if cache is None
                 else ("the points that finished are cached; rerun the same command to resume")
             )
-            click.echo(f"drive-sim: interrupted: {where}; nothing written", err=True)
-            sys.exit(130)
+            _interrupted(f"{where}; nothing written")
     except DriveError as err:
         _fail(err)
         return
@@ -753,7 +813,7 @@ def montecarlo(
 )
 @click.option(
     "--out",
-    type=click.Path(path_type=Path, file_okay=False),
+    type=OUT_FOLDER,
     default=Path("reports/check"),
     show_default=True,
     help="Folder replaced whole with summary.txt and, per failed case, overlay.png, "
@@ -876,7 +936,7 @@ def whatif() -> None:
 @click.option("--no-cache", is_flag=True, help="Run every point; cache nothing.")
 @click.option(
     "--out",
-    type=click.Path(path_type=Path, file_okay=False),
+    type=OUT_FOLDER,
     default=Path("reports/whatif-capacitance"),
     show_default=True,
     help="Folder for summary.md, results.csv and the plots, replaced whole.",
@@ -927,12 +987,10 @@ def whatif_capacitance(
             study = whatif_mod.run(spec, progress=_study_progress, jobs=jobs, cache_dir=cache)
             folder = whatif_mod.write(out, study)
         except KeyboardInterrupt:
-            click.echo(
-                f"drive-sim: interrupted: nothing written, {out} is as it was; the points "
-                "that finished are cached (rerun to resume)",
-                err=True,
+            _interrupted(
+                f"nothing written, {out} is as it was; the points that finished are cached "
+                "(rerun to resume)"
             )
-            sys.exit(130)
     except DriveError as err:
         _fail(err)
         return

@@ -29,6 +29,12 @@ class InputError(DriveError):
         super().__init__(f"{field} = {value!r} is not allowed: {allowed}")
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the main process is, so that the clean-up of Ctrl-C runs
+    (temporary folders removed, ngspice's process group ended, the old report kept); the
+    CLI exits with 143 (128 + 15) instead of Ctrl-C's 130."""
+
+
 def unknown_name_error(field_kind: str, name: str, known: Iterable[str]) -> InputError:
     """An :class:`InputError` for an unknown key, suggesting the closest valid one."""
     known = sorted(known)

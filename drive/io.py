@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import ctypes
+import errno
 import io
 import math
 import os
@@ -52,25 +54,141 @@ def write_text_atomic(path: Path, text: str) -> None:
 def atomic_directory(target: Path) -> Iterator[Path]:
     """Yield an empty temporary folder; on success it replaces ``target`` whole.
 
-    On any exception (Ctrl-C included) the temporary folder is removed and
-    ``target`` is left as it was.
+    On any exception (Ctrl-C included) the temporary folder is removed and ``target`` is
+    left as it was. The swap has no moment without a ``target``: a folder already there is
+    exchanged with the new one in one step (Linux ``renameat2(RENAME_EXCHANGE)``), then the
+    old one, now under the temporary name, is removed. Two writers at once: the last swap
+    wins and neither leaves anything behind. Where the exchange is not available, the swap
+    is two renames under a lock on the parent folder, and a failed second rename puts the
+    old folder back.
     """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
-    os.chmod(tmp, 0o777 & ~_umask())
     try:
+        os.chmod(tmp, 0o777 & ~_umask())
         yield tmp
+        _swap_in(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    old = None
-    if target.exists():
+
+
+def _swap_in(tmp: Path, target: Path) -> None:
+    """Put the folder ``tmp`` at ``target``; whatever was at ``target`` ends under ``tmp``'s
+    name and is removed."""
+    for _ in range(100):  # a concurrent writer can put a folder back between two tries
+        try:
+            os.rename(tmp, target)  # no target, or an empty folder: replaced at once
+            return
+        except OSError as err:
+            if err.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+                raise
+        if target.is_symlink() or not target.is_dir():
+            raise FileExistsError(errno.EEXIST, "not a folder; refusing to replace it", str(target))
+        swapped = _exchange(tmp, target)
+        if swapped is None:
+            _swap_locked(tmp, target)
+            return
+        if swapped:
+            shutil.rmtree(tmp, ignore_errors=True)  # the old folder, under the new one's name
+            return
+    raise OSError(errno.EBUSY, "other writers kept replacing it", str(target))
+
+
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2
+
+
+def _exchange(a: Path, b: Path) -> bool | None:
+    """Exchange two paths in one step: True when done, False when ``b`` went away meanwhile,
+    None where the system cannot (no ``renameat2``, or a file system without it)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return None
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p]
+    renameat2.argtypes += [ctypes.c_uint]
+    rc = renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE)
+    if rc == 0:
+        return True
+    code = ctypes.get_errno()
+    if code == errno.ENOENT:
+        return False
+    if code in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+        return None
+    raise OSError(code, os.strerror(code), str(b))
+
+
+def _swap_locked(tmp: Path, target: Path) -> None:
+    """The two-rename swap under an exclusive lock on the parent folder (writers that take
+    the same lock never see the gap); a failed second rename puts the old folder back."""
+    import fcntl
+
+    fd = os.open(target.parent, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
         old = target.with_name(f".{target.name}.old-{os.getpid()}")
         os.replace(target, old)
-    os.replace(tmp, target)
-    if old is not None:
+        try:
+            os.replace(tmp, target)
+        except BaseException:
+            os.replace(old, target)
+            raise
         shutil.rmtree(old, ignore_errors=True)
+    finally:
+        os.close(fd)
+
+
+def project_root(start: Path) -> Path | None:
+    """The nearest folder at or above ``start`` that holds ``.git`` or ``pyproject.toml``."""
+    for folder in (start, *start.parents):
+        if (folder / ".git").exists() or (folder / "pyproject.toml").exists():
+            return folder
+    return None
+
+
+def check_out_folder(out: Path, option: str = "--out") -> Path:
+    """``out`` if a report folder may be written there (replaced whole), else an
+    :class:`~drive.errors.InputError` naming ``option``.
+
+    Refused: an existing file (or a link to one); the working folder, one of its parents,
+    or the file system's root; a project's root (a folder holding ``.git`` or
+    ``pyproject.toml``, e.g. this repository's). Nothing is changed either way."""
+    from drive.errors import InputError
+
+    path = Path(out)
+    here = Path.cwd().resolve()
+    full = (here / path).resolve()
+    shown = str(out)
+    if path.exists() and not path.is_dir() or path.is_symlink() and not path.exists():
+        raise InputError(option, shown, "a folder (this is an existing file); nothing changed")
+    if full == here or full in here.parents:
+        raise InputError(
+            option,
+            shown,
+            "a folder that is not the working folder or one of its parents (it is replaced "
+            "whole); e.g. reports/mine",
+        )
+    if full.is_dir() and ((full / ".git").exists() or (full / "pyproject.toml").exists()):
+        raise InputError(
+            option, shown, "not a project's root folder (it holds .git or pyproject.toml)"
+        )
+    return path
+
+
+def default_report_folder(*parts: str) -> Path:
+    """``reports/<part>/...`` under the working folder, checked to lie inside ``reports/``
+    (the parts are scene names, slugs by construction; this is the second lock)."""
+    from drive.errors import InputError
+
+    base = Path("reports")
+    target = base.joinpath(*parts)
+    inside = (Path.cwd() / target).resolve()
+    if (Path.cwd() / base).resolve() not in inside.parents:
+        raise InputError("name", "/".join(parts), "a name whose report folder lies in reports/")
+    return target
 
 
 def csv_cell(value: Any, *, exact: bool = False) -> str:

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from drive import circuit, scenepath, validity
+from drive import circuit, scenepath, validity, workers
 from drive import scene as scene_mod
 from drive.errors import DriveError, InputError
 from drive.scene import Scene
@@ -955,7 +955,7 @@ def build_tables(points: list[Point], jobs: int, progress: Progress) -> dict[str
     if not wanted:
         return out
     progress(f"stress: reduced-model tables for {len(wanted)} sets of parts and drive")
-    with cf.ProcessPoolExecutor(max_workers=jobs, initializer=_warm_worker) as pool:
+    with workers.process_pool(jobs) as pool:
         futures = {pool.submit(_characterise, p): p for p in wanted.values()}
         for fut in cf.as_completed(futures):
             p = futures[fut]
@@ -971,13 +971,6 @@ def build_tables(points: list[Point], jobs: int, progress: Progress) -> dict[str
             how = "from the cache" if cached else f"built in {cost:.1f} s"
             progress(f"  tables for {p.label}: {how}")
     return out
-
-
-def _warm_worker() -> None:
-    """Import what a run needs once per worker process."""
-    from drive import engine, ladder, pipeline, reduced  # noqa: F401
-
-    engine.ngspice_version()
 
 
 def cost_guess_s(point: Point) -> float:
@@ -1011,49 +1004,43 @@ def execute(points: list[Point], jobs: int, progress: Progress) -> list[dict[str
     left_guess = sum(guesses)
     done_guess = done_wall = 0.0
     start = time.perf_counter()
-    with cf.ProcessPoolExecutor(max_workers=jobs, initializer=_warm_worker) as pool:
+    with workers.process_pool(jobs) as pool:
         futures = {pool.submit(run_point, points[i]): i for i in order}
-        try:
-            for n, fut in enumerate(cf.as_completed(futures), 1):
-                i = futures[fut]
-                p = points[i]
-                try:
-                    row = fut.result()
-                except Exception as err:  # noqa: BLE001 (a crashed worker: that point's verdict)
-                    row = {
-                        "point": p.label,
-                        "groups": "; ".join(p.groups),
-                        "fidelity": p.fidelity,
-                        "preset": p.preset,
-                        **inputs_of(p),
-                        "verdict": "failed",
-                        "reason": f"the worker process died: {type(err).__name__}: {err}",
-                        "message": repr(err),
-                    }
-                rows[i] = row
-                elapsed = time.perf_counter() - start
-                done_guess += guesses[i]
-                left_guess -= guesses[i]
-                done_wall += float(row.get("wall_s") or 0.0)
-                rate = n / elapsed * 60.0 if elapsed > 0 else 0.0
-                # the guesses scaled by how far off they were on the points done
-                scale = done_wall / done_guess if done_guess > 0 else 1.0
-                left = max(0.0, left_guess) * scale / jobs
-                wall = row.get("wall_s")
-                took = f" in {wall:.1f} s" if isinstance(wall, float) else ""
-                reason = (
-                    f": {_first_line(str(row.get('reason') or ''))[:140]}"
-                    if row.get("reason")
-                    else ""
-                )
-                progress(
-                    f"[{n}/{len(points)}, {rate:.1f} points/min, {elapsed / 60:.1f} min, about "
-                    f"{left / 60:.0f} min left] {p.label} {p.fidelity}/{p.preset}: "
-                    f"{row['verdict']}{took}{reason}"
-                )
-        except KeyboardInterrupt:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+        for n, fut in enumerate(cf.as_completed(futures), 1):
+            i = futures[fut]
+            p = points[i]
+            try:
+                row = fut.result()
+            except Exception as err:  # noqa: BLE001 (a crashed worker: that point's verdict)
+                row = {
+                    "point": p.label,
+                    "groups": "; ".join(p.groups),
+                    "fidelity": p.fidelity,
+                    "preset": p.preset,
+                    **inputs_of(p),
+                    "verdict": "failed",
+                    "reason": f"the worker process died: {type(err).__name__}: {err}",
+                    "message": repr(err),
+                }
+            rows[i] = row
+            elapsed = time.perf_counter() - start
+            done_guess += guesses[i]
+            left_guess -= guesses[i]
+            done_wall += float(row.get("wall_s") or 0.0)
+            rate = n / elapsed * 60.0 if elapsed > 0 else 0.0
+            # the guesses scaled by how far off they were on the points done
+            scale = done_wall / done_guess if done_guess > 0 else 1.0
+            left = max(0.0, left_guess) * scale / jobs
+            wall = row.get("wall_s")
+            took = f" in {wall:.1f} s" if isinstance(wall, float) else ""
+            reason = (
+                f": {_first_line(str(row.get('reason') or ''))[:140]}" if row.get("reason") else ""
+            )
+            progress(
+                f"[{n}/{len(points)}, {rate:.1f} points/min, {elapsed / 60:.1f} min, about "
+                f"{left / 60:.0f} min left] {p.label} {p.fidelity}/{p.preset}: "
+                f"{row['verdict']}{took}{reason}"
+            )
     return [r for r in rows if r is not None]
 
 

@@ -27,7 +27,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from drive import __version__
+from drive import __version__, workers
 from drive.errors import DriveError, InputError
 from drive.scene import Scene
 
@@ -387,12 +387,6 @@ def machine_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _warm_worker() -> None:
-    from drive import bench
-
-    bench._warm_worker()
-
-
 def _uses_tables(scene: Scene) -> bool:
     """True when a run of the scene reads the reduced model's tables: at the reduced and
     averaged levels, and for the warm start of a steady-state run at the others."""
@@ -470,8 +464,7 @@ def _local(
         for i, sc in todo:
             yield i, runner(sc, q, timeout_s)
         return
-    pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(todo)), initializer=_warm_worker)
-    try:
+    with workers.process_pool(min(jobs, len(todo))) as pool:
         if runner is run_point:
             _prebuild(pool, todo, progress)
         futures = {pool.submit(runner, sc, q, timeout_s): (i, sc) for i, sc in todo}
@@ -482,8 +475,6 @@ def _local(
             except Exception as err:  # noqa: BLE001 (a crashed worker takes one point down)
                 row = empty_row(sc, f"worker failed: {type(err).__name__}: {err}")
             yield i, row
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _dask(
