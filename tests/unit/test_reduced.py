@@ -256,9 +256,10 @@ def test_pruned_skip_searches_make_the_same_jumps(
 # the figures of a run, pinned --------------------------------------------------------------
 PINNED = {
     # (V_C peak [V], V_C min [V], flyback energy [J]) per cycle and the stroke [m] of the
-    # synthetic scene (q2_A = 20 uA), from the implementation before the speed-up (c6e8289:
-    # a sample closure, per-table interpolation, the full skip search); the loop since does
-    # the same arithmetic in the same order, so they agree bit for bit
+    # synthetic scene (q2_A = 20 uA), from the implementation before the speed-up (a sample
+    # closure, per-table interpolation, the full skip search). They are held to PINNED_REL,
+    # not to the bit: another numpy/scipy build rounds expm and the interpolation otherwise
+    # in the last bits (numpy 2.4.6 / scipy 1.17.1 on an AMD EPYC: 1e-8 V in cycle 2).
     "cycles": (
         (221.61777741558686, 0.0, 3.223912638592711e-05),
         (220.96912970923137, 179.74328021765243, 6.971632898421271e-06),
@@ -269,6 +270,20 @@ PINNED = {
 }
 
 
+PINNED_REL = (
+    (1e-9, 1e-9, 1e-9),
+    (2e-5, 2e-5, 2e-5),
+    (2e-2, 2e-5, 1e-1),
+)
+"""Relative tolerance of each pinned figure [1], from how far the figures move when the
+pulse-charge table is scaled by 1 +- 1e-15 .. 1e-13 (a last-bits change, as between library
+builds), measured in one process: cycle 1, from rest, moves 4e-12; cycle 2 moves 5e-7 in V_C
+and 2.4e-6 in energy; in cycle 3 the regulator sits at a decision edge (a pulse more or
+fewer), so its V_C peak moves 0.6 % and its energy 3.6 %, and the stroke 0.38 %."""
+STROKE_REL = 2e-2
+"""Relative tolerance of the pinned stroke [1] (see PINNED_REL)."""
+
+
 def test_a_run_keeps_its_figures(short: scene.Scene, monkeypatch: pytest.MonkeyPatch) -> None:
     fake = _synthetic(short, q2_A=20e-6)
     monkeypatch.setattr(
@@ -276,12 +291,16 @@ def test_a_run_keeps_its_figures(short: scene.Scene, monkeypatch: pytest.MonkeyP
     )
     result = reduced.simulate(short)
     got = [(c.v_c_peak_V, c.v_c_min_V, c.energy_J) for c in result.channels[0].cycles]
-    for row, want in zip(got, PINNED["cycles"], strict=True):
-        assert row == pytest.approx(want, rel=1e-12, abs=1e-12)
-    assert result.channels[0].stroke_pp_m == pytest.approx(PINNED["stroke_m"], rel=1e-12)
+    for row, want, rels in zip(got, PINNED["cycles"], PINNED_REL, strict=True):
+        for value, pinned, rel in zip(row, want, rels, strict=True):
+            assert value == pytest.approx(pinned, rel=rel, abs=1e-12)
+    assert result.channels[0].stroke_pp_m == pytest.approx(PINNED["stroke_m"], rel=STROKE_REL)
+    again = reduced.simulate(short)  # the same build: the same figures to the bit
+    assert [(c.v_c_peak_V, c.v_c_min_V, c.energy_J) for c in again.channels[0].cycles] == got
     assert result.waveforms is not None
     t = result.waveforms.time_s
-    assert t.size == PINNED["samples"]
+    # a pulse more or fewer in cycle 3 adds or drops samples: 1268-1273 over the perturbations
+    assert abs(t.size - PINNED["samples"]) <= 10
     assert np.all(np.diff(t) > 0)  # the cycles' blocks join without a repeated sample
 
 
