@@ -384,10 +384,10 @@ def load_case(path: str | Path) -> Case:
     path = Path(path)
     if not path.name.endswith(CASE_SUFFIX):
         raise InputError("case", str(path), f"a file named <name>{CASE_SUFFIX}")
+    from drive.io import read_input_text
+
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("case", str(path), "no such file") from None
+        data = tomllib.loads(read_input_text(path, "case"))
     except tomllib.TOMLDecodeError as err:
         raise InputError("case", str(path), f"valid TOML ({err})") from None
     name = path.name[: -len(CASE_SUFFIX)]
@@ -827,10 +827,26 @@ class Gold:
 
 def read_gold(case: Case) -> Gold | None:
     """The case's gold, or None when it has none yet; a :class:`DriveError` when its
-    files do not belong together."""
+    files do not belong together or cannot be read (not JSON, a missing key, a broken
+    npz), naming the file."""
     if not case.gold_json.exists():
         return None
+    try:
+        return _read_gold(case)
+    except DriveError:
+        raise
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError) as err:
+        raise DriveError(
+            f"{case.gold_json} (or {case.gold_npz.name} beside it) cannot be read: "
+            f"{type(err).__name__}: {err}; regenerate both with drive-sim check --update "
+            f"{case.name}"
+        ) from None
+
+
+def _read_gold(case: Case) -> Gold:
     record = json.loads(case.gold_json.read_text(encoding="utf-8"))
+    if not isinstance(record, dict):
+        raise TypeError("the record is not a JSON object")
     if record.get("format") != FORMAT_VERSION:
         raise DriveError(
             f"{case.gold_json}: gold format {record.get('format')}, this drive-sim reads "

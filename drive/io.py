@@ -218,3 +218,28 @@ def csv_text(
     for row in rows:
         writer.writerow({k: csv_cell(row.get(k), exact=exact) for k in columns})
     return text.getvalue()
+
+
+def read_input_text(path: Path, what: str) -> str:
+    """The UTF-8 text of an input file (a scene, a sweep spec, a case), or an
+    :class:`~drive.errors.InputError` naming ``what`` and the file: missing, a folder,
+    unreadable, or not UTF-8."""
+    from drive.errors import InputError
+
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(what, str(path), "an existing file (there is none)") from None
+    except IsADirectoryError:
+        raise InputError(what, str(path), "a file (this is a folder)") from None
+    except PermissionError:
+        raise InputError(what, str(path), "a file you may read (permission denied)") from None
+    except OSError as err:
+        raise InputError(what, str(path), f"a readable file ({err.strerror or err})") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise InputError(
+            what, str(path), f"a UTF-8 text file (byte {err.start} is not UTF-8)"
+        ) from None

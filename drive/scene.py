@@ -534,13 +534,14 @@ _LOAD_DEFAULTS = {"resistance_ohm": Load().resistance_ohm, "capacitance_F": Load
 
 def load(path: str | Path) -> Scene:
     """Load and validate a scene file (TOML)."""
+    from drive.io import read_input_text
+
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
+    if not path.exists() and not path.is_symlink():
         raise InputError(
             "scene", str(path), f"no such file; built-in scenes: {', '.join(builtin_names())}"
-        ) from None
+        )
+    text = read_input_text(path, "scene")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:

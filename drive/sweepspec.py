@@ -291,10 +291,10 @@ SPEC_KEYS = ("combine", "params")
 
 def load_spec_file(base: Scene, path: Path) -> SweepSpec:
     """A sweep spec from a TOML file (see the module's docstring)."""
+    from drive.io import read_input_text
+
     try:
-        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("--spec", str(path), "no such file") from None
+        data = tomllib.loads(read_input_text(path, "--spec"))
     except tomllib.TOMLDecodeError as err:
         raise InputError("--spec", str(path), f"valid TOML ({err})") from None
     for key in data:
