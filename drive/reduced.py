@@ -190,6 +190,10 @@ the jump would make it (a test checks the samples bit for bit); a larger one pru
 
 
 # Characterisation ----------------------------------------------------------------------------
+class BadCache(ValueError):
+    """A cached characterisation failed its check (it is made again)."""
+
+
 @dataclass(frozen=True)
 class Characterisation:
     """Device-level tables of one channel of a scene (SI units).
@@ -252,23 +256,108 @@ class Characterisation:
         return len(self.q_follow_C)
 
     def as_json(self) -> str:
-        """JSON text of the tables (the cache file's content)."""
-        data = dataclasses.asdict(self)
+        """JSON text of the tables (the cache file's content), with the SHA-256 of its
+        content, so that an entry changed by hand or cut short is not used."""
+        data: dict[str, Any] = dataclasses.asdict(self)
         data.pop("cached")
         data["format"] = FORMAT_VERSION
+        data["sha256"] = _content_digest(data)
         return json.dumps(data)
 
     @classmethod
-    def from_json(cls, text: str) -> Characterisation:
-        """Read :meth:`as_json` back (raises ValueError on a different format)."""
-        data = json.loads(text)
+    def from_json(
+        cls,
+        text: str,
+        key: str | None = None,
+        channel: Channel | None = None,
+        grid_points: int | None = None,
+    ) -> Characterisation:
+        """Read :meth:`as_json` back, checked: the format, every field and no other, the
+        content's SHA-256, ``key`` (the digest of the decks that should have made it), the
+        channel's on-time and PWM period, the shapes of the tables (``grid_points`` of
+        the output-voltage grid, three rails, one partial table per on-time fraction, the
+        Q2 grid) and finite numbers throughout.
+
+        Raises
+        ------
+        BadCache
+            Naming what failed.
+        """
+        try:
+            data = json.loads(text, parse_constant=_no_constant)
+        except RecursionError:
+            raise BadCache("nested too deeply") from None
+        if not isinstance(data, dict):
+            raise BadCache("not a JSON object")
         if data.pop("format", None) != FORMAT_VERSION:
-            raise ValueError("characterisation cache of another format")
+            raise BadCache("characterisation cache of another format")
+        stored_digest = data.pop("sha256", None)
+        if stored_digest != _content_digest({**data, "format": FORMAT_VERSION}):
+            raise BadCache("its content does not match its SHA-256 (changed or cut short)")
+        names = {f.name for f in dataclasses.fields(cls)} - {"cached"}
+        if set(data) != names:
+            missing, extra = sorted(names - set(data)), sorted(set(data) - names)
+            raise BadCache(f"fields missing {missing} or unknown {extra}")
+        if key is not None and data["key"] != key:
+            raise BadCache("its key is not the digest of the decks it stands for")
 
         def tup(v: Any) -> Any:
             return tuple(tup(x) for x in v) if isinstance(v, list) else v
 
-        return cls(**{k: tup(v) for k, v in data.items()}, cached=True)
+        tables = cls(**{k: tup(v) for k, v in data.items()}, cached=True)
+        tables.check(channel, grid_points)
+        return tables
+
+    def check(self, channel: Channel | None = None, grid_points: int | None = None) -> None:
+        """Raise :class:`BadCache` unless the tables have their shapes and finite values."""
+        n = self.points if grid_points is None else grid_points
+        shapes: dict[str, tuple[int, ...]] = {
+            "rails_V": (3,),
+            "q_iso_C": (3, n),
+            "qr_iso_C": (3, n),
+            "q_follow_C": (n,),
+            "qr_follow_C": (n,),
+            "q_partial_C": (len(ON_TIME_FRACTIONS), n),
+            "qr_partial_C": (len(ON_TIME_FRACTIONS), n),
+            "vds_V": (len(Q2_VDS_GRID_V),),
+            "i_q2_on_A": (len(Q2_VDS_GRID_V),),
+            "i_q2_off_A": (len(Q2_VDS_GRID_V),),
+            "i_d1_A": (len(Q2_VDS_GRID_V),),
+        }
+        for name, shape in shapes.items():
+            try:
+                values = np.asarray(getattr(self, name), dtype=float)
+            except (TypeError, ValueError):
+                raise BadCache(f"{name} is not a table of numbers") from None
+            if values.shape != shape:
+                raise BadCache(f"{name} has shape {values.shape}, not {shape}")
+            if not np.all(np.isfinite(values)):
+                raise BadCache(f"{name} holds a value that is not finite")
+        for name in ("on_time_s", "pwm_period_s", "v0_step_V", "t_inject_s", "q2_gate_V"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise BadCache(f"{name} is not a number")
+            if not math.isfinite(value) or (name != "q2_gate_V" and value <= 0):
+                raise BadCache(f"{name} = {value!r} is not a positive finite number")
+        if not isinstance(self.key, str):
+            raise BadCache("key is not a string")
+        if channel is not None:
+            for name, want in (
+                ("on_time_s", channel.charge.on_time_s),
+                ("pwm_period_s", 1.0 / channel.charge.pwm_frequency_Hz),
+            ):
+                if not math.isclose(getattr(self, name), want, rel_tol=1e-9):
+                    raise BadCache(f"{name} is {getattr(self, name)!r}, the scene's {want!r}")
+
+
+def _no_constant(name: str) -> Any:
+    raise BadCache(f"{name} is not a number a cache may hold")
+
+
+def _content_digest(data: dict[str, Any]) -> str:
+    """SHA-256 of a cache entry's fields (its own ``sha256`` left out), keys sorted."""
+    body = {k: v for k, v in data.items() if k != "sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
 
 
 def cache_dir() -> Path:
@@ -653,13 +742,19 @@ def characterise(
     path = cache_dir() / f"{digest[:32]}.json"
     with _LOCK:
         for stored in (path, SHIPPED_DIR / path.name):
-            if stored.exists():
-                try:
-                    tables = Characterisation.from_json(stored.read_text())
-                except (ValueError, TypeError, KeyError):
-                    continue  # unreadable or of another format: make it again
-                _MEMO[memo_key] = tables
-                return tables
+            if not (stored.exists() or stored.is_symlink()):
+                continue
+            try:
+                tables = Characterisation.from_json(
+                    stored.read_text(encoding="utf-8"), digest, channel, _grid(scene)[1]
+                )
+            except (OSError, ValueError, TypeError, KeyError) as err:
+                if progress:  # never trusted blindly: made again
+                    why = err.strerror if isinstance(err, OSError) else err
+                    progress(f"reduced model: cached tables {stored} fail their check ({why})")
+                continue
+            _MEMO[memo_key] = tables
+            return tables
         if progress:
             progress(
                 f"reduced model: characterising channel {channel.id} with ngspice "
@@ -683,9 +778,13 @@ def characterise(
             raise errors[0]
         cost = time.perf_counter() - start
         result = _measure(scene, channel, results["pulse"], instances, results["dc"], digest, cost)
-        io.write_text_atomic(path, result.as_json())
+        try:
+            io.write_text_atomic(path, result.as_json())
+            where = f"cached in {path}"
+        except OSError as err:  # a folder in the way, a full or read-only cache: run on
+            where = f"not cached ({path}: {err.strerror or err})"
         if progress:
-            progress(f"  characterised in {cost:.1f} s, cached in {path}")
+            progress(f"  characterised in {cost:.1f} s, {where}")
         return result
 
 

@@ -182,6 +182,10 @@ def point_key(scene: Scene, quality_factor: float) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} in a cache entry")
+
+
 class Cache:
     """Rows of finished points on disk, one JSON file per key, written atomically
     (:mod:`drive.io`); only points without an error are stored."""
@@ -196,14 +200,19 @@ class Cache:
     def get(self, key: str) -> dict[str, Any] | None:
         """The cached row of a key, or None (absent, unreadable or of another format)."""
         try:
-            data = json.loads(self.path(key).read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            return None
+            data = json.loads(
+                self.path(key).read_text(encoding="utf-8"), parse_constant=_no_constant
+            )
+        except (OSError, ValueError, RecursionError):
+            return None  # absent, a folder, unreadable, not JSON, NaN or Infinity in it
         if not isinstance(data, dict) or data.get("format") != CACHE_FORMAT:
             return None
         if data.get("key") != key or not isinstance(data.get("row"), dict):
             return None
         row: dict[str, Any] = data["row"]
+        scalar = (str, int, float, bool, type(None))
+        if not all(isinstance(k, str) and isinstance(v, scalar) for k, v in row.items()):
+            return None  # a row holds one value per column, never a table
         return row
 
     def put(self, key: str, row: dict[str, Any]) -> None:
@@ -214,7 +223,10 @@ class Cache:
             return
         stored = {k: v for k, v in row.items() if k != "cached"}
         text = json.dumps({"format": CACHE_FORMAT, "key": key, "row": stored}, allow_nan=False)
-        dio.write_text_atomic(self.path(key), text + "\n")
+        try:
+            dio.write_text_atomic(self.path(key), text + "\n")
+        except OSError:
+            pass  # a folder in the way, a full or read-only cache: the point stays uncached
 
 
 # One point ----------------------------------------------------------------------------
@@ -279,18 +291,21 @@ def run_point(
     quality_factor : float
         Q of the TS-DEA's first mode for the stroke [1].
     timeout_s : float
-        Wall-time budget of each ngspice run of the point [s].
+        Wall-time budget of the point [s]: its reduced-model tables, warm start and every
+        ngspice run (:func:`drive.engine.time_budget`).
 
     Returns
     -------
     dict
         The row: :data:`METRICS`, ``wall_s`` [s] and ``cached`` (False).
     """
+    from drive import engine
     from drive.pipeline import Simulation
 
     start = time.perf_counter()
     try:
-        result = Simulation(scene, quality_factor=quality_factor, timeout_s=timeout_s).run()
+        with engine.time_budget(timeout_s):  # its tables and warm start included
+            result = Simulation(scene, quality_factor=quality_factor, timeout_s=timeout_s).run()
     except DriveError as err:
         row = empty_row(scene, f"{type(err).__name__}: {err}")
         row["wall_s"] = time.perf_counter() - start
