@@ -224,6 +224,40 @@ def stop_time(scene: Scene, cycles: int) -> float:
     return latest + cycles * scene.period_s
 
 
+POINTS_PER_PWM_SLOT = {"reference": 2000.0, "accurate": 400.0, "fast": 200.0, "naive": 400.0}
+"""Accepted time points per PWM slot of the charge windows, by preset (an upper estimate
+from the bench's device-level runs at 86 Hz and 250 kHz, reports/bench/results.csv: the
+reference takes about 1,900 a slot, accurate 82 on a regulated scene and 380 on the 3.0 V
+cell that fires every slot, fast 61-190). The averaged level has no slots."""
+
+
+def estimated_size(
+    scene: Scene, cycles: int, preset: AccuracyPreset | None = None
+) -> tuple[float, float]:
+    """The simulated span [s] and an upper estimate of the raw file [bytes] of a run of
+    ``cycles`` cycles: points from the step cap over the span plus
+    :data:`POINTS_PER_PWM_SLOT` per PWM slot of every charge window (none at the averaged
+    level), 8 bytes per saved vector and the time axis per point."""
+    preset = preset or preset_of(scene)
+    span = stop_time(scene, cycles)
+    caps = [scene.period_s * preset.print_step_per_period]
+    if preset.max_step_per_period is not None:
+        caps.append(scene.period_s * preset.max_step_per_period)
+    pwm = min(1.0 / c.charge.pwm_frequency_Hz for c in scene.active_channels)
+    if preset.max_step_per_pwm is not None:
+        caps.append(pwm * preset.max_step_per_pwm)
+    points = span / min(caps)
+    if scene.fidelity != "averaged":
+        per_slot = POINTS_PER_PWM_SLOT.get(preset.name.split("/")[0], 2000.0)
+        if preset.name.endswith("/2"):
+            per_slot *= 2
+        for ch in scene.active_channels:
+            slots = scene.charge_window_s(ch) * ch.charge.pwm_frequency_Hz * cycles
+            points += slots * per_slot
+    vectors = len(saved_vectors(scene)) + 1
+    return span, points * 8.0 * vectors
+
+
 def saved_vectors(scene: Scene) -> list[str]:
     """The vectors the scene's outputs need, and no others."""
     vectors = ["v(vbus)", "i(vcs)"]

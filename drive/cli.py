@@ -306,8 +306,25 @@ def dea(
     type=float,
     default=1800.0,
     show_default=True,
-    help="Wall-time budget of each ngspice run [s], its recovery retries included; past it "
-    "ngspice is ended and the run fails with the reason (exit 1).",
+    help="Wall-time budget of the whole run [s]: the reduced model's characterisation, the "
+    "warm start, every ngspice run and its recovery retries; past it ngspice is ended and "
+    "the run fails with the reason (exit 1).",
+)
+@click.option(
+    "--max-span",
+    type=float,
+    default=600.0,
+    show_default=True,
+    help="Longest simulated span of one ngspice run [s]; a longer run is refused before it "
+    "starts (exit 2), with the estimate.",
+)
+@click.option(
+    "--max-raw-mb",
+    type=float,
+    default=16000.0,
+    show_default=True,
+    help="Largest raw file of one ngspice run, as estimated from the step cap and the PWM "
+    "slots (an upper estimate) [MB]; a larger run is refused before it starts (exit 2).",
 )
 def run(
     scene: str | None,
@@ -318,6 +335,8 @@ def run(
     fidelity: str | None,
     quality_factor: float | None,
     time_budget: float,
+    max_span: float,
+    max_raw_mb: float,
 ) -> None:
     """Simulate a scene (default: the paper's demonstration) and report per channel.
 
@@ -344,17 +363,26 @@ def run(
         dynamics.check_quality_factor(q, "--quality-factor")  # before ngspice starts
         if not (math.isfinite(time_budget) and 0.0 < time_budget <= 86400.0):
             raise InputError("--time-budget", time_budget, "must lie in (0, 86400] s")
+        if not (math.isfinite(max_span) and max_span > 0.0):
+            raise InputError("--max-span", max_span, "a positive number of seconds")
+        if not (math.isfinite(max_raw_mb) and max_raw_mb > 0.0):
+            raise InputError("--max-raw-mb", max_raw_mb, "a positive number of MB")
         sim = Simulation(
             sc,
             quality_factor=q,
             progress=progress,
             keep_preset=preset is not None,
             timeout_s=time_budget,
+            max_span_s=max_span,
+            max_raw_bytes=max_raw_mb * 1e6,
         )
         folder = None
         target = out if out is not None else dio.default_report_folder(sc.name)
+        from drive import engine
+
         try:
-            result = sim.run()
+            with engine.time_budget(time_budget):  # characterisation and warm start included
+                result = sim.run()
             if not no_report:
                 folder = result.report(target)
         except KeyboardInterrupt:
@@ -545,7 +573,8 @@ def _study_options(f: F) -> F:
             type=float,
             default=1800.0,
             show_default=True,
-            help="Wall-time budget of each ngspice run of a point [s].",
+            help="Wall-time budget of each point [s]: its reduced-model tables, warm start and "
+            "ngspice runs.",
         ),
     ]
     for option in reversed(options):

@@ -14,6 +14,7 @@ operating points, :class:`NgspiceError` for anything else.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import re
@@ -23,6 +24,7 @@ import subprocess
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,6 +38,10 @@ NGSPICE = "ngspice"
 
 POLL_S = 0.25
 """How often a waiting run wakes to let Python act on signals [s]."""
+
+_BUDGETS: list[tuple[float, float]] = []
+"""The time budgets open in this process, as (deadline on the monotonic clock [s], the
+budget [s]); every ngspice run, in any thread, ends by the earliest deadline."""
 
 _LIVE: dict[int, Path] = {}
 """The ngspice runs of this process: process group id -> its temporary folder."""
@@ -254,8 +260,9 @@ def run_deck(deck: str, *, timeout_s: float = 600.0, keep_dir: Path | None = Non
     version = ngspice_version()  # raises NgspiceMissing with the install hint
     exe = shutil.which(NGSPICE)
     assert exe is not None
+    timeout_s, budget_words = _within_budget(timeout_s)
     try:
-        return _run(exe, version, deck, timeout_s, keep_dir)
+        return _run(exe, version, deck, timeout_s, budget_words, keep_dir)
     except OSError as err:
         where = f" ({err.filename})" if err.filename else ""
         raise NgspiceError(
@@ -264,7 +271,9 @@ def run_deck(deck: str, *, timeout_s: float = 600.0, keep_dir: Path | None = Non
         ) from None
 
 
-def _run(exe: str, version: str, deck: str, timeout_s: float, keep_dir: Path | None) -> RunOutput:
+def _run(
+    exe: str, version: str, deck: str, timeout_s: float, budget_words: str, keep_dir: Path | None
+) -> RunOutput:
     """:func:`run_deck` once its checks have passed."""
     with tempfile.TemporaryDirectory(prefix="drive-sim-") as tmp:
         work = Path(tmp)
@@ -297,9 +306,7 @@ def _run(exe: str, version: str, deck: str, timeout_s: float, keep_dir: Path | N
                         raise
         except subprocess.TimeoutExpired:
             _kill(proc)
-            raise NgspiceTimeout(
-                f"ngspice ran past its time budget of {timeout_s:g} s and was ended"
-            ) from None
+            raise NgspiceTimeout(f"ngspice ran past {budget_words} and was ended") from None
         except BaseException:
             _kill(proc)
             raise
@@ -329,6 +336,34 @@ def _run(exe: str, version: str, deck: str, timeout_s: float, keep_dir: Path | N
 
 def _int(value: float | None) -> int | None:
     return None if value is None else int(value)
+
+
+@contextlib.contextmanager
+def time_budget(seconds: float) -> Iterator[None]:
+    """Bound every ngspice run inside the block, in every thread, by ``seconds`` of wall
+    time from now in all: the reduced model's characterisation, warm starts, the runs and
+    their recovery retries (a command's ``--time-budget``)."""
+    entry = (time.monotonic() + seconds, seconds)
+    _BUDGETS.append(entry)
+    try:
+        yield
+    finally:
+        _BUDGETS.remove(entry)
+
+
+def _within_budget(timeout_s: float) -> tuple[float, str]:
+    """The wall time a run may take [s], and the words that say which budget binds it."""
+    if not _BUDGETS:
+        return timeout_s, f"its time budget of {timeout_s:g} s"
+    deadline, budget = min(_BUDGETS)
+    left = deadline - time.monotonic()
+    if left <= 0:
+        raise NgspiceTimeout(
+            f"the time budget of {budget:g} s was spent before this ngspice run could start"
+        )
+    if left < timeout_s:
+        return left, f"the {left:.4g} s left of the time budget of {budget:g} s"
+    return timeout_s, f"its time budget of {timeout_s:g} s"
 
 
 def abort_all() -> None:

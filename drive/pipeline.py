@@ -24,9 +24,19 @@ from drive import __version__, analysis, circuit, engine, guards, recovery
 from drive.analysis import CycleMetrics, StressCheck, Waveforms
 from drive.dea import dynamics
 from drive.dea.params import PAPER, TSDEAParameters, with_overrides
+from drive.errors import InputError
 from drive.scene import Scene
 
 Progress = Callable[[str], None]
+
+
+MAX_SPAN_S = 600.0
+"""Default longest simulated span of one ngspice run [s] (``--max-span``): 60 cycles at
+0.1 Hz, the slowest actuation a scene takes."""
+
+MAX_RAW_BYTES = 16e9
+"""Default largest estimated raw file of one ngspice run [bytes] (``--max-raw-mb``): the
+run reads it into memory whole, and this machine class has 24 GiB."""
 
 
 def _quiet(_: str) -> None:
@@ -296,6 +306,12 @@ class Simulation:
         Receives one-line progress messages (the CLI prints them to stderr).
     timeout_s : float
         Wall-time budget of each ngspice run [s].
+    max_span_s : float
+        Longest simulated span of one ngspice run [s]; a longer one is refused before it
+        starts (:class:`~drive.errors.InputError`, with the estimate).
+    max_raw_bytes : float
+        Largest raw file of one ngspice run [bytes], as
+        :func:`drive.circuit.estimated_size` estimates it; a larger one is refused so.
     """
 
     def __init__(
@@ -309,8 +325,12 @@ class Simulation:
         deck_options: dict[str, bool] | None = None,
         keep_preset: bool = False,
         nudge_V: float = 0.0,
+        max_span_s: float = MAX_SPAN_S,
+        max_raw_bytes: float = MAX_RAW_BYTES,
     ) -> None:
         self.scene = scene
+        self.max_span_s = max_span_s
+        self.max_raw_bytes = max_raw_bytes
         self.quality_factor = quality_factor
         self.progress = progress or _quiet
         self.timeout_s = timeout_s
@@ -339,6 +359,7 @@ class Simulation:
         scene = scene or self.scene
         preset = self.preset if main and self.preset is not None else None
         options = self.deck_options if main else {}
+        self._check_size(scene, cycles, preset)
         deck = circuit.build_deck(scene, cycles, preset, initial_V=initial_V, **options)
         shown = preset.name if preset is not None else scene.preset
         simulated = circuit.stop_time(scene, cycles)
@@ -370,6 +391,25 @@ class Simulation:
             f"{st.rejected_points or 0:,} rejected time points, raw {st.raw_bytes / 1e6:.1f} MB"
         )
         return deck, out
+
+    def _check_size(self, scene: Scene, cycles: int, preset: circuit.AccuracyPreset | None) -> None:
+        """Refuse a run whose span or raw file would pass the limits, before it starts."""
+        span, raw = circuit.estimated_size(scene, cycles, preset)
+        if span > self.max_span_s:
+            raise InputError(
+                "--max-span",
+                f"{span:.4g} s ({cycles} cycle(s) at {scene.actuation_frequency_Hz:g} Hz)",
+                f"a run of at most {self.max_span_s:g} s simulated; raise --max-span or "
+                "run fewer cycles",
+            )
+        if raw > self.max_raw_bytes:
+            raise InputError(
+                "--max-raw-mb",
+                f"an estimated {raw / 1e6:,.0f} MB raw file ({cycles} cycle(s), preset "
+                f"{(preset or circuit.preset_of(scene)).name})",
+                f"at most {self.max_raw_bytes / 1e6:,.0f} MB; raise --max-raw-mb, run fewer "
+                "cycles, or a faster preset or fidelity",
+            )
 
     def run(self) -> Result:
         """Simulate until the scene's duration is met and analyse the waveforms.

@@ -233,7 +233,9 @@ def run(
         text = apply(deck, rungs)
         try:
             out = runner(text, timeout_s=left)
-        except engine.NgspiceTimeout:
+        except engine.NgspiceTimeout as err:
+            if "of the time budget" in str(err):  # a command's budget, not this run's, bound it
+                raise
             before = f" (after {', '.join(_shown(t) for t in tries)})" if tries else ""
             raise engine.NgspiceTimeout(
                 f"ngspice ran past its time budget of {timeout_s:g} s and was ended{before}"
