@@ -44,6 +44,8 @@ ALLOWED_DOT_CARDS = frozenset(
         ".save",
         ".tran",
         ".op",
+        ".dc",
+        ".ac",
         ".ic",
         ".nodeset",
         ".temp",
@@ -51,7 +53,8 @@ ALLOWED_DOT_CARDS = frozenset(
         ".end",
     }
 )
-"""The dot cards drive-sim's decks and the model files in ``spice/`` use. Not among them:
+"""The dot cards drive-sim's decks, its tests' decks and the model files in ``spice/`` use
+(elements, models, parameters, options, saved vectors, analyses). Not among them:
 ``.control``/``.endc`` (commands), ``.include``/``.inc``/``.lib`` (files), ``.exec``,
 ``.meas`` (which can run functions over the results), ``.csparam``."""
 
