@@ -43,9 +43,12 @@ _BUDGETS: list[tuple[float, float]] = []
 """The time budgets open in this process, as (deadline on the monotonic clock [s], the
 budget [s]); every ngspice run, in any thread, ends by the earliest deadline."""
 
-_LIVE: dict[int, Path] = {}
-"""The ngspice runs of this process: process group id -> its temporary folder."""
-_LIVE_LOCK = threading.Lock()
+_LIVE: dict[Path, int | None] = {}
+"""The ngspice runs of this process: temporary folder -> process group id (None until
+ngspice has started)."""
+_LIVE_LOCK = threading.RLock()
+"""Reentrant: the SIGTERM handler of a worker (:func:`abort_all`) may run in a thread that
+holds it already."""
 
 
 class NgspiceError(DriveError):
@@ -275,62 +278,78 @@ def _run(
     exe: str, version: str, deck: str, timeout_s: float, budget_words: str, keep_dir: Path | None
 ) -> RunOutput:
     """:func:`run_deck` once its checks have passed."""
-    with tempfile.TemporaryDirectory(prefix="drive-sim-") as tmp:
-        work = Path(tmp)
-        (work / "deck.cir").write_text(deck if deck.endswith("\n") else deck + "\n")
-        start = time.perf_counter()
-        proc = subprocess.Popen(
-            # -n: no .spiceinit from the working or the home folder, so a run depends on
-            # the deck alone
-            [str(exe), "-n", "-b", "-r", "out.raw", "deck.cir"],
-            cwd=work,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            start_new_session=True,
-        )
+    with _LIVE_LOCK:  # made and registered in one step, so abort_all never misses it
+        work = Path(tempfile.mkdtemp(prefix="drive-sim-"))
+        _LIVE[work] = None
+    try:
+        return _run_in(work, exe, version, deck, timeout_s, budget_words, keep_dir)
+    finally:
         with _LIVE_LOCK:
-            _LIVE[proc.pid] = work
-        deadline = time.monotonic() + timeout_s
-        try:
-            while True:
-                # short waits, so a Ctrl-C that the kernel hands to another thread of this
-                # process (the progress heartbeat) is acted on within a quarter second, not
-                # when ngspice ends: Python runs signal handlers in the main thread only
-                left = deadline - time.monotonic()
-                try:
-                    log, _ = proc.communicate(timeout=max(0.0, min(POLL_S, left)))
-                    break
-                except subprocess.TimeoutExpired:
-                    if time.monotonic() >= deadline:
-                        raise
-        except subprocess.TimeoutExpired:
-            _kill(proc)
-            raise NgspiceTimeout(f"ngspice ran past {budget_words} and was ended") from None
-        except BaseException:
-            _kill(proc)
-            raise
-        finally:
-            with _LIVE_LOCK:
-                _LIVE.pop(proc.pid, None)
-        wall = time.perf_counter() - start
-        if keep_dir is not None:
-            keep_dir.mkdir(parents=True, exist_ok=True)
-            shutil.copy(work / "deck.cir", keep_dir / "deck.cir")
-            (keep_dir / "ngspice.log").write_text(log)
-        raw_path = work / "out.raw"
-        failed = proc.returncode != 0 or not raw_path.exists() or "run simulation(s) aborted" in log
-        if failed or re.search(r"timestep too small|doAnalyses: .*abort", log, re.IGNORECASE):
-            raise _failure(log, proc.returncode)
-        raw = read_raw(raw_path)
-        stats = RunStats(
-            wall_s=wall,
-            accepted_points=_int(_stat(log, "Accepted timepoints")),
-            rejected_points=_int(_stat(log, "Rejected timepoints")),
-            analysis_s=_stat(log, "Total analysis time (seconds)"),
-            raw_bytes=raw_path.stat().st_size,
-            ngspice_version=version,
-        )
+            _LIVE.pop(work, None)
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _run_in(
+    work: Path,
+    exe: str,
+    version: str,
+    deck: str,
+    timeout_s: float,
+    budget_words: str,
+    keep_dir: Path | None,
+) -> RunOutput:
+    """:func:`_run` in its temporary folder ``work``."""
+    (work / "deck.cir").write_text(deck if deck.endswith("\n") else deck + "\n")
+    start = time.perf_counter()
+    proc = subprocess.Popen(
+        # -n: no .spiceinit from the working or the home folder, so a run depends on
+        # the deck alone
+        [str(exe), "-n", "-b", "-r", "out.raw", "deck.cir"],
+        cwd=work,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    with _LIVE_LOCK:
+        _LIVE[work] = proc.pid
+    deadline = time.monotonic() + timeout_s
+    try:
+        while True:
+            # short waits, so a Ctrl-C that the kernel hands to another thread of this
+            # process (the progress heartbeat) is acted on within a quarter second, not
+            # when ngspice ends: Python runs signal handlers in the main thread only
+            left = deadline - time.monotonic()
+            try:
+                log, _ = proc.communicate(timeout=max(0.0, min(POLL_S, left)))
+                break
+            except subprocess.TimeoutExpired:
+                if time.monotonic() >= deadline:
+                    raise
+    except subprocess.TimeoutExpired:
+        _kill(proc)
+        raise NgspiceTimeout(f"ngspice ran past {budget_words} and was ended") from None
+    except BaseException:
+        _kill(proc)
+        raise
+    wall = time.perf_counter() - start
+    if keep_dir is not None:
+        keep_dir.mkdir(parents=True, exist_ok=True)
+        shutil.copy(work / "deck.cir", keep_dir / "deck.cir")
+        (keep_dir / "ngspice.log").write_text(log)
+    raw_path = work / "out.raw"
+    failed = proc.returncode != 0 or not raw_path.exists() or "run simulation(s) aborted" in log
+    if failed or re.search(r"timestep too small|doAnalyses: .*abort", log, re.IGNORECASE):
+        raise _failure(log, proc.returncode)
+    raw = read_raw(raw_path)
+    stats = RunStats(
+        wall_s=wall,
+        accepted_points=_int(_stat(log, "Accepted timepoints")),
+        rejected_points=_int(_stat(log, "Rejected timepoints")),
+        analysis_s=_stat(log, "Total analysis time (seconds)"),
+        raw_bytes=raw_path.stat().st_size,
+        ngspice_version=version,
+    )
     return RunOutput(raw=raw, stats=stats, log=log)
 
 
@@ -362,7 +381,7 @@ def _within_budget(timeout_s: float) -> tuple[float, str]:
             f"the time budget of {budget:g} s was spent before this ngspice run could start"
         )
     if left < timeout_s:
-        return left, f"the {left:.4g} s left of the time budget of {budget:g} s"
+        return left, f"the time budget of {budget:g} s ({left:.3g} s of it left for this run)"
     return timeout_s, f"its time budget of {timeout_s:g} s"
 
 
@@ -374,11 +393,12 @@ def abort_all() -> None:
     with _LIVE_LOCK:
         live = list(_LIVE.items())
         _LIVE.clear()
-    for pid, work in live:
-        try:
-            os.killpg(pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
+    for work, pid in live:
+        if pid is not None:
+            try:
+                os.killpg(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
         shutil.rmtree(work, ignore_errors=True)
 
 

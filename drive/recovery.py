@@ -234,7 +234,7 @@ def run(
         try:
             out = runner(text, timeout_s=left)
         except engine.NgspiceTimeout as err:
-            if "of the time budget" in str(err):  # a command's budget, not this run's, bound it
+            if "left for this run" in str(err):  # a command's budget, not this run's, bound it
                 raise
             before = f" (after {', '.join(_shown(t) for t in tries)})" if tries else ""
             raise engine.NgspiceTimeout(

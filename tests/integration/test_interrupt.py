@@ -49,6 +49,23 @@ def _children(pid: int) -> list[int]:
     return found
 
 
+def _ngspice_under(temp: Path) -> list[int]:
+    """ngspice batch runs working in a folder under ``temp`` (whoever started them: the
+    run itself or a study's worker)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / "cmdline").read_bytes()
+            cwd = os.readlink(entry / "cwd")
+        except OSError:
+            continue
+        if b"ngspice" in cmd and b"-b" in cmd.split(b"\0") and cwd.startswith(str(temp)):
+            found.append(int(entry.name))
+    return found
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -58,14 +75,18 @@ def _alive(pid: int) -> bool:
     return stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
 
 
-def _start(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen[bytes], Path, int]:
+def _start(
+    tmp_path: Path, *extra: str, command: tuple[str, ...] = ()
+) -> tuple[subprocess.Popen[bytes], Path, int]:
     scene = tmp_path / "interrupt.toml"
     scene.write_text(SCENE)
     out = tmp_path / "report"
     out.mkdir()
     (out / "summary.md").write_text("the previous report\n")
     exe = Path(sys.executable).with_name("drive-sim")
-    args = [str(exe), "run", str(scene), "--out", str(out), *extra]
+    args = [str(exe), *(command or ("run", str(scene))), "--out", str(out), *extra]
+    temp = tmp_path.parent / f"{tmp_path.name}-tmp"
+    temp.mkdir()
     # a CI job started in the background (no job control) runs with SIGINT ignored, and a
     # child inherits that across exec: restore the default first, as a user's terminal has it
     launcher = (
@@ -76,10 +97,11 @@ def _start(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen[bytes], Path, 
         [sys.executable, "-c", launcher, *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
+        env={**os.environ, "TMPDIR": str(temp)},
     )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
-        kids = _children(proc.pid)
+        kids = _ngspice_under(temp)
         if kids:
             time.sleep(0.5)  # well inside the run: 3 cycles at reference take over 30 s
             return proc, out, kids[0]
@@ -99,6 +121,9 @@ def _check_untouched(out: Path, ngspice_pid: int) -> None:
             break
         time.sleep(0.05)
     assert not _alive(ngspice_pid), "ngspice outlived the interrupted run"
+    temp = out.parent.parent / f"{out.parent.name}-tmp"
+    assert _ngspice_under(temp) == []
+    assert list(temp.iterdir()) == [], "a temporary folder was left behind"
 
 
 def _finish(proc: subprocess.Popen[bytes]) -> str:
@@ -134,5 +159,40 @@ def test_a_run_past_its_time_budget_is_ended_with_the_reason(tmp_path: Path) -> 
     proc, out, ngspice_pid = _start(tmp_path, "--time-budget", "3")
     log = _finish(proc)
     assert proc.returncode == 1, log
-    assert "ran past its time budget of 3 s and was ended" in log, log
+    # --time-budget covers the whole run, so the run is bound by what is left of it
+    assert "time budget of 3 s" in log and "and was ended" in log, log
+    _check_untouched(out, ngspice_pid)
+
+
+def test_sigterm_is_handled_as_ctrl_c_with_its_own_exit_code(tmp_path: Path) -> None:
+    proc, out, ngspice_pid = _start(tmp_path)
+    proc.send_signal(signal.SIGTERM)
+    log = _finish(proc)
+    assert proc.returncode == 143, log
+    assert f"terminated (SIGTERM): ngspice ended, nothing written; {out} is as it was" in log
+    assert log.count("drive-sim:") == 1 and "Traceback" not in log, log
+    _check_untouched(out, ngspice_pid)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_study_ends_within_seconds_of_one_signal(tmp_path: Path, sig: signal.Signals) -> None:
+    """Two workers each running ngspice: one signal to the main process ends the study
+    (no second one needed), the workers' ngspice runs and temporary folders included."""
+    sweep = (
+        "sweep",
+        str(tmp_path / "interrupt.toml"),
+        "--param",
+        "load.capacitance_F=1n,1.5n,2n,2.5n",
+        "--jobs",
+        "2",
+        "--no-cache",
+    )
+    proc, out, ngspice_pid = _start(tmp_path, command=sweep)
+    start = time.monotonic()
+    proc.send_signal(sig)
+    log = _finish(proc)
+    took = time.monotonic() - start
+    assert proc.returncode == (130 if sig == signal.SIGINT else 143), log
+    assert took < 10.0, f"{took:.1f} s after the signal"
+    assert log.count("drive-sim: ") == 1 and "Traceback" not in log, log
     _check_untouched(out, ngspice_pid)

@@ -22,6 +22,7 @@ import pytest
 from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from toml_writer import toml_text as _toml
 
 from drive import circuit, ladder, scene
 from drive.cli import main
@@ -206,43 +207,6 @@ def test_the_cli_exits_2_naming_the_field_and_writes_nothing(
         assert sorted(p.name for p in folder.iterdir()) == ["bad.toml"]
         lines = [ln for ln in result.output.splitlines() if "error" in ln]
         assert len(lines) == 1
-
-
-def _toml(data: Any, prefix: str = "") -> str:
-    """A minimal TOML writer for the scenes here (tables, arrays of tables, scalars)."""
-    scalars, tables, arrays = [], [], []
-    for k, v in data.items():
-        if isinstance(v, dict):
-            tables.append((k, v))
-        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
-            arrays.append((k, v))
-        else:
-            scalars.append(f"{k} = {_value(v)}")
-    out = "\n".join(scalars) + "\n"
-    for k, v in tables:
-        out += f"[{prefix}{k}]\n" + _toml(v, f"{prefix}{k}.")
-    for k, items in arrays:
-        for item in items:
-            out += f"[[{prefix}{k}]]\n" + _toml(item, f"{prefix}{k}.")
-    return out
-
-
-def _value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return (
-            "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
-        )
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, str):
-        return '"' + v.replace('"', '\\"') + '"'
-    if isinstance(v, list):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{k} = {_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(v)
 
 
 def test_the_toml_writer_round_trips_the_builtin_scene() -> None:
