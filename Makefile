@@ -4,7 +4,9 @@
 #              (drive-sim bench --quick into build/bench-quick) and the quick stress grid
 #              (drive-sim stress --quick into build/stress-quick), so neither study can rot,
 #              and the golden waveform checks (drive-sim check: drive/scenes/*.check.toml)
-# Both are idempotent: a second call installs nothing and starts at once.
+#   make test-lowest  the test suite in .venv-lowest, with the lowest releases pyproject.toml
+#              admits (constraints/lowest.txt); CI runs make test, with the newest
+# All are idempotent: a second call installs nothing and starts at once.
 
 PYTHON ?= python3
 VENV   := .venv
@@ -12,7 +14,10 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.drive-sim-installed
 SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: setup ngspice run test lint clean
+LOWEST := .venv-lowest
+LOWEST_STAMP := $(LOWEST)/.drive-sim-installed
+
+.PHONY: setup ngspice run test test-lowest lint clean
 
 setup: ngspice $(STAMP)
 
@@ -37,9 +42,17 @@ test: setup
 	$(BIN)/drive-sim stress --quick --out build/stress-quick
 	$(BIN)/drive-sim check --out build/check --junit build/check/junit.xml
 
+$(LOWEST_STAMP): pyproject.toml constraints/lowest.txt
+	@test -x $(LOWEST)/bin/python || $(PYTHON) -m venv $(LOWEST)
+	$(LOWEST)/bin/python -m pip install -q --disable-pip-version-check -c constraints/lowest.txt -e '.[test]'
+	@touch $@
+
+test-lowest: ngspice $(LOWEST_STAMP)
+	$(LOWEST)/bin/python -m pytest
+
 lint: setup
 	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test,dev]'
 	$(BIN)/ruff check drive tests && $(BIN)/ruff format --check drive tests && $(BIN)/mypy drive
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis *.egg-info build
+	rm -rf $(VENV) $(LOWEST) .pytest_cache .hypothesis *.egg-info build

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import cumulative_trapezoid
+from scipy.integrate import cumulative_trapezoid, trapezoid
 
 SPICE_DIR = (Path(__file__).parent / "spice").resolve()
 """The folder of the device models [path]: ``spice/`` at the top of the repository, linked
@@ -126,7 +126,7 @@ class SaturationFit:
     def energy(self, current_A: float) -> float:
         """Stored energy ∫ I L(I) dI at a current [J]."""
         fine = np.linspace(0.0, abs(current_A), 4001)
-        return float(np.trapezoid(fine * self.inductance(fine), fine))
+        return float(trapezoid(fine * self.inductance(fine), fine))
 
     def current_after(self, volt_seconds: float) -> float:
         """Current reached after applying a volt-second product from zero [A]."""

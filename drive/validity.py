@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.integrate import trapezoid
 
 from drive import circuit, parts
 from drive.analysis import StressCheck
@@ -257,7 +258,7 @@ def power_checks(result: Result) -> list[StressCheck]:
         last = ch.final
         w = wave.window(last.start_s, last.start_s + scene.period_s)
         span = float(w.time_s[-1] - w.time_s[0])
-        mean_square = float(np.trapezoid(w[name] ** 2, w.time_s)) / span if span > 0 else 0.0
+        mean_square = float(trapezoid(w[name] ** 2, w.time_s)) / span if span > 0 else 0.0
         r = T1_RMS
         checks.append(
             StressCheck(r.name, math.sqrt(max(mean_square, 0.0)), r.limit, r.unit, r.source)

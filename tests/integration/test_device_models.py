@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.integrate import trapezoid
 
 from drive.parts import ATB322515, subckt_defaults
 
@@ -201,8 +202,8 @@ def lock_in(t: np.ndarray, x: np.ndarray, f: float) -> complex:
     tt, xx = t[sel], x[sel]
     w = 2 * np.pi * f
     span = tt[-1] - tt[0]
-    a = 2 / span * np.trapezoid(xx * np.sin(w * tt), tt)
-    b = 2 / span * np.trapezoid(xx * np.cos(w * tt), tt)
+    a = 2 / span * trapezoid(xx * np.sin(w * tt), tt)
+    b = 2 / span * trapezoid(xx * np.cos(w * tt), tt)
     return complex(a, b)  # x ~ a sin + b cos  ->  phasor a + jb relative to sin
 
 

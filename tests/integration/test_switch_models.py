@@ -13,6 +13,7 @@ import re
 
 import numpy as np
 import pytest
+from scipy.integrate import trapezoid
 
 from drive import circuit, engine, scene
 from drive.dea import PAPER, oscillator
@@ -137,7 +138,7 @@ def test_d1_recovery_charge_matches(ngspice) -> None:  # type: ignore[no-untyped
         )
         t, i = d["time"], -d["i(vs)"]
         late = t > 1.0e-6
-        q[level] = float(np.trapezoid(np.clip(-i[late], 0.0, None), t[late]))  # reverse charge
+        q[level] = float(trapezoid(np.clip(-i[late], 0.0, None), t[late]))  # reverse charge
     assert q["switch"] == pytest.approx(q["device"], rel=0.05)
 
 
