@@ -10,8 +10,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from drive import deckguard, plots
 from drive import io as dio
-from drive import plots
 
 if TYPE_CHECKING:
     from drive.pipeline import Result
@@ -92,7 +92,7 @@ def header_lines(result: Result) -> list[str]:
         else:
             start = f" after {result.warm_up_cycles} warm-up cycle(s) from rest at the fast preset"
     return [
-        f"scene {scene.name}: {scene.description}",
+        f"scene {scene.name}: {deckguard.comment_text(scene.description)}",
         (
             f"{len(result.channels)} active channel(s), {scene.actuation_frequency_Hz:g} Hz, target "
             f"{scene.target_voltage_V:g} V, {scene.fidelity} models, {engine_text}"
