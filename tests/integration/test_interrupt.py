@@ -196,3 +196,28 @@ def test_a_study_ends_within_seconds_of_one_signal(tmp_path: Path, sig: signal.S
     assert took < 10.0, f"{took:.1f} s after the signal"
     assert log.count("drive-sim: ") == 1 and "Traceback" not in log, log
     _check_untouched(out, ngspice_pid)
+
+
+def test_the_time_budget_covers_the_reduced_models_characterisation(tmp_path: Path) -> None:
+    """New reduced-model tables take about 35 s of ngspice; a 2 s budget ends them (it ran
+    129 s when the budget bound only the run's own ngspice)."""
+    scene = tmp_path / "interrupt.toml"
+    scene.write_text(SCENE.replace('fidelity = "device"', 'fidelity = "reduced"'))
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    exe = Path(sys.executable).with_name("drive-sim")
+    start = time.monotonic()
+    run = subprocess.run(
+        [str(exe), "run", str(scene), "--time-budget", "2", "--out", str(tmp_path / "r")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+        env={**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache"), "TMPDIR": str(temp)},
+    )
+    took = time.monotonic() - start
+    assert run.returncode == 1, run.stderr
+    assert "time budget of 2 s" in run.stderr and "Traceback" not in run.stderr, run.stderr
+    assert took < 20.0, f"{took:.1f} s"
+    assert not (tmp_path / "r").exists() and list(temp.iterdir()) == []
+    assert _ngspice_under(temp) == []

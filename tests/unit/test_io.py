@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -53,10 +55,94 @@ def test_csv_text_spells_missing_and_special_values_and_keeps_column_order() -> 
 
 
 def test_exact_csv_cells_read_back_to_the_same_float() -> None:
-    from drive import io as dio
 
     value = 0.1 + 0.2
-    assert dio.csv_cell(value) == "0.3"
-    assert float(dio.csv_cell(value, exact=True)) == value
-    text = dio.csv_text([{"a": value, "b": None}], ["a", "b"], exact=True)
+    assert io.csv_cell(value) == "0.3"
+    assert float(io.csv_cell(value, exact=True)) == value
+    text = io.csv_text([{"a": value, "b": None}], ["a", "b"], exact=True)
     assert text == f"a,b\n{value!r},\n"
+
+
+def _write_version(target: Path, version: int) -> None:
+    with io.atomic_directory(target) as tmp:
+        for k in range(5):
+            (tmp / f"part{k}.txt").write_text(f"{version}\n")
+
+
+def _versions(target: Path) -> set[str]:
+    return {p.read_text() for p in target.iterdir()}
+
+
+def test_two_writers_at_once_leave_one_whole_report_and_nothing_else(tmp_path: Path) -> None:
+    """Four threads swap 25 reports each into one folder: at every moment it exists, and
+    at the end it holds one writer's files whole, with no temporary or old folder beside."""
+    import threading
+
+    target = tmp_path / "report"
+    _write_version(target, 0)
+    seen_missing = []
+    stop = threading.Event()
+
+    def watch() -> None:
+        while not stop.is_set():
+            if not target.is_dir():
+                seen_missing.append(True)
+
+    def writer(w: int) -> None:
+        for k in range(25):
+            _write_version(target, 100 * w + k)
+
+    watcher = threading.Thread(target=watch)
+    watcher.start()
+    threads = [threading.Thread(target=writer, args=(w,)) for w in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    stop.set()
+    watcher.join()
+    assert seen_missing == []
+    assert len(_versions(target)) == 1 and len(list(target.iterdir())) == 5
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def test_without_the_exchange_the_locked_swap_replaces_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(io, "_exchange", lambda a, b: None)
+    target = tmp_path / "report"
+    _write_version(target, 1)
+    _write_version(target, 2)
+    assert _versions(target) == {"2\n"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def test_a_failed_second_rename_puts_the_old_report_back(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(io, "_exchange", lambda a, b: None)
+    target = tmp_path / "report"
+    _write_version(target, 1)
+    real = os.replace
+    calls = []
+
+    def replace(src: Any, dst: Any) -> None:
+        calls.append((src, dst))
+        if len(calls) == 2:  # the new folder into place
+            raise OSError(28, "No space left on device", str(dst))
+        real(src, dst)
+
+    monkeypatch.setattr(io.os, "replace", replace)
+    with pytest.raises(OSError, match="No space"):
+        _write_version(target, 2)
+    assert _versions(target) == {"1\n"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def test_an_existing_file_is_never_replaced_by_a_folder(tmp_path: Path) -> None:
+    target = tmp_path / "report"
+    target.write_text("a user's file\n")
+    with pytest.raises(OSError):
+        _write_version(target, 1)
+    assert target.read_text() == "a user's file\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
