@@ -75,6 +75,24 @@ def check_slug(field: str, value: object) -> str:
     return value
 
 
+LABEL_MAX = 80
+"""Longest label of a case's point or perturbation [characters]."""
+
+
+def check_label(field: str, value: object) -> str:
+    """``value`` if it is a label for people (1-:data:`LABEL_MAX` characters of printable
+    ASCII, so one line wherever it is shown), else an :class:`InputError` naming ``field``."""
+    if (
+        not isinstance(value, str)
+        or not 0 < len(value) <= LABEL_MAX
+        or any(not (" " <= ch <= "~") for ch in value)
+    ):
+        raise InputError(
+            field, value, f"a label of 1-{LABEL_MAX} printable ASCII characters on one line"
+        )
+    return value
+
+
 def slug_of(text: str, fallback: str = "scene") -> str:
     """A safe scene name made from ``text`` (a file's stem): every run of other characters
     becomes one ``-``, cut to :data:`SLUG_MAX`; ``fallback`` when nothing is left."""

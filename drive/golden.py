@@ -51,6 +51,7 @@ import hashlib
 import io
 import json
 import math
+import re
 import time
 import tomllib
 from collections.abc import Callable, Iterable, Sequence
@@ -63,6 +64,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from drive import check
+from drive.deckguard import check_label
 from drive.errors import DriveError, InputError, unknown_name_error
 from drive.scene import Scene
 
@@ -411,7 +413,7 @@ def load_case(path: str | Path) -> Case:
         checks = tuple(s.pop("checks", ("rms", "envelope")))
         if not checks or any(c not in ("rms", "envelope") for c in checks):
             raise InputError(f"signals[{k}].checks", list(checks), "'rms' and/or 'envelope'")
-        if not unit_of_vector(s["name"]):
+        if not unit_of_vector(s["name"]) or not _VECTOR.fullmatch(s["name"]):
             raise InputError(f"signals[{k}].name", s["name"], "a saved vector: v(node) or i(v.x)")
         signals.append(SignalSpec(checks=checks, **s))
     points = []
@@ -423,6 +425,9 @@ def load_case(path: str | Path) -> Case:
             raise InputError(f"{where}.at", p.get("at"), "exactly one of at and time_s")
         if "at" in p:
             _check_event(p["at"], f"{where}.at")
+        check_label(f"{where}.name", p.get("name"))
+        if not _VECTOR.fullmatch(p["signal"]):
+            raise InputError(f"{where}.signal", p["signal"], "a saved vector: v(node) or i(v.x)")
         points.append(PointSpec(**p))
     metrics = []
     for k, m in enumerate(_entries(top.get("metrics", []), "metrics", _METRIC_KEYS)):
@@ -447,6 +452,8 @@ def load_case(path: str | Path) -> Case:
                 raise InputError(
                     f"derive.perturbations[{k}].preset", p["preset"], "reference, accurate, fast"
                 )
+            # the name labels the run's settings, which its deck's comment carries
+            check_label(f"derive.perturbations[{k}].name", p.get("name"))
             found.append(Perturbation(**p))
         perturbations = tuple(found)
     changes = tuple((str(k), v) for k, v in top.get("changes", {}).items())
@@ -468,6 +475,10 @@ def load_case(path: str | Path) -> Case:
         perturbations=perturbations,
         time_budget_s=top.get("time_budget_s", DEFAULT_TIME_BUDGET_S),
     )
+
+
+_VECTOR = re.compile(r"[vViI]\([A-Za-z0-9_.]{1,64}\)")
+"""A saved vector's name as a case may give it: ``v(node)``, ``i(v.x1.vip)``."""
 
 
 def _check_event(at: str, where: str) -> None:

@@ -256,3 +256,48 @@ def test_comment_text_is_one_printable_line_of_bounded_length() -> None:
     assert text.startswith("a b c d e")
     assert len(text) == deckguard.COMMENT_MAX and text.endswith("...")
     assert all(" " <= ch <= "~" for ch in text)
+
+
+def _body(deck: str) -> list[str]:
+    """A deck's lines that ngspice reads as circuit or commands (comments and the title,
+    which ngspice only prints, left out)."""
+    return [ln for ln in deck.split("\n") if not ln.startswith("*") and not ln.startswith(".title")]
+
+
+@PROPERTY
+@given(text=hostile)
+def test_no_text_of_a_scene_changes_a_deck_line_that_is_not_a_comment(text: str) -> None:
+    """The strongest form: what ngspice reads does not depend on the text at all."""
+    plain = decks_of(DEMO)[:3]
+    sc = scene.from_dict({**BASE, "description": text})
+    for before, after in zip(plain, decks_of(sc)[:3], strict=True):
+        assert _body(before) == _body(after)
+
+
+@PROPERTY
+@given(text=hostile)
+def test_a_perturbations_name_is_a_label_or_refused_and_changes_no_deck_line(
+    text: str, tmp_path_factory: Any
+) -> None:
+    """A case's perturbation names the settings of a run, and the deck's comment says them;
+    a name carrying a line break once put its own lines into the deck (found in review)."""
+    folder = tmp_path_factory.mktemp("case")
+    (folder / "s.toml").write_text(BUILTIN.read_text())
+    path = folder / "c.check.toml"
+    path.write_text(
+        'scene = "s.toml"\n[[metrics]]\nname = "ch1.charge_deficit"\n[derive]\n'
+        f"perturbations = [{{ name = {_toml_string(text)}, reltol_scale = 0.5 }}]\n"
+    )
+    try:
+        case = golden.load_case(path)
+    except InputError as err:
+        assert err.field == "derive.perturbations[0].name"
+        return
+    sc = golden.case_scene(case)
+    named, preset = golden.perturbed_settings(sc, case.perturbations[0])
+    plain, plain_preset = golden.perturbed_settings(
+        sc, dataclasses.replace(case.perturbations[0], name="x")
+    )
+    deck = circuit.build_deck(named, 1, preset)
+    assert_safe(deck)
+    assert _body(deck) == _body(circuit.build_deck(plain, 1, plain_preset))
