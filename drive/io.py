@@ -63,11 +63,18 @@ def atomic_directory(target: Path) -> Iterator[Path]:
     old folder back.
     """
     target = Path(target)
+    if target.is_dir() and not target.is_symlink() and not is_report_folder(target):
+        raise FileExistsError(
+            errno.EEXIST,
+            "it holds files drive-sim did not write; refusing to replace it",
+            str(target),
+        )
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
     try:
         os.chmod(tmp, 0o777 & ~_umask())
         yield tmp
+        (tmp / MARKER).write_text(MARKER_TEXT)
         _swap_in(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -141,6 +148,39 @@ def _swap_locked(tmp: Path, target: Path) -> None:
         os.close(fd)
 
 
+MARKER = ".drive-sim-report"
+"""The file every folder :func:`atomic_directory` writes carries: the next write may replace
+the folder whole. A folder without it is replaced only when empty or when it holds a report
+of an older drive-sim (:data:`LEGACY_REPORT_FILES`)."""
+
+MARKER_TEXT = "A drive-sim report folder: the next run that writes here replaces it whole.\n"
+
+LEGACY_REPORT_FILES = (
+    "summary.md",
+    "result.json",
+    "results.csv",
+    "summary.txt",
+    "voltage-sweep.csv",
+)
+"""Files at the top of a report folder written before :data:`MARKER` existed."""
+
+
+def is_report_folder(folder: Path) -> bool:
+    """True for a folder that a report may replace whole: empty, marked by
+    :data:`MARKER`, or holding one of :data:`LEGACY_REPORT_FILES` at its top (and neither
+    ``.git`` nor ``pyproject.toml``)."""
+    folder = Path(folder)
+    try:
+        names = {p.name for p in folder.iterdir()}
+    except OSError:
+        return False
+    if not names:
+        return True
+    if ".git" in names or "pyproject.toml" in names:
+        return False
+    return MARKER in names or any(name in names for name in LEGACY_REPORT_FILES)
+
+
 def project_root(start: Path) -> Path | None:
     """The nearest folder at or above ``start`` that holds ``.git`` or ``pyproject.toml``."""
     for folder in (start, *start.parents):
@@ -162,7 +202,11 @@ def check_out_folder(out: Path, option: str = "--out") -> Path:
     here = Path.cwd().resolve()
     full = (here / path).resolve()
     shown = str(out)
-    if path.exists() and not path.is_dir() or path.is_symlink() and not path.exists():
+    if ".." in path.parts:
+        raise InputError(option, shown, "a folder path without '..' (it is replaced whole)")
+    if path.is_symlink():
+        raise InputError(option, shown, "a folder, not a symbolic link; nothing changed")
+    if path.exists() and not path.is_dir():
         raise InputError(option, shown, "a folder (this is an existing file); nothing changed")
     if full == here or full in here.parents:
         raise InputError(
@@ -175,6 +219,14 @@ def check_out_folder(out: Path, option: str = "--out") -> Path:
         raise InputError(
             option, shown, "not a project's root folder (it holds .git or pyproject.toml)"
         )
+    if full.is_dir() and not is_report_folder(full):
+        held = ", ".join(sorted(p.name for p in full.iterdir())[:4])
+        raise InputError(
+            option,
+            shown,
+            f"a new or empty folder, or one drive-sim wrote (this one holds {held}, ...: it "
+            "would be replaced whole); nothing changed",
+        )
     return path
 
 
@@ -185,9 +237,24 @@ def default_report_folder(*parts: str) -> Path:
 
     base = Path("reports")
     target = base.joinpath(*parts)
+    step = Path.cwd()
+    for part in target.parts:  # no link on the way may lead the report elsewhere
+        step = step / part
+        if step.is_symlink():
+            raise InputError(
+                "--out",
+                str(target),
+                f"a report folder reached without links ({step} is a symbolic link): give --out",
+            )
     inside = (Path.cwd() / target).resolve()
     if (Path.cwd() / base).resolve() not in inside.parents:
         raise InputError("name", "/".join(parts), "a name whose report folder lies in reports/")
+    if target.is_dir() and not is_report_folder(target):
+        raise InputError(
+            "--out",
+            str(target),
+            "a folder drive-sim wrote (this one holds other files): give --out",
+        )
     return target
 
 

@@ -36,6 +36,9 @@ DEMO = scene.from_dict(BASE)
 
 DIR = object()
 """A file entry that is made a folder."""
+LINK_TO_TARGET = ("link", "target")
+LINK_TO_ELSEWHERE = ("link", "../elsewhere/s")
+"""File entries that are made symbolic links to the path given."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -245,7 +248,32 @@ RUN_OPTION_CASES = [
         files=(("afile", "x"),),
     ),
     Case("run-out-dot", ("run", "--out", "."), ("--out", "working folder")),
-    Case("run-out-parent", ("run", "--out", ".."), ("--out", "working folder")),
+    Case("run-out-parent", ("run", "--out", ".."), ("--out", "without '..'")),
+    Case("run-out-dotdot-inside", ("run", "--out", "reports/x/.."), ("--out", "without '..'")),
+    Case(
+        "run-out-symlink",
+        ("run", "--out", "link"),
+        ("--out", "symbolic link"),
+        files=(("target", DIR), ("link", LINK_TO_TARGET)),
+    ),
+    Case(
+        "run-out-user-folder",
+        ("run", "--out", "mine"),
+        ("--out", "notes.txt"),
+        files=(("mine/notes.txt", "a user's notes\n"),),
+    ),
+    Case("run-out-dotgit", ("run", "--out", ".git"), ("--out",), files=((".git/HEAD", "ref\n"),)),
+    Case("run-out-reports", ("run", "--out", "reports"), ("--out", "keep")),
+    Case(
+        "run-default-through-link",
+        ("run", "s.toml"),
+        ("symbolic link",),
+        files=(
+            ("s.toml", "description = 'x'\n"),
+            ("elsewhere/s/notes.txt", "x"),
+            ("reports/s", LINK_TO_ELSEWHERE),
+        ),
+    ),
     Case("run-out-root", ("run", "--out", "/"), ("--out", "working folder")),
     Case(
         "run-out-project",
@@ -659,6 +687,8 @@ def test_a_bad_input_is_one_message_its_exit_code_and_nothing_written(
         path.parent.mkdir(parents=True, exist_ok=True)
         if content is DIR:
             path.mkdir(exist_ok=True)
+        elif isinstance(content, tuple) and content[0] == "link":
+            path.symlink_to(content[1])
         elif isinstance(content, bytes):
             path.write_bytes(content)
         else:

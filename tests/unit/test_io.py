@@ -12,21 +12,52 @@ import pytest
 from drive import io
 
 
-def test_atomic_directory_replaces_whole(tmp_path: Path) -> None:
-    target = tmp_path / "report"
+def _old_report(target: Path) -> None:
     target.mkdir()
     (target / "old.md").write_text("old")
+    (target / io.MARKER).write_text(io.MARKER_TEXT)
+
+
+def test_atomic_directory_replaces_whole(tmp_path: Path) -> None:
+    target = tmp_path / "report"
+    _old_report(target)
     with io.atomic_directory(target) as tmp:
         io.write_text_atomic(tmp / "new.md", "new")
         assert (target / "old.md").exists()  # not touched until the end
-    assert sorted(p.name for p in target.iterdir()) == ["new.md"]
+    assert sorted(p.name for p in target.iterdir()) == [io.MARKER, "new.md"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+@pytest.mark.parametrize(
+    "held", [["notes.txt"], [".git"], ["pyproject.toml", "summary.md"], ["sub/summary.md"]]
+)
+def test_a_folder_drive_sim_did_not_write_is_never_replaced(
+    tmp_path: Path, held: list[str]
+) -> None:
+    target = tmp_path / "mine"
+    for name in held:
+        (target / name).parent.mkdir(parents=True, exist_ok=True)
+        (target / name).write_text("a user's file\n")
+    with pytest.raises(FileExistsError), io.atomic_directory(target) as tmp:
+        (tmp / "summary.md").write_text("new\n")
+    assert sorted(str(p.relative_to(target)) for p in target.rglob("*") if p.is_file()) == held
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]
+
+
+def test_empty_marked_and_older_report_folders_are_replaced(tmp_path: Path) -> None:
+    for name, files in (("empty", []), ("marked", [io.MARKER]), ("older", ["summary.md"])):
+        target = tmp_path / name
+        target.mkdir()
+        for f in files:
+            (target / f).write_text("x")
+        with io.atomic_directory(target) as tmp:
+            (tmp / "summary.md").write_text("new\n")
+        assert (target / "summary.md").read_text() == "new\n"
 
 
 def test_interrupted_directory_keeps_the_old_one(tmp_path: Path) -> None:
     target = tmp_path / "report"
-    target.mkdir()
-    (target / "old.md").write_text("old")
+    _old_report(target)
     with pytest.raises(KeyboardInterrupt), io.atomic_directory(target) as tmp:
         io.write_text_atomic(tmp / "half.md", "half")
         raise KeyboardInterrupt
@@ -70,7 +101,7 @@ def _write_version(target: Path, version: int) -> None:
 
 
 def _versions(target: Path) -> set[str]:
-    return {p.read_text() for p in target.iterdir()}
+    return {p.read_text() for p in target.iterdir() if p.name != io.MARKER}
 
 
 def test_two_writers_at_once_leave_one_whole_report_and_nothing_else(tmp_path: Path) -> None:
@@ -102,7 +133,7 @@ def test_two_writers_at_once_leave_one_whole_report_and_nothing_else(tmp_path: P
     stop.set()
     watcher.join()
     assert seen_missing == []
-    assert len(_versions(target)) == 1 and len(list(target.iterdir())) == 5
+    assert len(_versions(target)) == 1 and len(list(target.iterdir())) == 6
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
 
 

@@ -523,7 +523,12 @@ def test_the_readme_counts_every_verdict_and_explains_every_failed_point(tmp_pat
     assert "| D1 reverse voltage | 1 |" in text
     assert "convergence ladder (`drive/recovery.py`) was needed by no point" in text
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
-    assert names == ["README.md", "map-capacitance_F-resistance_ohm.png", "results.csv"]
+    assert names == [
+        ".drive-sim-report",
+        "README.md",
+        "map-capacitance_F-resistance_ohm.png",
+        "results.csv",
+    ]
 
 
 def test_an_error_mid_write_leaves_the_previous_folder(
@@ -532,6 +537,7 @@ def test_an_error_mid_write_leaves_the_previous_folder(
     out = tmp_path / "stress"
     out.mkdir()
     (out / "README.md").write_text("the previous study")
+    (out / "results.csv").write_text("point\n")  # an older study's folder: replaceable
 
     def broken(*_: Any) -> bytes:
         raise RuntimeError("plotting failed")
@@ -539,7 +545,7 @@ def test_an_error_mid_write_leaves_the_previous_folder(
     monkeypatch.setattr(stress_report, "heat_map_png", broken)
     with pytest.raises(RuntimeError):
         stress_report.write(out, study(sample_rows()))
-    assert [p.name for p in out.iterdir()] == ["README.md"]
+    assert sorted(p.name for p in out.iterdir()) == ["README.md", "results.csv"]
     assert (out / "README.md").read_text() == "the previous study"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["stress"]  # no temporary folder
 
