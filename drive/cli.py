@@ -10,6 +10,7 @@ import csv
 import io
 import json
 import math
+import os
 import signal
 import sys
 import threading
@@ -34,15 +35,34 @@ def _fail(err: DriveError) -> None:
 
 
 def _interrupted(message: str) -> None:
-    """Report an interruption once and exit: 143 after SIGTERM, 130 after Ctrl-C."""
-    terminated = isinstance(sys.exc_info()[1], Terminated)
-    word = "terminated (SIGTERM)" if terminated else "interrupted"
-    click.echo(f"drive-sim: {word}: {message}", err=True)
-    sys.exit(143 if terminated else 130)
+    """Report an interruption once and exit: 128 + the signal after SIGTERM (143) or SIGHUP
+    (129), 130 after Ctrl-C."""
+    err = sys.exc_info()[1]
+    if isinstance(err, Terminated):
+        name = signal.Signals(err.signum).name
+        click.echo(f"drive-sim: terminated ({name}): {message}", err=True)
+        sys.exit(128 + err.signum)
+    click.echo(f"drive-sim: interrupted: {message}", err=True)
+    sys.exit(130)
+
+
+_MAIN_PID = os.getpid()
+"""The process the CLI's handlers were installed in; a worker forked from it keeps them
+until its own start-up replaces them, and is ended quietly meanwhile."""
+
+_STOPPING = (signal.SIGTERM, signal.SIGHUP)
 
 
 def _raise_terminated(signum: int, frame: Any) -> None:
-    raise Terminated()
+    if os.getpid() != _MAIN_PID:  # a worker not yet started: end it without a word
+        os._exit(128 + signum)
+    raise Terminated(signum)
+
+
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    if os.getpid() != _MAIN_PID:
+        os._exit(130)
+    raise KeyboardInterrupt
 
 
 def _os_error(err: OSError) -> DriveError:
@@ -77,8 +97,14 @@ class _Main(click.Group):
     file system error turned into one line and its exit code, never a traceback."""
 
     def invoke(self, ctx: click.Context) -> Any:
+        global _MAIN_PID
+        _MAIN_PID = os.getpid()
         main_thread = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
+        previous = (
+            {sig: signal.signal(sig, _raise_terminated) for sig in _STOPPING} if main_thread else {}
+        )
+        if main_thread and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            previous[signal.SIGINT] = signal.signal(signal.SIGINT, _raise_interrupt)
         try:
             return super().invoke(ctx)
         except KeyboardInterrupt:
@@ -87,9 +113,20 @@ class _Main(click.Group):
             _fail(err)
         except OSError as err:
             _fail(_os_error(err))
+        except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
+            raise  # click's own: usage errors (exit 2), --help, --version
+        except Exception as err:
+            if os.environ.get("DRIVE_SIM_DEBUG"):
+                raise
+            _fail(
+                DriveError(
+                    f"internal error ({type(err).__name__}: {err}); this is a bug in "
+                    "drive-sim: rerun with DRIVE_SIM_DEBUG=1 for the traceback and report it"
+                )
+            )
         finally:
-            if previous is not None:
-                signal.signal(signal.SIGTERM, previous)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
         return None
 
 

@@ -30,9 +30,14 @@ class InputError(DriveError):
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the main process is, so that the clean-up of Ctrl-C runs
-    (temporary folders removed, ngspice's process group ended, the old report kept); the
-    CLI exits with 143 (128 + 15) instead of Ctrl-C's 130."""
+    """SIGTERM or SIGHUP (the terminal closed), raised where the main process is, so that
+    the clean-up of Ctrl-C runs (temporary folders removed, ngspice's process group ended,
+    the old report kept); the CLI exits with 128 + the signal's number (143, 129) instead
+    of Ctrl-C's 130."""
+
+    def __init__(self, signum: int = 15) -> None:
+        super().__init__(signum)
+        self.signum = signum
 
 
 def unknown_name_error(field_kind: str, name: str, known: Iterable[str]) -> InputError:

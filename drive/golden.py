@@ -392,6 +392,16 @@ def load_case(path: str | Path) -> Case:
         data = tomllib.loads(read_input_text(path, "case"))
     except tomllib.TOMLDecodeError as err:
         raise InputError("case", str(path), f"valid TOML ({err})") from None
+    except RecursionError:
+        raise InputError("case", str(path), "TOML nested less deeply") from None
+    try:
+        return _case_of(path, data)
+    except OverflowError:
+        raise InputError("case", str(path), "numbers within range (one is too large)") from None
+
+
+def _case_of(path: Path, data: dict[str, Any]) -> Case:
+    """The body of :func:`load_case` once the file is parsed."""
     name = path.name[: -len(CASE_SUFFIX)]
     top = _table(data, "", _TOP_KEYS)
     if "scene" in top and "stress_corner" in top:

@@ -15,6 +15,7 @@ import io
 import math
 import os
 import shutil
+import stat
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
@@ -57,18 +58,13 @@ def atomic_directory(target: Path) -> Iterator[Path]:
     On any exception (Ctrl-C included) the temporary folder is removed and ``target`` is
     left as it was. The swap has no moment without a ``target``: a folder already there is
     exchanged with the new one in one step (Linux ``renameat2(RENAME_EXCHANGE)``), then the
-    old one, now under the temporary name, is removed. Two writers at once: the last swap
-    wins and neither leaves anything behind. Where the exchange is not available, the swap
-    is two renames under a lock on the parent folder, and a failed second rename puts the
-    old folder back.
+    old one, now under the temporary name, is removed. Writers take turns under a lock on
+    the parent folder: the last swap wins and none leaves anything behind. Where the
+    exchange is not available, the swap is two renames (a reader may then see a moment
+    without the folder), and a failed second rename puts the old folder back. A folder that
+    :func:`is_report_folder` does not recognise is never replaced (``FileExistsError``).
     """
     target = Path(target)
-    if target.is_dir() and not target.is_symlink() and not is_report_folder(target):
-        raise FileExistsError(
-            errno.EEXIST,
-            "it holds files drive-sim did not write; refusing to replace it",
-            str(target),
-        )
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
     try:
@@ -83,8 +79,9 @@ def atomic_directory(target: Path) -> Iterator[Path]:
 
 def _swap_in(tmp: Path, target: Path) -> None:
     """Put the folder ``tmp`` at ``target``; whatever was at ``target`` ends under ``tmp``'s
-    name and is removed."""
-    for _ in range(100):  # a concurrent writer can put a folder back between two tries
+    name and is removed. Writers take turns under an exclusive lock on the parent folder,
+    so the two-rename path (no exchange) never meets another writer in its gap."""
+    with _parent_lock(target):
         try:
             os.rename(tmp, target)  # no target, or an empty folder: replaced at once
             return
@@ -93,14 +90,40 @@ def _swap_in(tmp: Path, target: Path) -> None:
                 raise
         if target.is_symlink() or not target.is_dir():
             raise FileExistsError(errno.EEXIST, "not a folder; refusing to replace it", str(target))
+        if not is_report_folder(target):  # under the lock: no writer is removing it now
+            raise FileExistsError(
+                errno.EEXIST,
+                "it holds files drive-sim did not write; refusing to replace it",
+                str(target),
+            )
         swapped = _exchange(tmp, target)
-        if swapped is None:
-            _swap_locked(tmp, target)
-            return
-        if swapped:
+        if swapped is None:  # no exchange here: readers may see a moment without a target
+            _swap_two_renames(tmp, target)
+        elif swapped:
             shutil.rmtree(tmp, ignore_errors=True)  # the old folder, under the new one's name
-            return
-    raise OSError(errno.EBUSY, "other writers kept replacing it", str(target))
+        else:
+            os.rename(tmp, target)  # the target went away meanwhile (a writer without the lock)
+
+
+@contextlib.contextmanager
+def _parent_lock(target: Path) -> Iterator[None]:
+    """An exclusive ``flock`` on ``target``'s parent folder for the block; best effort where
+    the file system has no locks (the block then runs unlocked)."""
+    import fcntl
+
+    try:
+        fd = os.open(target.parent, os.O_RDONLY)
+    except OSError:
+        yield
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError:
+            pass
+        yield
+    finally:
+        os.close(fd)  # closing the descriptor releases the lock
 
 
 _AT_FDCWD = -100
@@ -128,24 +151,19 @@ def _exchange(a: Path, b: Path) -> bool | None:
     raise OSError(code, os.strerror(code), str(b))
 
 
-def _swap_locked(tmp: Path, target: Path) -> None:
-    """The two-rename swap under an exclusive lock on the parent folder (writers that take
-    the same lock never see the gap); a failed second rename puts the old folder back."""
-    import fcntl
-
-    fd = os.open(target.parent, os.O_RDONLY)
+def _swap_two_renames(tmp: Path, target: Path) -> None:
+    """The swap where the exchange is not available (under :func:`_parent_lock`): the old
+    folder aside under a name of its own, the new one into place; a failed second rename
+    puts the old folder back."""
+    old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
+    os.rmdir(old)  # a name no other writer holds
+    os.replace(target, old)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
-        old = target.with_name(f".{target.name}.old-{os.getpid()}")
-        os.replace(target, old)
-        try:
-            os.replace(tmp, target)
-        except BaseException:
-            os.replace(old, target)
-            raise
-        shutil.rmtree(old, ignore_errors=True)
-    finally:
-        os.close(fd)
+        os.replace(tmp, target)
+    except BaseException:
+        os.replace(old, target)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
 
 
 MARKER = ".drive-sim-report"
@@ -287,14 +305,30 @@ def csv_text(
     return text.getvalue()
 
 
+INPUT_MAX_BYTES = 1_000_000
+"""Largest scene, sweep spec or case file [bytes]; the project's are a few kB."""
+
+
 def read_input_text(path: Path, what: str) -> str:
     """The UTF-8 text of an input file (a scene, a sweep spec, a case), or an
-    :class:`~drive.errors.InputError` naming ``what`` and the file: missing, a folder,
-    unreadable, or not UTF-8."""
+    :class:`~drive.errors.InputError` naming ``what`` and the file: missing, a folder, not a
+    regular file (``/dev/zero``, a FIFO that would block), larger than
+    :data:`INPUT_MAX_BYTES`, unreadable, or not UTF-8."""
     from drive.errors import InputError
 
     path = Path(path)
     try:
+        info = path.stat()
+        if stat.S_ISDIR(info.st_mode):
+            raise IsADirectoryError(errno.EISDIR, "a folder", str(path))
+        if not stat.S_ISREG(info.st_mode):
+            raise InputError(what, str(path), "a regular file (not a device, pipe or socket)")
+        if info.st_size > INPUT_MAX_BYTES:
+            raise InputError(
+                what,
+                str(path),
+                f"a file of at most {INPUT_MAX_BYTES // 1000} kB (it has {info.st_size:,} bytes)",
+            )
         data = path.read_bytes()
     except FileNotFoundError:
         raise InputError(what, str(path), "an existing file (there is none)") from None

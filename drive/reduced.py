@@ -748,7 +748,7 @@ def characterise(
                 tables = Characterisation.from_json(
                     stored.read_text(encoding="utf-8"), digest, channel, _grid(scene)[1]
                 )
-            except (OSError, ValueError, TypeError, KeyError) as err:
+            except (OSError, ValueError, TypeError, KeyError, OverflowError) as err:
                 if progress:  # never trusted blindly: made again
                     why = err.strerror if isinstance(err, OSError) else err
                     progress(f"reduced model: cached tables {stored} fail their check ({why})")
@@ -773,7 +773,11 @@ def characterise(
         worker = threading.Thread(target=run, args=("dc", dc_deck))
         worker.start()
         run("pulse", pulse_deck)
-        worker.join()
+        worker.join(timeout=timeout_s + engine.KILL_WAIT_S)  # run_deck ends by timeout_s
+        if worker.is_alive():
+            raise engine.NgspiceTimeout(
+                f"the DC characterisation deck did not end within {timeout_s:g} s"
+            )
         if errors:
             raise errors[0]
         cost = time.perf_counter() - start

@@ -330,9 +330,13 @@ def _convert(path: str, hint: Any, value: Any, meta: dict[str, Any]) -> Any:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             kind = "a whole number" if hint is int else "a number"
             raise InputError(path, value, f"{kind} in SI units, without a unit suffix")
-        if hint is int and not float(value).is_integer():
-            raise InputError(path, value, "a whole number")
-        number = int(value) if hint is int else float(value)
+        try:
+            if hint is int and not float(value).is_integer():
+                raise InputError(path, value, "a whole number")
+            number = int(value) if hint is int else float(value)
+            math.isfinite(number)
+        except OverflowError:
+            raise InputError(path, f"{str(value)[:20]}...", "a number within range") from None
         low, high = meta.get("low", -INF), meta.get("high", INF)
         low_ok = number > low if meta.get("low_open") else number >= low
         if not math.isfinite(number) or not low_ok or number > high:
@@ -546,6 +550,8 @@ def load(path: str | Path) -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise InputError("scene", str(path), f"valid TOML ({err})") from None
+    except RecursionError:
+        raise InputError("scene", str(path), "TOML nested less deeply") from None
     return from_dict(data, name=path.stem)
 
 

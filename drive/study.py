@@ -186,6 +186,17 @@ def _no_constant(name: str) -> Any:
     raise ValueError(f"{name} in a cache entry")
 
 
+_FIGURE_COLUMNS = frozenset((*CHANNEL_METRICS, "cell_energy_per_cycle_J", "cycles", "wall_s"))
+
+
+def _is_figure(value: Any) -> bool:
+    return value is None or (
+        isinstance(value, int | float)
+        and not isinstance(value, bool)
+        and (not isinstance(value, float) or math.isfinite(value))
+    )
+
+
 class Cache:
     """Rows of finished points on disk, one JSON file per key, written atomically
     (:mod:`drive.io`); only points without an error are stored."""
@@ -213,6 +224,8 @@ class Cache:
         scalar = (str, int, float, bool, type(None))
         if not all(isinstance(k, str) and isinstance(v, scalar) for k, v in row.items()):
             return None  # a row holds one value per column, never a table
+        if not all(_is_figure(v) for k, v in row.items() if k in _FIGURE_COLUMNS):
+            return None  # a figure is a number or absent, never a word
         return row
 
     def put(self, key: str, row: dict[str, Any]) -> None:

@@ -98,11 +98,16 @@ def _typed(value: Any, leaf: scenepath.Leaf, field: str) -> Any:
             value = parse_number(value, field)
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise InputError(field, value, leaf.allowed)
-        if leaf.kind == "int":
-            if not float(value).is_integer():
-                raise InputError(field, value, f"{leaf.allowed} ({leaf.path} is a whole number)")
-            return int(value)
-        return float(value)
+        try:
+            if leaf.kind == "int":
+                if not float(value).is_integer():
+                    raise InputError(
+                        field, value, f"{leaf.allowed} ({leaf.path} is a whole number)"
+                    )
+                return int(value)
+            return float(value)
+        except OverflowError:
+            raise InputError(field, f"{str(value)[:20]}...", leaf.allowed) from None
     if leaf.kind == "bool":
         if isinstance(value, str) and value.lower() in ("true", "false"):
             return value.lower() == "true"
@@ -297,6 +302,8 @@ def load_spec_file(base: Scene, path: Path) -> SweepSpec:
         data = tomllib.loads(read_input_text(path, "--spec"))
     except tomllib.TOMLDecodeError as err:
         raise InputError("--spec", str(path), f"valid TOML ({err})") from None
+    except RecursionError:
+        raise InputError("--spec", str(path), "TOML nested less deeply") from None
     for key in data:
         if key not in SPEC_KEYS:
             raise unknown_name_error("--spec key", key, SPEC_KEYS)

@@ -44,6 +44,7 @@ def warm() -> None:
 def _init(warm_up: Callable[[], None] | None) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _on_term)
+    signal.signal(signal.SIGHUP, _on_term)
     if warm_up is not None:
         warm_up()
 
@@ -71,7 +72,7 @@ def stop(pool: cf.ProcessPoolExecutor, grace_s: float = STOP_GRACE_S) -> None:
     main = _in_main_thread()
     previous = {}
     if main:
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
             previous[sig] = signal.signal(sig, signal.SIG_IGN)
     try:
         pool.shutdown(wait=False, cancel_futures=True)

@@ -164,12 +164,15 @@ def test_a_run_past_its_time_budget_is_ended_with_the_reason(tmp_path: Path) -> 
     _check_untouched(out, ngspice_pid)
 
 
-def test_sigterm_is_handled_as_ctrl_c_with_its_own_exit_code(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_sigterm_and_sighup_are_handled_as_ctrl_c_with_their_own_exit_codes(
+    tmp_path: Path, sig: signal.Signals
+) -> None:
     proc, out, ngspice_pid = _start(tmp_path)
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(sig)
     log = _finish(proc)
-    assert proc.returncode == 143, log
-    assert f"terminated (SIGTERM): ngspice ended, nothing written; {out} is as it was" in log
+    assert proc.returncode == 128 + sig, log
+    assert f"terminated ({sig.name}): ngspice ended, nothing written; {out} is as it was" in log
     assert log.count("drive-sim:") == 1 and "Traceback" not in log, log
     _check_untouched(out, ngspice_pid)
 

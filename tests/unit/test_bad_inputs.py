@@ -19,6 +19,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,8 @@ DEMO = scene.from_dict(BASE)
 
 DIR = object()
 """A file entry that is made a folder."""
+FIFO = ("fifo",)
+"""A file entry that is made a named pipe (reading it would block)."""
 LINK_TO_TARGET = ("link", "target")
 LINK_TO_ELSEWHERE = ("link", "../elsewhere/s")
 """File entries that are made symbolic links to the path given."""
@@ -136,6 +139,26 @@ SCENE_FILE_CASES = [
         unreadable="s.toml",
     ),
     Case("scene-unknown-name", ("run", "no-such-scene"), ("scene", "valid names")),
+    Case(
+        "scene-huge-integer",
+        ("run", "s.toml"),
+        ("target_voltage_V", "within range"),
+        files=_scene("target_voltage_V = " + "9" * 400 + "\n"),
+    ),
+    Case(
+        "scene-nested-deeply",
+        ("run", "s.toml"),
+        ("scene", "nested"),
+        files=_scene("a = " + "[" * 5000 + "]" * 5000 + "\n"),
+    ),
+    Case(
+        "scene-too-large",
+        ("run", "s.toml"),
+        ("scene", "at most"),
+        files=_scene("# " + "x" * 1_000_100 + "\n"),
+    ),
+    Case("scene-device", ("run", "/dev/zero"), ("scene", "regular file")),
+    Case("scene-fifo", ("run", "s.toml"), ("scene", "regular file"), files=(("s.toml", FIFO),)),
     Case("scene-unknown-key", ("run", "s.toml"), ("did you mean",), files=_scene("nme = 'x'\n")),
     Case(
         "scene-unit-in-value",
@@ -400,6 +423,18 @@ SWEEP_CASES = [
     Case("spec-folder", ("sweep", "--spec", "spec.toml"), ("spec.toml",), files=_spec(DIR)),
     Case("spec-missing", ("sweep", "--spec", "spec.toml"), ("spec.toml",)),
     Case(
+        "spec-huge-integer",
+        ("sweep", "--spec", "spec.toml"),
+        ("duration.cycles",),
+        files=_spec("[params]\n'duration.cycles' = [" + "9" * 400 + "]\n"),
+    ),
+    Case(
+        "spec-nested-deeply",
+        ("sweep", "--spec", "spec.toml"),
+        ("--spec", "nested"),
+        files=_spec("a = " + "[" * 5000 + "]" * 5000 + "\n"),
+    ),
+    Case(
         "spec-unreadable",
         ("sweep", "--spec", "spec.toml"),
         ("--spec", "permission denied"),
@@ -535,6 +570,35 @@ CHECK_CASES = [
         "check-empty-folder", ("check", "empty"), ("CASE", "at least one"), files=(("empty", DIR),)
     ),
     Case(
+        "check-scene-device",
+        ("check", "c.check.toml"),
+        ("scene", "regular file"),
+        files=_case_file('scene = "/dev/zero"\n[[metrics]]\nname = "ch1.charge_deficit"\n'),
+    ),
+    Case(
+        "check-huge-budget",
+        ("check", "c.check.toml"),
+        ("case", "within range"),
+        files=_case_file(_top("time_budget_s = " + "9" * 400 + "\n")),
+    ),
+    Case(
+        "check-perturbation-name",
+        ("check", "c.check.toml"),
+        ("derive.perturbations[0].name", "label"),
+        files=_case_file(
+            GOOD_CASE
+            + '[derive]\nperturbations = [{ name = "x\\nR666 vbus 0 0.001", reltol_scale = 0.5 }]\n'
+        ),
+    ),
+    Case(
+        "check-point-name",
+        ("check", "c.check.toml"),
+        ("points[0].name", "label"),
+        files=_case_file(
+            GOOD_CASE + '[[points]]\nname = "a\\nb"\nsignal = "v(vc1)"\nat = "window_end"\n'
+        ),
+    ),
+    Case(
         "check-window",
         ("check", "c.check.toml"),
         ("window",),
@@ -666,6 +730,8 @@ def _snapshot(folder: Path) -> dict[str, str]:
         rel = str(p.relative_to(folder))
         if p.is_dir():
             out[rel] = "dir"
+        elif p.is_fifo():
+            out[rel] = "fifo"
         else:
             with open(p, "rb") as handle:  # not Path.read_bytes, which a case may lock
                 out[rel] = hashlib.sha256(handle.read()).hexdigest()
@@ -687,6 +753,8 @@ def test_a_bad_input_is_one_message_its_exit_code_and_nothing_written(
         path.parent.mkdir(parents=True, exist_ok=True)
         if content is DIR:
             path.mkdir(exist_ok=True)
+        elif content is FIFO:
+            os.mkfifo(path)
         elif isinstance(content, tuple) and content[0] == "link":
             path.symlink_to(content[1])
         elif isinstance(content, bytes):
@@ -808,6 +876,8 @@ def test_cache_entries_are_checked(
         '{"format": FORMAT, "key": "k", "row": [1]}',
         '{"format": FORMAT, "key": "k", "row": {"v_c_peak_V": NaN}}',
         '{"format": FORMAT, "key": "k", "row": {"v_c_peak_V": [1, 2]}}',
+        '{"format": FORMAT, "key": "k", "row": {"stroke_um": "abc"}}',
+        '{"format": FORMAT, "key": "k", "row": {"cycles": true}}',
     ],
 )
 def test_a_study_cache_entry_that_fails_its_check_is_a_miss(text: str, tmp_path: Path) -> None:

@@ -177,3 +177,29 @@ def test_an_existing_file_is_never_replaced_by_a_folder(tmp_path: Path) -> None:
         _write_version(target, 1)
     assert target.read_text() == "a user's file\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def _writes(target: str, w: int) -> None:
+    for k in range(20):
+        _write_version(Path(target), 100 * w + k)
+
+
+def test_writer_processes_without_the_exchange_take_turns_and_leave_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Found in review: the two-rename path outside the lock let four processes meet in
+    its gap (ENOTEMPTY, .old folders left). Under the lock they take turns."""
+    import multiprocessing
+
+    monkeypatch.setattr(io, "_exchange", lambda a, b: None)
+    target = tmp_path / "report"
+    _write_version(target, 0)
+    ctx = multiprocessing.get_context("fork")  # the children keep the stand-in
+    procs = [ctx.Process(target=_writes, args=(str(target), w)) for w in range(4)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(timeout=120)
+    assert [p.exitcode for p in procs] == [0, 0, 0, 0]
+    assert len(_versions(target)) == 1 and len(list(target.iterdir())) == 6
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
