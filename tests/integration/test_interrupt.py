@@ -31,24 +31,6 @@ stress = false
 """
 
 
-def _children(pid: int) -> list[int]:
-    """Processes whose parent is ``pid`` and whose command is an ngspice batch run (not the
-    short ``ngspice -v`` the tool asks its version with)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / "stat").read_text()
-            cmd = (entry / "cmdline").read_bytes()
-        except OSError:
-            continue
-        ppid = int(stat.rsplit(")", 1)[1].split()[1])
-        if ppid == pid and b"ngspice" in cmd and b"-b" in cmd.split(b"\0"):
-            found.append(int(entry.name))
-    return found
-
-
 def _ngspice_under(temp: Path) -> list[int]:
     """ngspice batch runs working in a folder under ``temp`` (whoever started them: the
     run itself or a study's worker)."""

@@ -139,6 +139,10 @@ def test_sweep_param_values_reach_no_deck_as_commands(text: str, field: str) -> 
     except InputError as err:
         assert err.field in (field, "--param")
         return
+    _assert_scenes_safe(scenes)
+
+
+def _assert_scenes_safe(scenes: list[scene.Scene]) -> None:
     for sc in scenes:
         for deck in decks_of(sc)[:2]:
             assert_safe(deck)
@@ -157,9 +161,7 @@ def test_sweep_spec_files_reach_no_deck_as_commands(
     except InputError as err:
         assert err.field in (field, "--spec", "--spec params")
         return
-    for sc in scenes:
-        for deck in decks_of(sc)[:2]:
-            assert_safe(deck)
+    _assert_scenes_safe(scenes)
 
 
 @PROPERTY

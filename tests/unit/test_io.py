@@ -137,23 +137,25 @@ def test_two_writers_at_once_leave_one_whole_report_and_nothing_else(tmp_path: P
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
 
 
-def test_without_the_exchange_the_locked_swap_replaces_whole(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+@pytest.fixture
+def no_exchange(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A report folder written once, on a system without renameat2's exchange."""
     monkeypatch.setattr(io, "_exchange", lambda a, b: None)
     target = tmp_path / "report"
     _write_version(target, 1)
-    _write_version(target, 2)
-    assert _versions(target) == {"2\n"}
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+    return target
+
+
+def test_without_the_exchange_the_locked_swap_replaces_whole(no_exchange: Path) -> None:
+    _write_version(no_exchange, 2)
+    assert _versions(no_exchange) == {"2\n"}
+    assert sorted(p.name for p in no_exchange.parent.iterdir()) == ["report"]
 
 
 def test_a_failed_second_rename_puts_the_old_report_back(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    no_exchange: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(io, "_exchange", lambda a, b: None)
-    target = tmp_path / "report"
-    _write_version(target, 1)
+    target, tmp_path = no_exchange, no_exchange.parent
     real = os.replace
     calls = []
 
