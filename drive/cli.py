@@ -6,6 +6,7 @@ input (:class:`InputError`, or a usage error caught by click).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -14,7 +15,8 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -66,12 +68,13 @@ def _raise_interrupt(signum: int, frame: Any) -> None:
 
 
 def _os_error(err: OSError) -> DriveError:
-    """A file system failure (disk full, permission denied) as a run failure, naming the
-    path; every write is atomic, so what was there before is still there."""
-    where = f" {err.filename}" if err.filename else ""
+    """A file system failure (disk full, permission denied, a closed pipe) as a run
+    failure, naming the path; every write is atomic, so what was there before is still
+    there."""
+    where = f" ({err.filename})" if err.filename else ""
     return DriveError(
-        f"cannot write{where}: {err.strerror or err}; nothing there was replaced (every "
-        "file and report folder is written whole or not at all)"
+        f"{err.strerror or err}{where}; nothing on disk was left half-written (every file "
+        "and report folder is written whole or not at all)"
     )
 
 
@@ -84,7 +87,12 @@ class _OutFolder(click.ParamType):
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Path:
         option = "--out" if param is None else param.opts[0]
         try:
-            return dio.check_out_folder(Path(value), option)
+            path = dio.check_out_folder(Path(value), option)
+            if ctx is not None and param is not None and param.name is not None:
+                source = ctx.get_parameter_source(param.name)
+                if source == click.core.ParameterSource.DEFAULT:
+                    dio.check_default_folder(path)  # no link on the way: a default's lock
+            return path
         except InputError as err:
             self.fail(err.allowed, param, ctx)
 
@@ -116,7 +124,7 @@ class _Main(click.Group):
         except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
             raise  # click's own: usage errors (exit 2), --help, --version
         except Exception as err:
-            if os.environ.get("DRIVE_SIM_DEBUG"):
+            if os.environ.get("DRIVE_SIM_DEBUG", "") not in ("", "0"):
                 raise
             _fail(
                 DriveError(
@@ -128,6 +136,29 @@ class _Main(click.Group):
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
         return None
+
+
+@contextlib.contextmanager
+def _model_failures(overrides: tuple[str, ...]) -> Iterator[None]:
+    """The TS-DEA model's numerical failures (no root in a bracket, a division by zero, an
+    overflow, a RuntimeWarning of numpy) for parameters given with ``--set``, as a run
+    failure naming them: such values lie outside what the model can solve."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        try:
+            yield
+        except (
+            ValueError,
+            ZeroDivisionError,
+            OverflowError,
+            FloatingPointError,
+            RuntimeWarning,
+        ) as err:
+            given = ", ".join(overrides) or "the paper's parameters"
+            raise DriveError(
+                f"the TS-DEA model has no solution for {given} ({type(err).__name__}: {err}); "
+                "choose values nearer the paper's (drive-sim dea lists them)"
+            ) from None
 
 
 def _parse_overrides(pairs: tuple[str, ...]) -> dict[str, float]:
@@ -254,9 +285,8 @@ def _jsonable(data: dict[str, Any]) -> dict[str, Any]:
 @click.option(
     "--out",
     type=OUT_FOLDER,
-    default=Path("reports/dea"),
-    show_default=True,
-    help="Folder for --sweep-voltage.",
+    default=None,
+    help="Folder for --sweep-voltage [default: reports/dea].",
 )
 def dea(
     voltage: float,
@@ -264,7 +294,7 @@ def dea(
     sweep_voltage: bool,
     overrides: tuple[str, ...],
     quality_factor: float | None,
-    out: Path,
+    out: Path | None,
 ) -> None:
     """The TS-DEA model (paper eq. 1-11) beside the paper's measurements."""
     from drive.dea import dynamics
@@ -274,14 +304,15 @@ def dea(
     try:
         params = with_overrides(PAPER, _parse_overrides(overrides))
         q = dynamics.QUALITY_FACTOR if quality_factor is None else quality_factor
-        data = compare_with_paper(params, voltage, quality_factor=q)
+        with _model_failures(overrides):
+            data = compare_with_paper(params, voltage, quality_factor=q)
         written: list[Path] = []
         if sweep_voltage:
-            from drive import io as dio
             from drive import plots
 
             volts = np.linspace(0.0, PAPER_VOLTAGE_V, 45)
-            sweep = voltage_sweep(params, volts)
+            with _model_failures(overrides):
+                sweep = voltage_sweep(params, volts)
             png = plots.voltage_sweep_png(volts, sweep)
             text = io.StringIO()
             writer = csv.writer(text, lineterminator="\n")
@@ -290,6 +321,8 @@ def dea(
                 writer.writerow(
                     [f"{u:.6g}"] + [f"{sweep[m][q_][i]:.6e}" for m in sweep for q_ in sweep[m]]
                 )
+            if out is None:
+                out = dio.default_report_folder("dea")
             with dio.atomic_directory(out) as tmp:
                 dio.write_bytes_atomic(tmp / "voltage-sweep.png", png)
                 dio.write_text_atomic(tmp / "voltage-sweep.csv", text.getvalue())
@@ -467,8 +500,14 @@ def bench(quick: bool, out: Path | None, jobs: int, strict: bool) -> None:
     """Run time against error for every fidelity level and preset (reports/bench/)."""
     from drive import bench as bench_mod
 
-    if out is None:
-        out = Path("build/bench-quick") if quick else Path("reports/bench")
+    try:
+        if out is None:
+            out = dio.check_default_folder(
+                Path("build/bench-quick") if quick else Path("reports/bench")
+            )
+    except DriveError as err:
+        _fail(err)
+        return
 
     def progress(message: str) -> None:
         click.echo(message, err=True)
@@ -529,8 +568,14 @@ def stress(quick: bool, out: Path | None, jobs: int) -> None:
     """
     from drive import stress as stress_mod
 
-    if out is None:
-        out = Path("build/stress-quick") if quick else Path("reports/stress")
+    try:
+        if out is None:
+            out = dio.check_default_folder(
+                Path("build/stress-quick") if quick else Path("reports/stress")
+            )
+    except DriveError as err:
+        _fail(err)
+        return
 
     def progress(message: str) -> None:
         click.echo(message, err=True)
@@ -1036,19 +1081,20 @@ def whatif_capacitance(
 
     try:
         try:
-            spec = whatif_mod.make_spec(
-                areas=None if areas is None else whatif_mod.parse_fractions(areas),
-                min_fraction=min_fraction,
-                points=points,
-                by=by,
-                policy=policy,
-                fidelity=fidelity,
-                preset=preset,
-                changes=_parse_overrides(overrides),
-                quality_factor=quality_factor,
-                check=not no_check,
-                tensioner=tensioner,
-            )
+            with _model_failures(overrides):
+                spec = whatif_mod.make_spec(
+                    areas=None if areas is None else whatif_mod.parse_fractions(areas),
+                    min_fraction=min_fraction,
+                    points=points,
+                    by=by,
+                    policy=policy,
+                    fidelity=fidelity,
+                    preset=preset,
+                    changes=_parse_overrides(overrides),
+                    quality_factor=quality_factor,
+                    check=not no_check,
+                    tensioner=tensioner,
+                )
             cache = _cache_choice(cache_dir, no_cache)
             study = whatif_mod.run(spec, progress=_study_progress, jobs=jobs, cache_dir=cache)
             folder = whatif_mod.write(out, study)

@@ -856,7 +856,16 @@ def read_gold(case: Case) -> Gold | None:
         return _read_gold(case)
     except DriveError:
         raise
-    except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError) as err:
+    except (
+        OSError,
+        ValueError,
+        KeyError,
+        TypeError,
+        AttributeError,
+        EOFError,
+        OverflowError,
+        RecursionError,
+    ) as err:
         raise DriveError(
             f"{case.gold_json} (or {case.gold_npz.name} beside it) cannot be read: "
             f"{type(err).__name__}: {err}; regenerate both with drive-sim check --update "

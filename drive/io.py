@@ -80,8 +80,10 @@ def atomic_directory(target: Path) -> Iterator[Path]:
 def _swap_in(tmp: Path, target: Path) -> None:
     """Put the folder ``tmp`` at ``target``; whatever was at ``target`` ends under ``tmp``'s
     name and is removed. Writers take turns under an exclusive lock on the parent folder,
-    so the two-rename path (no exchange) never meets another writer in its gap."""
-    with _parent_lock(target):
+    so the two-rename path (no exchange) never meets another writer in its gap. Ctrl-C,
+    SIGTERM and SIGHUP wait until the swap is done (a stop between the two renames would
+    leave the folder aside)."""
+    with _parent_lock(target), _signals_held():
         try:
             os.rename(tmp, target)  # no target, or an empty folder: replaced at once
             return
@@ -103,6 +105,20 @@ def _swap_in(tmp: Path, target: Path) -> None:
             shutil.rmtree(tmp, ignore_errors=True)  # the old folder, under the new one's name
         else:
             os.rename(tmp, target)  # the target went away meanwhile (a writer without the lock)
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold back SIGINT, SIGTERM and SIGHUP for the block (delivered at its end); no
+    subprocess starts inside, so no child inherits the mask."""
+    import signal
+
+    held = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 @contextlib.contextmanager
@@ -183,20 +199,39 @@ LEGACY_REPORT_FILES = (
 """Files at the top of a report folder written before :data:`MARKER` existed."""
 
 
+REPORT_SUFFIXES = (".md", ".csv", ".png", ".json", ".npz", ".cir", ".txt", ".xml", ".log")
+"""What the files of a report are (an older report is recognised by them, see
+:func:`is_report_folder`)."""
+
+
 def is_report_folder(folder: Path) -> bool:
-    """True for a folder that a report may replace whole: empty, marked by
-    :data:`MARKER`, or holding one of :data:`LEGACY_REPORT_FILES` at its top (and neither
-    ``.git`` nor ``pyproject.toml``)."""
+    """True for a folder that a report may replace whole: empty; marked by :data:`MARKER`
+    (and no ``.git`` or ``pyproject.toml`` in it); or a report of an older drive-sim: one of
+    :data:`LEGACY_REPORT_FILES` at its top, every file a :data:`REPORT_SUFFIXES` file and
+    every subfolder (a failed check case's) holding only such files. A folder with any
+    other file, a link or a deeper folder is never replaced."""
     folder = Path(folder)
     try:
-        names = {p.name for p in folder.iterdir()}
+        entries = list(folder.iterdir())
     except OSError:
         return False
+    names = {p.name for p in entries}
     if not names:
         return True
     if ".git" in names or "pyproject.toml" in names:
         return False
-    return MARKER in names or any(name in names for name in LEGACY_REPORT_FILES)
+    if MARKER in names:
+        return True
+    if not any(name in names for name in LEGACY_REPORT_FILES):
+        return False
+    for entry in entries:
+        if entry.is_symlink():
+            return False
+        inner = list(entry.iterdir()) if entry.is_dir() else [entry]
+        for item in inner:
+            if item.is_symlink() or item.is_dir() or item.suffix not in REPORT_SUFFIXES:
+                return False
+    return True
 
 
 def project_root(start: Path) -> Path | None:
@@ -224,6 +259,8 @@ def check_out_folder(out: Path, option: str = "--out") -> Path:
         raise InputError(option, shown, "a folder path without '..' (it is replaced whole)")
     if path.is_symlink():
         raise InputError(option, shown, "a folder, not a symbolic link; nothing changed")
+    if ".git" in full.parts:
+        raise InputError(option, shown, "a folder outside any .git folder; nothing changed")
     if path.exists() and not path.is_dir():
         raise InputError(option, shown, "a folder (this is an existing file); nothing changed")
     if full == here or full in here.parents:
@@ -250,13 +287,28 @@ def check_out_folder(out: Path, option: str = "--out") -> Path:
 
 def default_report_folder(*parts: str) -> Path:
     """``reports/<part>/...`` under the working folder, checked to lie inside ``reports/``
-    (the parts are scene names, slugs by construction; this is the second lock)."""
+    (the parts are scene names, slugs by construction; this is the second lock), and as
+    :func:`check_default_folder` checks it."""
     from drive.errors import InputError
 
     base = Path("reports")
     target = base.joinpath(*parts)
+    check_default_folder(target)
+    inside = (Path.cwd() / target).resolve()
+    if (Path.cwd() / base).resolve() not in inside.parents:
+        raise InputError("name", "/".join(parts), "a name whose report folder lies in reports/")
+    return target
+
+
+def check_default_folder(target: Path) -> Path:
+    """``target``, a command's default report folder (relative to the working folder), if
+    no symbolic link on the way leads it elsewhere (a cloned repository could carry a
+    ``reports`` link) and any folder there is one drive-sim may replace; else an
+    :class:`~drive.errors.InputError` that asks for ``--out``."""
+    from drive.errors import InputError
+
     step = Path.cwd()
-    for part in target.parts:  # no link on the way may lead the report elsewhere
+    for part in Path(target).parts:
         step = step / part
         if step.is_symlink():
             raise InputError(
@@ -264,16 +316,13 @@ def default_report_folder(*parts: str) -> Path:
                 str(target),
                 f"a report folder reached without links ({step} is a symbolic link): give --out",
             )
-    inside = (Path.cwd() / target).resolve()
-    if (Path.cwd() / base).resolve() not in inside.parents:
-        raise InputError("name", "/".join(parts), "a name whose report folder lies in reports/")
-    if target.is_dir() and not is_report_folder(target):
+    if Path(target).is_dir() and not is_report_folder(Path(target)):
         raise InputError(
             "--out",
             str(target),
             "a folder drive-sim wrote (this one holds other files): give --out",
         )
-    return target
+    return Path(target)
 
 
 def csv_cell(value: Any, *, exact: bool = False) -> str:
@@ -309,6 +358,12 @@ INPUT_MAX_BYTES = 1_000_000
 """Largest scene, sweep spec or case file [bytes]; the project's are a few kB."""
 
 
+def _open_input(path: Path) -> int:
+    """A descriptor of ``path`` for reading; non-blocking, so that a FIFO does not wait for
+    a writer before it can be refused."""
+    return os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+
+
 def read_input_text(path: Path, what: str) -> str:
     """The UTF-8 text of an input file (a scene, a sweep spec, a case), or an
     :class:`~drive.errors.InputError` naming ``what`` and the file: missing, a folder, not a
@@ -318,18 +373,16 @@ def read_input_text(path: Path, what: str) -> str:
 
     path = Path(path)
     try:
-        info = path.stat()
-        if stat.S_ISDIR(info.st_mode):
-            raise IsADirectoryError(errno.EISDIR, "a folder", str(path))
-        if not stat.S_ISREG(info.st_mode):
-            raise InputError(what, str(path), "a regular file (not a device, pipe or socket)")
-        if info.st_size > INPUT_MAX_BYTES:
-            raise InputError(
-                what,
-                str(path),
-                f"a file of at most {INPUT_MAX_BYTES // 1000} kB (it has {info.st_size:,} bytes)",
-            )
-        data = path.read_bytes()
+        fd = _open_input(path)
+        with os.fdopen(fd, "rb", buffering=0) as handle:
+            info = os.fstat(handle.fileno())  # the file opened, not a name looked up again
+            if stat.S_ISDIR(info.st_mode):
+                raise IsADirectoryError(errno.EISDIR, "a folder", str(path))
+            if not stat.S_ISREG(info.st_mode):
+                raise InputError(what, str(path), "a regular file (not a device, pipe or socket)")
+            data = handle.read(INPUT_MAX_BYTES + 1) or b""
+        if len(data) > INPUT_MAX_BYTES:
+            raise InputError(what, str(path), f"a file of at most {INPUT_MAX_BYTES // 1000} kB")
     except FileNotFoundError:
         raise InputError(what, str(path), "an existing file (there is none)") from None
     except IsADirectoryError:

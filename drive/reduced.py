@@ -748,7 +748,7 @@ def characterise(
                 tables = Characterisation.from_json(
                     stored.read_text(encoding="utf-8"), digest, channel, _grid(scene)[1]
                 )
-            except (OSError, ValueError, TypeError, KeyError, OverflowError) as err:
+            except (OSError, ValueError, TypeError, KeyError, OverflowError, RecursionError) as err:
                 if progress:  # never trusted blindly: made again
                     why = err.strerror if isinstance(err, OSError) else err
                     progress(f"reduced model: cached tables {stored} fail their check ({why})")

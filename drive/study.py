@@ -190,11 +190,14 @@ _FIGURE_COLUMNS = frozenset((*CHANNEL_METRICS, "cell_energy_per_cycle_J", "cycle
 
 
 def _is_figure(value: Any) -> bool:
-    return value is None or (
-        isinstance(value, int | float)
-        and not isinstance(value, bool)
-        and (not isinstance(value, float) or math.isfinite(value))
-    )
+    if value is None:
+        return True
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:  # a 400-digit integer
+        return False
 
 
 class Cache:

@@ -161,8 +161,9 @@ def test_sigterm_and_sighup_are_handled_as_ctrl_c_with_their_own_exit_codes(
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_study_ends_within_seconds_of_one_signal(tmp_path: Path, sig: signal.Signals) -> None:
-    """Two workers each running ngspice: one signal to the main process ends the study
-    (no second one needed), the workers' ngspice runs and temporary folders included."""
+    """Two workers each running ngspice: one signal to the main process ends the study in
+    seconds (no second one needed), the workers' ngspice runs and temporary folders
+    included."""
     sweep = (
         "sweep",
         str(tmp_path / "interrupt.toml"),
@@ -178,7 +179,7 @@ def test_a_study_ends_within_seconds_of_one_signal(tmp_path: Path, sig: signal.S
     log = _finish(proc)
     took = time.monotonic() - start
     assert proc.returncode == (130 if sig == signal.SIGINT else 143), log
-    assert took < 10.0, f"{took:.1f} s after the signal"
+    assert took < 15.0, f"{took:.1f} s after the signal"  # about 1 s measured; CI may be loaded
     assert log.count("drive-sim: ") == 1 and "Traceback" not in log, log
     _check_untouched(out, ngspice_pid)
 

@@ -28,6 +28,7 @@ import pytest
 from click.testing import CliRunner
 from toml_writer import toml_text
 
+from drive import io as dio
 from drive import reduced, scene, scenepath, study
 from drive.cli import main
 
@@ -511,6 +512,41 @@ OTHER_COMMAND_CASES = [
     Case("dea-voltage-word", ("dea", "--voltage", "high"), ("--voltage",)),
     Case("dea-q-neg", ("dea", "--quality-factor", "-2"), ("quality",)),
     Case("dea-out-file", ("dea", "--sweep-voltage", "--out", "f"), ("--out",), files=(("f", "x"),)),
+    *[
+        Case(f"dea-no-solution-{k}", ("dea", "--set", text), ("no solution", text), code=1)
+        for k, text in enumerate(
+            [
+                "gent_limit=0.01",
+                "layer_thickness_m=1e-300",
+                "mass_kg=1e-320",
+                "capacitance_F=1e-320",
+            ]
+        )
+    ],
+    Case(
+        "whatif-no-solution",
+        ("whatif", "capacitance", "--set", "gent_limit=0.01"),
+        ("no solution",),
+        code=1,
+    ),
+    Case(
+        "dea-default-through-link",
+        ("dea", "--sweep-voltage"),
+        ("symbolic link",),
+        files=(("elsewhere/d/notes.txt", "x"), ("reports/dea", ("link", "../elsewhere/d"))),
+    ),
+    Case(
+        "dea-out-inside-git",
+        ("dea", "--sweep-voltage", "--out", ".git/refs/tags"),
+        ("--out", ".git"),
+        files=((".git/refs/tags", DIR),),
+    ),
+    Case(
+        "bench-default-through-link",
+        ("bench", "--quick"),
+        ("symbolic link",),
+        files=(("elsewhere/b/notes.txt", "x"), ("build", ("link", "elsewhere"))),
+    ),
     Case("whatif-areas-word", ("whatif", "capacitance", "--areas", "x"), ("--areas", "number")),
     Case(
         "whatif-min-fraction", ("whatif", "capacitance", "--min-fraction", "2"), ("--min-fraction",)
@@ -763,14 +799,14 @@ def test_a_bad_input_is_one_message_its_exit_code_and_nothing_written(
             path.write_text(content)
     if case.unreadable is not None:
         locked = (tmp_path / case.unreadable).resolve()
-        real = Path.read_bytes
+        real = dio._open_input
 
-        def read_bytes(self: Path) -> bytes:
-            if self.resolve() == locked:
-                raise PermissionError(13, "Permission denied", str(self))
-            return real(self)
+        def open_input(path: Path) -> int:  # as chmod 000 would for a user who is not root
+            if Path(path).resolve() == locked:
+                raise PermissionError(13, "Permission denied", str(path))
+            return real(path)
 
-        monkeypatch.setattr(Path, "read_bytes", read_bytes)
+        monkeypatch.setattr(dio, "_open_input", open_input)
     before = _snapshot(tmp_path)
     result = CliRunner().invoke(main, list(case.args))
     output = result.output
@@ -818,7 +854,11 @@ def _tampered(kind: str) -> str | None:
         data["bonus"] = 1
     elif kind == "list":
         return "[1, 2, 3]"
-    if kind in ("short-list", "wrong-key", "extra-field"):  # a digest that matches the change
+    elif kind == "deep":  # nested far deeper than any table, its digest made to match
+        data["q_follow_C"] = [json.loads("[" * 900 + "1" + "]" * 900)]
+    elif kind == "huge-number":
+        data["v0_step_V"] = 10**400
+    if kind in ("short-list", "wrong-key", "extra-field", "deep", "huge-number"):  # matching digest
         data.pop("sha256")
         data["sha256"] = reduced._content_digest(data)
     return json.dumps(data)
@@ -837,6 +877,8 @@ def _tampered(kind: str) -> str | None:
         "other-format",
         "extra-field",
         "list",
+        "deep",
+        "huge-number",
     ],
 )
 def test_cache_entries_are_checked(
@@ -878,6 +920,7 @@ def test_cache_entries_are_checked(
         '{"format": FORMAT, "key": "k", "row": {"v_c_peak_V": [1, 2]}}',
         '{"format": FORMAT, "key": "k", "row": {"stroke_um": "abc"}}',
         '{"format": FORMAT, "key": "k", "row": {"cycles": true}}',
+        '{"format": FORMAT, "key": "k", "row": {"stroke_um": 10000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000}}',
     ],
 )
 def test_a_study_cache_entry_that_fails_its_check_is_a_miss(text: str, tmp_path: Path) -> None:
@@ -897,3 +940,41 @@ def test_a_study_cache_entry_that_is_a_folder_is_a_miss_and_not_overwritten(
     assert cache.get("k" * 8) is None
     cache.put("k" * 8, {"v_c_peak_V": 1.0})  # cannot be stored: no error, nothing changed
     assert path.is_dir() and not any(path.iterdir())
+
+
+def test_an_unexpected_exception_is_one_line_unless_debugging(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The CLI's backstop: a bug is said in one line (exit 1), its traceback only with
+    DRIVE_SIM_DEBUG set (and not to 0)."""
+    monkeypatch.chdir(tmp_path)
+
+    def broken(name: Any) -> Any:
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(scene, "resolve", broken)
+    for debug in ("", "0"):
+        monkeypatch.setenv("DRIVE_SIM_DEBUG", debug)
+        result = CliRunner().invoke(main, ["run"])
+        assert result.exit_code == 1
+        assert "internal error (RuntimeError: a bug)" in result.output
+        assert "Traceback" not in result.output
+    monkeypatch.setenv("DRIVE_SIM_DEBUG", "1")
+    result = CliRunner().invoke(main, ["run"])
+    assert isinstance(result.exception, RuntimeError)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_gold_file_that_cannot_be_read_is_named(tmp_path: Path) -> None:
+    from drive import golden
+    from drive.errors import DriveError
+
+    (tmp_path / "s.toml").write_text(BUILTIN.read_text())
+    case_path = tmp_path / "c.check.toml"
+    case_path.write_text('scene = "s.toml"\n[[metrics]]\nname = "ch1.charge_deficit"\n')
+    case = golden.load_case(case_path)
+    for text in ("{ not json", "[" * 5000 + "]" * 5000, '{"format": ' + "9" * 400 + "}"):
+        case.gold_json.write_text(text)
+        with pytest.raises(DriveError, match="cannot be read|gold format") as err:
+            golden.read_gold(case)
+        assert str(case.gold_json) in str(err.value)

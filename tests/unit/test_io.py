@@ -29,7 +29,16 @@ def test_atomic_directory_replaces_whole(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    "held", [["notes.txt"], [".git"], ["pyproject.toml", "summary.md"], ["sub/summary.md"]]
+    "held",
+    [
+        ["notes.txt"],
+        [".git"],
+        ["pyproject.toml", "summary.md"],
+        ["sub/summary.md"],
+        ["results.csv", "thesis.tex"],  # found in review: one report-like name was enough
+        ["data/raw.bin", "summary.md"],
+        ["a/b/c.png", "summary.md"],
+    ],
 )
 def test_a_folder_drive_sim_did_not_write_is_never_replaced(
     tmp_path: Path, held: list[str]
@@ -45,10 +54,17 @@ def test_a_folder_drive_sim_did_not_write_is_never_replaced(
 
 
 def test_empty_marked_and_older_report_folders_are_replaced(tmp_path: Path) -> None:
-    for name, files in (("empty", []), ("marked", [io.MARKER]), ("older", ["summary.md"])):
+    older_check = ["summary.txt", "case/overlay.png", "case/new.npz"]
+    for name, files in (
+        ("empty", []),
+        ("marked", [io.MARKER]),
+        ("older", ["summary.md"]),
+        ("older-check", older_check),
+    ):
         target = tmp_path / name
         target.mkdir()
         for f in files:
+            (target / f).parent.mkdir(parents=True, exist_ok=True)
             (target / f).write_text("x")
         with io.atomic_directory(target) as tmp:
             (tmp / "summary.md").write_text("new\n")
