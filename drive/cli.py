@@ -456,6 +456,8 @@ def run(
             if not no_report:
                 folder = result.report(target)
         except KeyboardInterrupt:
+            if not no_report and dio.swapped_in(target):
+                _interrupted(f"after the report was written: {target} is complete")
             kept = "" if no_report else f"; {target} is as it was before"
             _interrupted(f"ngspice ended, nothing written{kept}")
     except DriveError as err:
@@ -583,6 +585,8 @@ def stress(quick: bool, out: Path | None, jobs: int) -> None:
     try:
         study = stress_mod.run_study(out, quick=quick, jobs=jobs, progress=progress)
     except KeyboardInterrupt:
+        if dio.swapped_in(out):
+            _interrupted(f"after the study was written: {out} is complete")
         _interrupted(f"nothing written; {out} is as it was before")
     except DriveError as err:
         _fail(err)
@@ -698,6 +702,7 @@ def _study_run_options(
 
 
 def _run_study(kind: str, out: Path | None, make: Callable[[Any], Any], cache: Any) -> None:
+    target: Path | None = None
     try:
         try:
             result = make(cache)
@@ -709,6 +714,8 @@ def _run_study(kind: str, out: Path | None, make: Callable[[Any], Any], cache: A
                 if cache is None
                 else ("the points that finished are cached; rerun the same command to resume")
             )
+            if target is not None and dio.swapped_in(target):
+                _interrupted(f"after the study was written: {target} is complete")
             _interrupted(f"{where}; nothing written")
     except DriveError as err:
         _fail(err)
@@ -1099,6 +1106,8 @@ def whatif_capacitance(
             study = whatif_mod.run(spec, progress=_study_progress, jobs=jobs, cache_dir=cache)
             folder = whatif_mod.write(out, study)
         except KeyboardInterrupt:
+            if dio.swapped_in(out):
+                _interrupted(f"after the study was written: {out} is complete")
             _interrupted(
                 f"nothing written, {out} is as it was; the points that finished are cached "
                 "(rerun to resume)"

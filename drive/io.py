@@ -15,6 +15,7 @@ import io
 import math
 import os
 import shutil
+import signal
 import stat
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
@@ -83,42 +84,75 @@ def _swap_in(tmp: Path, target: Path) -> None:
     so the two-rename path (no exchange) never meets another writer in its gap. Ctrl-C,
     SIGTERM and SIGHUP wait until the swap is done (a stop between the two renames would
     leave the folder aside)."""
-    with _parent_lock(target), _signals_held():
-        try:
-            os.rename(tmp, target)  # no target, or an empty folder: replaced at once
-            return
-        except OSError as err:
-            if err.errno not in (errno.ENOTEMPTY, errno.EEXIST):
-                raise
-        if target.is_symlink() or not target.is_dir():
-            raise FileExistsError(errno.EEXIST, "not a folder; refusing to replace it", str(target))
-        if not is_report_folder(target):  # under the lock: no writer is removing it now
-            raise FileExistsError(
-                errno.EEXIST,
-                "it holds files drive-sim did not write; refusing to replace it",
-                str(target),
-            )
-        swapped = _exchange(tmp, target)
-        if swapped is None:  # no exchange here: readers may see a moment without a target
-            _swap_two_renames(tmp, target)
-        elif swapped:
-            shutil.rmtree(tmp, ignore_errors=True)  # the old folder, under the new one's name
-        else:
-            os.rename(tmp, target)  # the target went away meanwhile (a writer without the lock)
+    held: list[int] = []
+    try:
+        with _parent_lock(target), _signals_held() as held:
+            _swap_locked_in(tmp, target)
+        _SWAPPED.add(Path(target).absolute())
+    finally:
+        for signum in dict.fromkeys(held):  # what came during the swap, now it is over
+            signal.raise_signal(signum)
+
+
+def _swap_locked_in(tmp: Path, target: Path) -> None:
+    """The body of :func:`_swap_in`, under its lock with signals held."""
+    try:
+        os.rename(tmp, target)  # no target, or an empty folder: replaced at once
+        return
+    except OSError as err:
+        if err.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+            raise
+    if target.is_symlink() or not target.is_dir():
+        raise FileExistsError(errno.EEXIST, "not a folder; refusing to replace it", str(target))
+    if not is_report_folder(target):  # under the lock: no writer is removing it now
+        raise FileExistsError(
+            errno.EEXIST,
+            "it holds files drive-sim did not write; refusing to replace it",
+            str(target),
+        )
+    swapped = _exchange(tmp, target)
+    if swapped is None:  # no exchange here: readers may see a moment without a target
+        _swap_two_renames(tmp, target)
+    elif swapped:
+        shutil.rmtree(tmp, ignore_errors=True)  # the old folder, under the new one's name
+    else:
+        os.rename(tmp, target)  # the target went away meanwhile (a writer without the lock)
 
 
 @contextlib.contextmanager
-def _signals_held() -> Iterator[None]:
-    """Hold back SIGINT, SIGTERM and SIGHUP for the block (delivered at its end); no
-    subprocess starts inside, so no child inherits the mask."""
-    import signal
+def _signals_held() -> Iterator[list[int]]:
+    """Hold back SIGINT, SIGTERM and SIGHUP for the block: in the main thread their
+    handlers are swapped for one that only records them (Python runs handlers in the main
+    thread whichever thread the kernel hands a signal to, numpy's BLAS threads included);
+    yields the list of those that came, for the caller to raise once its work is done."""
+    import threading
 
-    held = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    got: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield got
+        return
+
+    def record(signum: int, frame: Any) -> None:
+        got.append(signum)
+
+    sigs = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    previous = {sig: signal.signal(sig, record) for sig in sigs}
     try:
-        yield
+        yield got
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+_SWAPPED: set[Path] = set()
+"""Report folders this process has swapped in whole (:func:`swapped_in`)."""
+
+
+def swapped_in(target: Path) -> bool:
+    """True once :func:`atomic_directory` has put a new folder at ``target`` in this
+    process (an interruption that came during the swap is raised after it, so the message
+    can say the report is complete)."""
+    return Path(target).absolute() in _SWAPPED
 
 
 @contextlib.contextmanager
@@ -177,7 +211,7 @@ def _swap_two_renames(tmp: Path, target: Path) -> None:
     try:
         os.replace(tmp, target)
     except BaseException:
-        os.replace(old, target)
+        os.replace(old, target)  # the old folder back where it was
         raise
     shutil.rmtree(old, ignore_errors=True)
 
@@ -227,7 +261,10 @@ def is_report_folder(folder: Path) -> bool:
     for entry in entries:
         if entry.is_symlink():
             return False
-        inner = list(entry.iterdir()) if entry.is_dir() else [entry]
+        try:
+            inner = list(entry.iterdir()) if entry.is_dir() else [entry]
+        except OSError:  # a subfolder we may not read: not ours to judge, so not replaced
+            return False
         for item in inner:
             if item.is_symlink() or item.is_dir() or item.suffix not in REPORT_SUFFIXES:
                 return False
@@ -374,7 +411,7 @@ def read_input_text(path: Path, what: str) -> str:
     path = Path(path)
     try:
         fd = _open_input(path)
-        with os.fdopen(fd, "rb", buffering=0) as handle:
+        with os.fdopen(fd, "rb") as handle:  # buffered: read(n) loops to n bytes or EOF
             info = os.fstat(handle.fileno())  # the file opened, not a name looked up again
             if stat.S_ISDIR(info.st_mode):
                 raise IsADirectoryError(errno.EISDIR, "a folder", str(path))

@@ -90,3 +90,25 @@ def test_a_raw_file_cut_short_or_malformed_is_a_typed_engine_error(cut, tmp_path
 def test_an_unreadable_raw_file_is_a_typed_engine_error(tmp_path: Path) -> None:
     with pytest.raises(engine.RawFileError, match="cannot read"):
         engine.read_raw(tmp_path / "missing.raw")
+
+
+def test_a_ctrl_c_during_the_report_swap_says_the_report_is_complete(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import os
+    import signal
+
+    monkeypatch.chdir(tmp_path)
+    real = dio._exchange
+
+    def exchange(a: Path, b: Path) -> bool | None:
+        os.kill(os.getpid(), signal.SIGINT)
+        return real(a, b)
+
+    monkeypatch.setattr(dio, "_exchange", exchange)
+    assert CliRunner().invoke(main, ["run", "--fidelity", "reduced"]).exit_code == 0
+    result = CliRunner().invoke(main, ["run", "--fidelity", "reduced"])  # swaps the first out
+    assert result.exit_code == 130, result.output
+    assert "after the report was written: reports/paper-demo is complete" in result.output
+    assert (tmp_path / "reports" / "paper-demo" / "summary.md").exists()
+    assert sorted(p.name for p in (tmp_path / "reports").iterdir()) == ["paper-demo"]

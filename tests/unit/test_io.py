@@ -221,3 +221,35 @@ def test_writer_processes_without_the_exchange_take_turns_and_leave_nothing(
     assert [p.exitcode for p in procs] == [0, 0, 0, 0]
     assert len(_versions(target)) == 1 and len(list(target.iterdir())) == 6
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+@pytest.mark.parametrize("exchange", [True, False])
+def test_ctrl_c_during_the_swap_comes_after_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, exchange: bool
+) -> None:
+    """Found in review: a Ctrl-C between the two renames left the folder aside (the signal
+    mask did not hold once numpy's threads ran). Now it is raised once the swap is done."""
+    import signal
+
+    target = tmp_path / "report"
+    _write_version(target, 1)
+    real_exchange, real_replace = io._exchange, os.replace
+
+    def exchange_then_signal(a: Path, b: Path) -> bool | None:
+        os.kill(os.getpid(), signal.SIGINT)
+        return real_exchange(a, b) if exchange else None
+
+    calls = []
+
+    def replace(src: Any, dst: Any) -> None:
+        calls.append(src)
+        real_replace(src, dst)
+        if len(calls) == 1:  # between the two renames of the fallback
+            os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(io, "_exchange", exchange_then_signal)
+    monkeypatch.setattr(io.os, "replace", replace)
+    with pytest.raises(KeyboardInterrupt):
+        _write_version(target, 2)
+    assert _versions(target) == {"2\n"} and io.swapped_in(target)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
