@@ -207,3 +207,47 @@ def test_the_time_budget_covers_the_reduced_models_characterisation(tmp_path: Pa
     assert took < 20.0, f"{took:.1f} s"
     assert not (tmp_path / "r").exists() and list(temp.iterdir()) == []
     assert _ngspice_under(temp) == []
+
+
+def _long_ngspice_run() -> None:
+    """A worker deaf to SIGTERM (as one stuck in the kernel would be) running ngspice."""
+    from drive import engine
+
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+    deck = "long\nR1 1 0 1k\nC1 1 0 1u\nV1 1 0 PULSE(0 1 0 1n 1n 1u 2u)\n"
+    deck += ".tran 1n 10 0 1n\n.end\n"
+    engine.run_deck(deck, timeout_s=120)
+
+
+def test_workers_killed_without_grace_leave_no_ngspice_and_no_folder(tmp_path: Path) -> None:
+    """A worker killed before it could end its ngspice (deaf to SIGTERM, the grace spent):
+    no ngspice is left working in the pool's folder (ended by the pool, or by the pipe its
+    worker held) and the folder is removed (the CI failure this answers: under load a
+    worker outlived its 3 s grace and its run's folder stayed)."""
+    import tempfile
+
+    from drive import workers
+
+    old = tempfile.tempdir
+    tempfile.tempdir = str(tmp_path)
+    try:
+        with pytest.raises(KeyboardInterrupt), workers.process_pool(1, warm_up=None) as pool:
+            pool.submit(_long_ngspice_run)
+            deadline = time.monotonic() + 60
+            while not _ngspice_under(tmp_path) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert _ngspice_under(tmp_path), "ngspice never started"
+            workers.STOP_GRACE_S, grace = 0.0, workers.STOP_GRACE_S
+            try:
+                raise KeyboardInterrupt
+            finally:
+                workers.STOP_GRACE_S = grace
+    finally:
+        tempfile.tempdir = old
+    for _ in range(100):
+        if not _ngspice_under(tmp_path):
+            break
+        time.sleep(0.05)
+    assert _ngspice_under(tmp_path) == []
+    assert list(tmp_path.iterdir()) == []
