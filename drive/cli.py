@@ -502,14 +502,10 @@ def bench(quick: bool, out: Path | None, jobs: int, strict: bool) -> None:
     """Run time against error for every fidelity level and preset (reports/bench/)."""
     from drive import bench as bench_mod
 
-    try:
-        if out is None:
-            out = dio.check_default_folder(
-                Path("build/bench-quick") if quick else Path("reports/bench")
-            )
-    except DriveError as err:
-        _fail(err)
-        return
+    if out is None:  # a refused default is an input error: the command group says it
+        out = dio.check_default_folder(
+            Path("build/bench-quick") if quick else Path("reports/bench")
+        )
 
     def progress(message: str) -> None:
         click.echo(message, err=True)
@@ -570,14 +566,10 @@ def stress(quick: bool, out: Path | None, jobs: int) -> None:
     """
     from drive import stress as stress_mod
 
-    try:
-        if out is None:
-            out = dio.check_default_folder(
-                Path("build/stress-quick") if quick else Path("reports/stress")
-            )
-    except DriveError as err:
-        _fail(err)
-        return
+    if out is None:  # a refused default is an input error: the command group says it
+        out = dio.check_default_folder(
+            Path("build/stress-quick") if quick else Path("reports/stress")
+        )
 
     def progress(message: str) -> None:
         click.echo(message, err=True)
