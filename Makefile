@@ -41,14 +41,14 @@ $(STAMP): pyproject.toml
 run: setup
 	$(BIN)/drive-sim run --out build/run/paper-demo
 
-# The committed reference reports and the README blocks quoted from them (drive/readme.py).
+# The committed reference reports and the README blocks quoted from them (drive/report/readme.py).
 # Run at a commit whose models or scenes changed; takes about half an hour on 2 cores.
 reports: setup
 	$(BIN)/drive-sim run paper-demo
 	$(BIN)/drive-sim run paper-demo-regulated
 	$(BIN)/drive-sim run three-channel
-	$(BIN)/python -m drive.findings
-	$(BIN)/python -m drive.readme
+	$(BIN)/python -m drive.studies.findings
+	$(BIN)/python -m drive.report.readme
 
 test: setup
 	$(BIN)/python -m pytest

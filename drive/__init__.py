@@ -30,21 +30,23 @@ def __getattr__(name: str) -> object:
     import importlib
 
     if name == "Simulation":
-        from drive.pipeline import Simulation
+        from drive.simulation import Simulation
 
         return Simulation
     if name in {
-        "scene",
-        "pipeline",
-        "circuit",
-        "engine",
         "analysis",
+        "circuit",
         "dea",
+        "engine",
+        "errors",
+        "golden",
+        "io",
+        "levels",
         "parts",
         "report",
-        "reduced",
-        "ladder",
-        "bench",
+        "scene",
+        "simulation",
+        "studies",
     }:
         return importlib.import_module(f"drive.{name}")
     raise AttributeError(f"module 'drive' has no attribute {name!r}")

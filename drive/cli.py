@@ -308,7 +308,7 @@ def dea(
             data = compare_with_paper(params, voltage, quality_factor=q)
         written: list[Path] = []
         if sweep_voltage:
-            from drive import plots
+            from drive.report import plots
 
             volts = np.linspace(0.0, PAPER_VOLTAGE_V, 45)
             with _model_failures(overrides):
@@ -415,10 +415,10 @@ def run(
     """
     import dataclasses
 
-    from drive import scene as scene_mod
     from drive.dea import dynamics
-    from drive.pipeline import Simulation
-    from drive.report import channel_lines, header_lines
+    from drive.report.run import channel_lines, header_lines
+    from drive.scene import model as scene_mod
+    from drive.simulation import Simulation
 
     def progress(message: str) -> None:
         click.echo(message, err=True)
@@ -448,7 +448,7 @@ def run(
         )
         folder = None
         target = out if out is not None else dio.default_report_folder(sc.name)
-        from drive import engine
+        from drive.engine import ngspice as engine
 
         try:
             with engine.time_budget(time_budget):  # characterisation and warm start included
@@ -500,7 +500,7 @@ def run(
 )
 def bench(quick: bool, out: Path | None, jobs: int, strict: bool) -> None:
     """Run time against error for every fidelity level and preset (reports/bench/)."""
-    from drive import bench as bench_mod
+    from drive.studies import bench as bench_mod
 
     if out is None:  # a refused default is an input error: the command group says it
         out = dio.check_default_folder(
@@ -564,7 +564,7 @@ def stress(quick: bool, out: Path | None, jobs: int) -> None:
     explained in the README); 1 when the study cannot run (no ngspice, the folder cannot
     be written); 2 on bad options; 130 on Ctrl-C (the previous folder is left whole).
     """
-    from drive import stress as stress_mod
+    from drive.studies import stress as stress_mod
 
     if out is None:  # a refused default is an input error: the command group says it
         out = dio.check_default_folder(
@@ -680,7 +680,7 @@ def _study_run_options(
     quality_factor: float | None,
     time_budget: float,
 ) -> dict[str, Any]:
-    """The keyword arguments every study command passes on to :mod:`drive.study` from the
+    """The keyword arguments every study command passes on to :mod:`drive.studies.study` from the
     options of :func:`_study_options`."""
     return {
         "preset": preset,
@@ -737,7 +737,7 @@ def _run_study(kind: str, out: Path | None, make: Callable[[Any], Any], cache: A
 
 
 def _cache_choice(cache_dir: Path | None, no_cache: bool) -> Any:
-    from drive import study as study_mod
+    from drive.studies import study as study_mod
 
     if no_cache and cache_dir is not None:
         raise InputError("--no-cache", True, "either --no-cache or --cache-dir, not both")
@@ -787,9 +787,9 @@ def sweep(
     with code 2 and writes nothing. Finished points are cached, so a rerun after Ctrl-C
     (exit 130) resumes.
     """
-    from drive import scene as scene_mod
-    from drive import study as study_mod
-    from drive import sweepspec
+    from drive.scene import model as scene_mod
+    from drive.studies import study as study_mod
+    from drive.studies import sweep as sweepspec
 
     try:
         cache = _cache_choice(cache_dir, no_cache)
@@ -870,9 +870,9 @@ def montecarlo(
     against --require; percentiles of every figure. Bad input exits with code 2 before
     any runs.
     """
-    from drive import scene as scene_mod
-    from drive import study as study_mod
-    from drive import tolerances as tol_mod
+    from drive.scene import model as scene_mod
+    from drive.studies import study as study_mod
+    from drive.studies import tolerances as tol_mod
 
     if list_tolerances:
         base = scene_mod.resolve(scene)
@@ -937,7 +937,7 @@ def check(cases: tuple[str, ...], update: bool, junit: Path | None, out: Path) -
     .check.toml files or folders of them. Exit 0 when every check passes, 1 when one fails
     (or a case cannot run or has no gold), 2 on a bad case file.
     """
-    from drive import checkrun
+    from drive.golden import run as checkrun
 
     def progress(message: str) -> None:
         click.echo(message, err=True)
@@ -1085,7 +1085,7 @@ def whatif_capacitance(
     and of the most stroke x frequency, and the blocking force lost there. Bad options
     exit 2 before anything runs.
     """
-    from drive import whatif as whatif_mod
+    from drive.studies import whatif as whatif_mod
 
     try:
         try:

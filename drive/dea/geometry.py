@@ -174,7 +174,7 @@ def _g(
     symbol: str = "",
     role: str = "input",
 ) -> Any:
-    """A geometry field; its metadata is read by :func:`check` and by :mod:`drive.scene`."""
+    """A geometry field; its metadata is read by :func:`check` and by :mod:`drive.scene.model`."""
     return cited_field(
         default,
         unit,

@@ -7,7 +7,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from drive import engine
+from drive.engine import ngspice as engine
 from drive.parts import SPICE_DIR
 
 Runner = Callable[..., dict[str, np.ndarray]]

@@ -2,7 +2,7 @@
 
 The scene is the quick bench's short-250Hz (paper-demo at 250 Hz with a 0.5 nF DEA), run
 to periodic steady state from the reduced model's warm start at both levels. Budgets are
-the fastest ngspice level's (drive.bench.BUDGETS["fastest ngspice"]): charge deficit within
+the fastest ngspice level's (drive.studies.bench.BUDGETS["fastest ngspice"]): charge deficit within
 1 percentage point, V_C peak within 1 %, stroke within 2 % of the device models at preset
 accurate. The characterisation of that scene's parts (~35 s of device-level ngspice) goes
 to the user's cache, where the quick bench that ``make test`` runs next finds it.
@@ -19,10 +19,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drive import averaged, bench, engine, reduced
-from drive.analysis import integrate
-from drive.pipeline import Result, Simulation
-from drive.scene import Scene
+from drive.analysis.metrics import integrate
+from drive.engine import ngspice as engine
+from drive.levels import averaged, reduced
+from drive.scene.model import Scene
+from drive.simulation import Result, Simulation
+from drive.studies import bench
 
 pytestmark = pytest.mark.ngspice
 

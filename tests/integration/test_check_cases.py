@@ -12,8 +12,9 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from drive import golden, scenepath
 from drive.cli import main
+from drive.golden import case as golden
+from drive.scene import paths as scenepath
 
 pytestmark = pytest.mark.ngspice
 

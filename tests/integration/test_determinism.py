@@ -13,8 +13,8 @@ from typing import Any
 
 import pytest
 
-from drive import scene
-from drive.pipeline import Simulation
+from drive.scene import model as scene
+from drive.simulation import Simulation
 
 pytestmark = pytest.mark.ngspice
 

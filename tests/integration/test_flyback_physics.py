@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import pytest
 
-from drive import scene
-from drive.pipeline import Simulation
+from drive.scene import model as scene
+from drive.simulation import Simulation
 
 pytestmark = pytest.mark.ngspice
 
@@ -66,7 +66,7 @@ def test_delivered_energy_is_the_power_into_the_capacitance(short_run) -> None: 
     # 1/2 C (Vpk^2 - Vstart^2) against the integral of V_C * i(DEA) up to the peak
     import numpy as np
 
-    from drive.analysis import integrate
+    from drive.analysis.metrics import integrate
 
     c = short_run.channels[0].final
     wave = short_run.waveforms

@@ -211,7 +211,7 @@ def test_the_time_budget_covers_the_reduced_models_characterisation(tmp_path: Pa
 
 def _long_ngspice_run() -> None:
     """A worker deaf to SIGTERM (as one stuck in the kernel would be) running ngspice."""
-    from drive import engine
+    from drive.engine import ngspice as engine
 
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
@@ -227,7 +227,7 @@ def test_workers_killed_without_grace_leave_no_ngspice_and_no_folder(tmp_path: P
     worker outlived its 3 s grace and its run's folder stayed)."""
     import tempfile
 
-    from drive import workers
+    from drive.studies import pool as workers
 
     old = tempfile.tempdir
     tempfile.tempdir = str(tmp_path)

@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import pytest
 
-from drive import circuit, scene
-from drive.pipeline import Simulation
+from drive.circuit import deck as circuit
+from drive.scene import model as scene
+from drive.simulation import Simulation
 
 pytestmark = pytest.mark.ngspice
 

@@ -2,7 +2,7 @@
 
 The deck of the default scene (device models, preset ``accurate``, periodic steady state
 from the warm start) is run by the real ngspice as built and with each cumulative set of
-rungs of :data:`drive.recovery.LADDER` forced onto it, exactly as the engine applies them
+rungs of :data:`drive.engine.recovery.LADDER` forced onto it, exactly as the engine applies them
 when a run fails. Every run must give charge deficit, V_C peak and stroke within the
 ``accurate`` preset's budgets (the scene's ``[tolerance]`` defaults: 0.2 pp, 0.3 %, 0.5 %)
 of the deck as built.
@@ -22,8 +22,9 @@ from typing import Any
 
 import pytest
 
-from drive import recovery, scene
-from drive.pipeline import Simulation
+from drive.engine import recovery
+from drive.scene import model as scene
+from drive.simulation import Simulation
 
 pytestmark = [pytest.mark.ngspice, pytest.mark.slow]
 

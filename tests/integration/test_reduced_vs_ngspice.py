@@ -13,8 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from drive import reduced, scene
-from drive.pipeline import Result, Simulation
+from drive.levels import reduced
+from drive.scene import model as scene
+from drive.simulation import Result, Simulation
 
 pytestmark = pytest.mark.ngspice
 
@@ -27,7 +28,7 @@ BASE = {
 }
 SCENES = {
     # (at 400 Hz, far above the 86 Hz resonance, the tiny stroke came out 2.2 % low: the
-    # stroke there hangs on the charging edge's shape, see the module notes of drive.reduced)
+    # stroke there hangs on the charging edge's shape, see the module notes of drive.levels.reduced)
     "short-120Hz": {**BASE, "name": "short-120Hz", "actuation_frequency_Hz": 120.0},
     "short-250Hz": {**BASE, "name": "short-250Hz", "actuation_frequency_Hz": 250.0},
 }

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from drive import engine
 from drive.cli import main
+from drive.engine import ngspice as engine
 
 pytestmark = pytest.mark.ngspice
 

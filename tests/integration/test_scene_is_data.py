@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from drive import deckguard, engine
+from drive.circuit import guard as deckguard
+from drive.engine import ngspice as engine
 
 pytestmark = pytest.mark.ngspice
 

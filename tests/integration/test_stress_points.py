@@ -9,7 +9,8 @@ from typing import Any
 
 import pytest
 
-from drive import stress, validity
+from drive.analysis import validity
+from drive.studies import stress
 
 pytestmark = pytest.mark.ngspice
 
@@ -83,7 +84,7 @@ def test_a_point_that_needs_the_reference_retry_is_recovered_by_it() -> None:
     # by far more than its budget, which is what the books caught. (With the Gear reference
     # under a 20 ns cap, before 40de903, the retry had moved V_C peak by 0.57 % only: that
     # reference did not resolve these pulses either.)
-    from drive.pipeline import Simulation
+    from drive.simulation import Simulation
 
     point = stress.Point(
         (("channels.0.charge.on_time_s", 0.1e-6), ("actuation_frequency_Hz", 1000.0)), cycles=2

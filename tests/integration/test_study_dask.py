@@ -14,9 +14,10 @@ from typing import Any
 import pytest
 from click.testing import CliRunner
 
-from drive import scene as scene_mod
-from drive import scenepath, study
 from drive.cli import main
+from drive.scene import model as scene_mod
+from drive.scene import paths as scenepath
+from drive.studies import study
 
 distributed = pytest.importorskip("distributed")  # in the test extra; skipped without it
 
@@ -106,7 +107,7 @@ def test_the_cli_on_dask_writes_the_local_results(scheduler: str, tmp_path: Path
 
 
 def test_a_real_montecarlo_is_reproducible(tmp_path: Path) -> None:
-    from drive import tolerances
+    from drive.studies import tolerances
 
     clock = tolerances.Tolerance(
         "mcu_clock", "actuation_frequency_Hz", 0.99, 1.0, 1.01, True, "test: ±1 % clock"

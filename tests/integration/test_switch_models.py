@@ -15,9 +15,11 @@ import numpy as np
 import pytest
 from scipy.integrate import trapezoid
 
-from drive import circuit, engine, scene
+from drive.circuit import deck as circuit
 from drive.dea import PAPER, oscillator
+from drive.engine import ngspice as engine
 from drive.parts import SPICE_DIR
+from drive.scene import model as scene
 
 pytestmark = pytest.mark.ngspice
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from drive import whatif
 from drive.dea import geometry as geo
+from drive.studies import whatif
 
 pytestmark = [pytest.mark.ngspice, pytest.mark.slow]
 

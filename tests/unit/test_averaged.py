@@ -9,8 +9,10 @@ import re
 import numpy as np
 import pytest
 
-from drive import averaged, circuit, reduced, scene
+from drive.circuit import deck as circuit
 from drive.errors import InputError
+from drive.levels import averaged, reduced
+from drive.scene import model as scene
 
 
 def demo(**changes: object) -> scene.Scene:
@@ -177,8 +179,8 @@ def test_bad_input_is_refused() -> None:
 def test_pipeline_runs_the_averaged_deck_and_reports_no_stress(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    from drive import engine
-    from drive.pipeline import Simulation
+    from drive.engine import ngspice as engine
+    from drive.simulation import Simulation
 
     decks: list[str] = []
 

@@ -29,10 +29,13 @@ from click.testing import CliRunner
 from toml_writer import toml_text
 
 from drive import io as dio
-from drive import reduced, scene, scenepath, study
 from drive.cli import main
+from drive.levels import reduced
+from drive.scene import model as scene
+from drive.scene import paths as scenepath
+from drive.studies import study
 
-BUILTIN = Path(scene.__file__).parent / "scenes" / "paper-demo.toml"
+BUILTIN = Path(scene.__file__).parents[1] / "scenes" / "paper-demo.toml"
 BASE: dict[str, Any] = tomllib.loads(BUILTIN.read_text())
 DEMO = scene.from_dict(BASE)
 
@@ -966,8 +969,8 @@ def test_an_unexpected_exception_is_one_line_unless_debugging(
 
 
 def test_a_gold_file_that_cannot_be_read_is_named(tmp_path: Path) -> None:
-    from drive import golden
     from drive.errors import DriveError
+    from drive.golden import case as golden
 
     (tmp_path / "s.toml").write_text(BUILTIN.read_text())
     case_path = tmp_path / "c.check.toml"

@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from drive import bench
+from drive.studies import bench
 
 
 def row(
@@ -186,7 +186,7 @@ def test_results_csv_has_the_required_columns_and_one_row_per_run() -> None:
 
 
 def test_ladder_json_round_trips_into_rungs_for_auto() -> None:
-    from drive import ladder
+    from drive.levels import ladder
 
     rows = grid()
     bench.fill_errors(rows)
@@ -219,7 +219,7 @@ def test_bench_scenes_are_valid_variants_of_the_default_scene() -> None:
 
 def test_the_open_loop_twin_delivers_the_regulated_charge_in_one_burst() -> None:
     # the reduced model on the shipped tables of the paper's scene: no ngspice run
-    from drive import reduced
+    from drive.levels import reduced
 
     sc = bench.bench_scenes(False)["paper-demo"]
     n = bench.twin_pulses(sc)

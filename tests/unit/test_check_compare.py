@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from drive import check, golden
 from drive.cli import main
 from drive.errors import InputError
+from drive.golden import case as golden
+from drive.golden import compare as check
 
 PERIOD_S = 1 / 86
 GRID = 2000
@@ -207,7 +208,7 @@ perturbations = [
 
 
 class FakeRuns:
-    """Stands in for :func:`drive.golden.run_case`: V_C an edge at 3 ms, plus what
+    """Stands in for :func:`drive.golden.case.run_case`: V_C an edge at 3 ms, plus what
     ``mode`` says (``nominal``, ``shifted``, ``scaled``), each perturbation a little noise."""
 
     def __init__(self) -> None:
@@ -474,9 +475,9 @@ def test_the_projects_cases_are_found_and_their_gold_is_small() -> None:
         )
         assert gold.record["made_by"]["ngspice_version"]
     assert golden.total_size(cases) < 2_000_000
-    import drive.scene
+    import drive.scene.model
 
-    assert not any(n.endswith(".check") for n in drive.scene.builtin_names())
+    assert not any(n.endswith(".check") for n in drive.scene.model.builtin_names())
 
 
 def test_a_changed_case_file_is_noted(fake: tuple[FakeRuns, Path], tmp_path: Path) -> None:

@@ -7,7 +7,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from drive import circuit, parts, scene
+from drive import parts
+from drive.circuit import deck as circuit
+from drive.scene import model as scene
 
 
 def test_idle_channels_are_absent() -> None:

@@ -24,10 +24,16 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from drive import circuit, deckguard, golden, reduced, scene, scenepath, sweepspec
+from drive.circuit import deck as circuit
+from drive.circuit import guard as deckguard
 from drive.errors import InputError
+from drive.golden import case as golden
+from drive.levels import reduced
+from drive.scene import model as scene
+from drive.scene import paths as scenepath
+from drive.studies import sweep as sweepspec
 
-BUILTIN = Path(scene.__file__).parent / "scenes" / "paper-demo.toml"
+BUILTIN = Path(scene.__file__).parents[1] / "scenes" / "paper-demo.toml"
 BASE: dict[str, Any] = tomllib.loads(BUILTIN.read_text())
 DEMO = scene.from_dict(BASE, name="paper-demo")
 

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from drive import engine
 from drive import io as dio
 from drive.cli import main
+from drive.engine import ngspice as engine
 
 
 def test_a_full_disk_while_writing_the_report_keeps_the_old_one(

@@ -1,5 +1,5 @@
 """The findings' tables, threshold crossing and files from hand-made points (no ngspice: the
-points themselves are sweeps of drive.study, tested there)."""
+points themselves are sweeps of drive.studies.study, tested there)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from drive import findings
+from drive.studies import findings
 
 
 def point(supply: str, vth: float, cell: float, ratio: float, residual_pp: float) -> dict:

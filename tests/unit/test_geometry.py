@@ -10,16 +10,16 @@ from pathlib import Path
 
 import pytest
 
-from drive import pipeline
-from drive import scene as scene_mod
+from drive import simulation as pipeline
 from drive.dea import dynamics, statics
 from drive.dea import geometry as geo
 from drive.dea.params import PAPER, PAPER_CALIBRATION, VACUUM_PERMITTIVITY_F_PER_M
 from drive.errors import DriveError, InputError
+from drive.scene import model as scene_mod
 
 G = geo.PAPER_GEOMETRY
 EPS = 3.0 * VACUUM_PERMITTIVITY_F_PER_M
-PAPER_DEMO = Path(scene_mod.__file__).parent / "scenes" / "paper-demo.toml"
+PAPER_DEMO = Path(scene_mod.__file__).parents[1] / "scenes" / "paper-demo.toml"
 
 
 def _free(g: geo.Geometry) -> float:

@@ -8,8 +8,10 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from drive import engine, guards, scene
-from drive.pipeline import Simulation
+from drive.analysis import guards
+from drive.engine import ngspice as engine
+from drive.scene import model as scene
+from drive.simulation import Simulation
 
 BASE = {
     "actuation_frequency_Hz": 100.0,

@@ -6,8 +6,9 @@ import dataclasses
 
 import pytest
 
-from drive import ladder, scene
-from drive.ladder import Rung
+from drive.levels import ladder
+from drive.levels.ladder import Rung
+from drive.scene import model as scene
 
 RUNGS = [
     Rung(

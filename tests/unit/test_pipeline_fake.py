@@ -6,17 +6,14 @@ tested with real ngspice under tests/integration.
 
 from __future__ import annotations
 
-import sys
-import types
-
 import numpy as np
 import pytest
 
-import drive
-from drive import engine, scene
-from drive.analysis import Waveforms, cycle_metrics
+from drive.analysis.metrics import Waveforms, cycle_metrics
+from drive.engine import ngspice as engine
 from drive.errors import DriveError
-from drive.pipeline import Simulation
+from drive.scene import model as scene
+from drive.simulation import Simulation
 
 BASE = {
     "actuation_frequency_Hz": 100.0,
@@ -90,11 +87,11 @@ def test_cold_steady_state_needs_two_cycles() -> None:
 
 
 def fake_reduced(monkeypatch: pytest.MonkeyPatch, periodic_state: object) -> None:
-    """Stand in for drive.reduced (whose characterisation would run ngspice)."""
-    module = types.ModuleType("drive.reduced")
-    module.periodic_state = periodic_state  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "drive.reduced", module)
-    monkeypatch.setattr(drive, "reduced", module, raising=False)
+    """Stand in for the reduced model's periodic state (its characterisation would run
+    ngspice)."""
+    from drive.levels import reduced
+
+    monkeypatch.setattr(reduced, "periodic_state", periodic_state)
 
 
 def test_warm_start_begins_at_the_reduced_models_periodic_state(

@@ -1,15 +1,15 @@
-"""The README's run figures are copied from the committed reports by drive/readme.py, never by
+"""The README's run figures are copied from the committed reports by drive/report/readme.py, never by
 hand: a report regenerated without the README, or a block edited by hand, fails here."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from drive import readme
+from drive.report import readme
 
 
 def test_the_readme_blocks_match_the_committed_reports() -> None:
-    assert readme.stale() == [], "run `python -m drive.readme` (or `make reports`)"
+    assert readme.stale() == [], "run `python -m drive.report.readme` (or `make reports`)"
 
 
 def test_render_replaces_only_known_blocks(tmp_path: Path) -> None:

@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from drive import engine, recovery
-from drive.engine import ConvergenceError, NgspiceError, NgspiceTimeout
+from drive.engine import ngspice as engine
+from drive.engine import recovery
+from drive.engine.ngspice import ConvergenceError, NgspiceError, NgspiceTimeout
 
 DECK = """title
 V1 a 0 1

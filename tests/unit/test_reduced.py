@@ -15,7 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drive import reduced, report, scene
+from drive.levels import reduced
+from drive.report import run as report
+from drive.scene import model as scene
 
 SHORT = {
     "name": "short-reduced",
@@ -412,12 +414,14 @@ def test_simulate_returns_a_comparable_result(
 
 def test_built_in_scenes_ship_fresh_characterisations() -> None:
     # a change in a model file, the channel or the tables' grid changes the key: then
-    # `python -m drive.reduced` must be rerun and its files committed
+    # `python -m drive.levels.reduced` must be rerun and its files committed
     for name in scene.builtin_names():
         sc = scene.resolve(name)
         for ch in sc.active_channels:
             shipped = reduced.SHIPPED_DIR / reduced.cache_name(sc, ch)
-            assert shipped.exists(), f"{name} channel {ch.id}: stale; run python -m drive.reduced"
+            assert shipped.exists(), (
+                f"{name} channel {ch.id}: stale; run python -m drive.levels.reduced"
+            )
             tables = reduced.Characterisation.from_json(shipped.read_text())
             assert tables.on_time_s == pytest.approx(ch.charge.on_time_s)
 

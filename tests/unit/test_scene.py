@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from drive import scene
 from drive.errors import InputError
+from drive.scene import model as scene
 
 
 def base() -> dict:
@@ -140,7 +140,7 @@ def test_scene_file_errors(tmp_path: Path) -> None:
 
 
 def test_shipped_scene_files_parse_as_plain_toml() -> None:
-    folder = Path(scene.__file__).parent / "scenes"
+    folder = Path(scene.__file__).parents[1] / "scenes"
     for path in folder.glob("*.toml"):
         assert isinstance(tomllib.loads(path.read_text()), dict)
 

@@ -24,11 +24,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from toml_writer import toml_text as _toml
 
-from drive import circuit, ladder, scene
+from drive.circuit import deck as circuit
 from drive.cli import main
 from drive.errors import InputError
+from drive.levels import ladder
+from drive.scene import model as scene
 
-BUILTIN = Path(scene.__file__).parent / "scenes" / "paper-demo.toml"
+BUILTIN = Path(scene.__file__).parents[1] / "scenes" / "paper-demo.toml"
 BASE: dict[str, Any] = tomllib.loads(BUILTIN.read_text())
 
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

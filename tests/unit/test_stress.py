@@ -13,21 +13,18 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from drive import (
-    analysis,
-    circuit,
-    engine,
-    guards,
-    parts,
-    pipeline,
-    reduced,
-    stress,
-    stress_report,
-    validity,
-)
-from drive.analysis import CycleMetrics, StressCheck, Waveforms
+from drive import parts
+from drive import simulation as pipeline
+from drive.analysis import guards, validity
+from drive.analysis import metrics as analysis
+from drive.analysis.metrics import CycleMetrics, StressCheck, Waveforms
+from drive.circuit import deck as circuit
 from drive.cli import main
+from drive.engine import ngspice as engine
 from drive.errors import InputError
+from drive.levels import reduced
+from drive.report import stress as stress_report
+from drive.studies import stress
 
 
 # Hand-made results ----------------------------------------------------------------------------
@@ -527,7 +524,7 @@ def test_the_readme_counts_every_verdict_and_explains_every_failed_point(tmp_pat
         assert f"| {v} | 1 |" in text
     assert "**time budget** (1)" in text and "ngspice ran past its time budget" in text
     assert "| D1 reverse voltage | 1 |" in text
-    assert "convergence ladder (`drive/recovery.py`) was needed by no point" in text
+    assert "convergence ladder (`drive/engine/recovery.py`) was needed by no point" in text
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
     assert names == [
         ".drive-sim-report",

@@ -14,10 +14,12 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from drive import scene as scene_mod
-from drive import scenepath, study, sweepspec
-from drive import tolerances as tol_mod
 from drive.cli import main
+from drive.scene import model as scene_mod
+from drive.scene import paths as scenepath
+from drive.studies import study
+from drive.studies import sweep as sweepspec
+from drive.studies import tolerances as tol_mod
 
 BASE = dataclasses.replace(scene_mod.resolve("paper-demo"), fidelity="reduced")
 CALLS: list[float] = []
@@ -444,7 +446,7 @@ def test_cli_ctrl_c_exits_130_and_writes_nothing(
 
 # one point's row ------------------------------------------------------------------------
 class _FakeSimulation:
-    """Stands in for drive.pipeline.Simulation: a two-channel result, or an error."""
+    """Stands in for drive.simulation.Simulation: a two-channel result, or an error."""
 
     fail: Exception | None = None
 
@@ -452,7 +454,9 @@ class _FakeSimulation:
         self.scene = scene
 
     def run(self) -> Any:
-        from drive import analysis, guards, pipeline
+        from drive import simulation as pipeline
+        from drive.analysis import guards
+        from drive.analysis import metrics as analysis
 
         if self.fail is not None:
             raise self.fail
@@ -479,7 +483,7 @@ class _FakeSimulation:
 
 
 def test_a_points_row_in_pp_and_um_with_every_channel(monkeypatch: pytest.MonkeyPatch) -> None:
-    from drive import pipeline
+    from drive import simulation as pipeline
     from drive.errors import DriveError
 
     monkeypatch.setattr(pipeline, "Simulation", _FakeSimulation)

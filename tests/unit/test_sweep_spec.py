@@ -9,10 +9,12 @@ from typing import Any
 import pytest
 from click.testing import CliRunner
 
-from drive import scene as scene_mod
-from drive import scenepath, study, sweepspec
 from drive.cli import main
 from drive.errors import InputError
+from drive.scene import model as scene_mod
+from drive.scene import paths as scenepath
+from drive.studies import study
+from drive.studies import sweep as sweepspec
 
 BASE = scene_mod.resolve("paper-demo")
 CALLS: list[Any] = []
@@ -286,7 +288,7 @@ def test_the_list_of_tolerances_names_every_one_with_its_source() -> None:
 
 
 def test_a_users_own_tolerance() -> None:
-    from drive import tolerances
+    from drive.studies import tolerances
 
     tol = tolerances.parse_vary(BASE, "load.resistance_ohm=0.3meg:0.6meg")
     assert (tol.path, tol.low, tol.centre, tol.high) == ("load.resistance_ohm", 3e5, 4.5e5, 6e5)
@@ -344,8 +346,8 @@ def test_cli_vary_draws_only_the_users_field(
 def test_a_change_that_would_not_happen_is_refused_naming_the_field() -> None:
     # on a scene with [geometry] the load's R and C follow from it: a sweep of C would run
     # every point at the geometry's C while results.csv listed the asked values
-    from drive import scene as scene_mod
-    from drive import scenepath
+    from drive.scene import model as scene_mod
+    from drive.scene import paths as scenepath
 
     table = scenepath.scene_table(scene_mod.resolve("paper-demo"))
     table["geometry"] = {"layer_count": 2}

@@ -1,4 +1,4 @@
-"""The verdict in words (drive/verdict.py): each answer and each limit is reachable, true to
+"""The verdict in words (drive/analysis/verdict.py): each answer and each limit is reachable, true to
 the figures it is made from, and names its conditions."""
 
 from __future__ import annotations
@@ -8,9 +8,11 @@ import math
 
 import pytest
 
-from drive import parts, pipeline, verdict
-from drive import scene as scene_mod
-from drive.analysis import CycleMetrics, StressCheck
+from drive import parts
+from drive import simulation as pipeline
+from drive.analysis import verdict
+from drive.analysis.metrics import CycleMetrics, StressCheck
+from drive.scene import model as scene_mod
 
 
 def outcome(
@@ -131,7 +133,7 @@ def test_limits_are_from_the_documented_set_and_json_carries_them() -> None:
     d = v.as_dict()
     assert d["verdict"] == v.sentence and d["limited_by"] == v.limited_by
     # the terminal and summary.md lead each channel with it
-    from drive import report
+    from drive.report import run as report
 
     result, ch = outcome()
     lines = report.channel_lines(result)

@@ -13,17 +13,18 @@ from typing import Any
 import pytest
 from click.testing import CliRunner
 
-from drive import whatif, whatif_report
 from drive.cli import main
 from drive.dea import geometry as geo
 from drive.errors import InputError
-from drive.scene import Scene
+from drive.report import whatif as whatif_report
+from drive.scene.model import Scene
+from drive.studies import whatif
 
 C0 = 1.69e-9
 
 
 def _row(stroke_um: float, sc: Scene, **extra: Any) -> dict[str, Any]:
-    """A run row as drive.study.run_point gives it (pp and µm)."""
+    """A run row as drive.studies.study.run_point gives it (pp and µm)."""
     row = {
         "v_c_peak_V": 219.0,
         "charge_deficit_pp": 0.4,
@@ -383,7 +384,7 @@ def test_cli_runs_the_study_and_writes_the_report(
 ) -> None:
     monkeypatch.setattr(whatif, "study_runner", lambda **_kw: Fake(_peaked))
     # no ngspice in unit tests: the machine's details without asking ngspice its version
-    monkeypatch.setattr("drive.bench.machine", lambda *_a: {"commit": "test"})
+    monkeypatch.setattr("drive.studies.bench.machine", lambda *_a: {"commit": "test"})
     # the plots are tested once, above; here a stand-in keeps the test short
     monkeypatch.setattr(whatif_report, "plots", lambda _s: {"overview.png": b"png"})
     out = tmp_path / "out"
@@ -430,7 +431,7 @@ def test_the_default_runner_runs_the_points_at_the_specs_quality_factor(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     # the report states Q; the stroke must be computed at it, and the cache keyed by it
-    from drive import study
+    from drive.studies import study
 
     seen: list[Any] = []
 

@@ -1,0 +1,543 @@
+"""Assemble the ngspice deck of a scene (PySpice), with only what the scene uses.
+
+The deck is self-contained: the device models of ``spice/`` that the scene
+needs are inlined at its head, so the file written beside a report runs as it
+is in plain ``ngspice -b``. PySpice builds the top level: the cell and the
+shared 10 µF capacitor, the MCU supply, the timing sources of each active
+channel, and one ``flyback_channel`` subcircuit per active channel. Idle
+channels are left out (their switches are off and their outputs at 0 V: the
+only coupling they could add is leakage from the rail, below a nA).
+
+Top-level nets: ``vbus`` (the cell rail), ``vdd`` (MCU supply), and per channel
+k: ``outk`` (C1, DEA terminal), ``vck`` (V_C), ``pwmk``, ``chgk``, ``disk``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from PySpice.Spice.Netlist import Circuit
+
+from drive.circuit import guard as deckguard
+from drive.parts import SPICE_DIR
+from drive.scene.model import DEAD_TIME_S, Channel, Scene
+
+EDGE_TIME_S = 10e-9
+"""Rise and fall time of the MCU's timing edges [s] (estimate: an LPC11xx pin
+into a small gate switches in a few ns; 10 ns keeps the edges resolvable)."""
+
+
+PWM_OFFSET_S = 3 * EDGE_TIME_S
+"""Delay of each PWM carrier after its channel's cycle start [s] (30 ns: clear of the
+charge window's 10 ns edge)."""
+
+
+ACCURATE_XMU = 0.45
+"""XMU of the ``accurate`` preset's trapezoidal rule [1] (0.5: plain trapezoidal; lower
+mixes in backward Euler's damping). Chosen on the bench scenes from 0.40, 0.45 and 0.47
+(reports/bench/README.md, "How accurate was chosen"): at 0.40 a 0.59 % stroke error on the
+MCU-on-cell scene (too much damping), at 0.47 0.84 % on the 0.4 nF DEA (edge ringing), at
+0.45 at most 0.21 % on every scene and at most 0.34 % over ±1 and ±2 mV nudged starts."""
+
+
+@dataclass(frozen=True)
+class AccuracyPreset:
+    """ngspice settings of an accuracy preset.
+
+    Attributes
+    ----------
+    reltol : float
+        ngspice RELTOL [1].
+    max_step_per_pwm : float
+        TMAX as a fraction of the shortest PWM period [1].
+    method : str
+        Integration method, ``gear`` or ``trap``.
+    """
+
+    name: str
+    reltol: float
+    max_step_per_pwm: float | None
+    """TMAX as a fraction of the shortest PWM period; None: no cap below the print step
+    (ngspice's truncation-error control and the sources' breakpoints set the step)."""
+    method: str
+    vntol_V: float = 1e-6
+    abstol_A: float = 1e-12
+    print_step_per_period: float = 1 / 500
+    """``.tran`` print step (TSTEP, also ngspice's default TMAX) as a fraction of the
+    actuation period [1]. ngspice writes every accepted point whatever it is."""
+    defaults: bool = False
+    """True for the ``naive`` bench baseline: no ``.options`` but ``acct``, ``.tran 1u``."""
+    max_step_per_period: float | None = None
+    """TMAX as a fraction of the actuation period [1] (the ``averaged`` level, which has no
+    PWM edges to resolve); None: no such cap."""
+    trtol: float | None = None
+    """ngspice TRTOL, the factor on the truncation-error tolerance [1]; None: ngspice's 7."""
+    xmu: float | None = None
+    """ngspice XMU, the trapezoidal rule's damping (0.5 none, 0 backward Euler) [1], with
+    ``method = "trap"`` only; None: ngspice's 0.5."""
+
+    def halved(self) -> AccuracyPreset:
+        """The same settings with the step cap and tolerances halved (the convergence
+        check of the reference)."""
+        return dataclasses.replace(
+            self,
+            name=f"{self.name}/2",
+            reltol=self.reltol / 2,
+            max_step_per_pwm=None if self.max_step_per_pwm is None else self.max_step_per_pwm / 2,
+            max_step_per_period=(
+                None if self.max_step_per_period is None else self.max_step_per_period / 2
+            ),
+            vntol_V=self.vntol_V / 2,
+            abstol_A=self.abstol_A / 2,
+        )
+
+
+PRESETS: dict[str, AccuracyPreset] = {
+    "reference": AccuracyPreset(
+        "reference", reltol=5e-5, max_step_per_pwm=1 / 800, method="trap", xmu=0.5
+    ),
+    "accurate": AccuracyPreset(
+        "accurate", reltol=1e-3, max_step_per_pwm=None, method="trap", xmu=ACCURATE_XMU
+    ),
+    "fast": AccuracyPreset("fast", reltol=3e-3, max_step_per_pwm=None, method="gear"),
+}
+"""The settings of each preset. What each costs and errs is measured by ``drive-sim bench``
+(reports/bench/README.md): the figures quoted in the README come from there.
+
+Why the trapezoidal rule for ``reference`` (plain) and ``accurate`` (slightly damped,
+:data:`ACCURATE_XMU`), and Gear for ``fast``: the charge per pulse depends on where in the drain's ring (the magnetizing
+inductance with the secondary's capacitance reflected to the primary, about 2 MHz, Q ~ 75
+in these models) the next turn-on falls, which at 150 kHz is some 11 ring periods after the
+last. Gear damps that ring numerically and shifts its phase: at reltol 1e-3 it turned 150 kHz
+pulses on at the wrong phase of the ring (drain 4.7 V against the reference's 0.7 V), each
+pulse took 3.5 % less peak current and the stroke came out 0.57 % high. The damped
+trapezoidal rule keeps the ring's phase and takes fewer points (1.3-1.7x fewer on the
+bench scenes); undamped (xmu 0.5) it rings on the switching edges. Why no step cap tied to the PWM
+period below ``reference``: the PULSE sources put breakpoints on every edge and the
+truncation-error control resolves the switching; a cap of 1/40 of the PWM period cost 58,000
+points in the quiet discharge half of each cycle alone. ``reference`` has one, 1/800 of the
+PWM period (5 ns at 250 kHz), and reltol 5e-5: the cap, not reltol, set how far an open-loop
+burst's V_C moved when they were halved (reports/bench/README.md, "Has the reference
+converged?"). Gear at reltol 1e-4 under a 1/200 cap, the reference until then, moved an
+open-loop burst's V_C by 0.19 % when halved: its per-pulse charge had not converged, which
+regulated scenes hide by firing a pulse more or less."""
+
+ACCURATE_BOOKS = AccuracyPreset("accurate", reltol=1e-3, max_step_per_pwm=None, method="gear")
+"""What ``accurate`` runs as when a scene asks for the energy audit (``outputs.energy_audit``,
+the charge and energy books; the stress study asks for it at every point): Gear at reltol
+1e-3, the preset's settings before the damped trapezoidal rule. The books were validated
+with these (the stress study's 200 points at 56769de, tests/integration/test_flyback_physics.py:
+energy within 2 %); with the damped trapezoidal rule the same test's books were off by 2.06 %
+(its damping takes energy the audit's sums do not see), and three stress points changed
+verdict. Until the books are validated for it, a scene that asks for them gets these."""
+
+
+def preset_of(scene: Scene) -> AccuracyPreset:
+    """The ngspice settings a scene's own preset runs with: :data:`PRESETS`, but
+    :data:`ACCURATE_BOOKS` for ``accurate`` when the scene asks for the energy audit."""
+    if scene.preset == "accurate" and scene.outputs.energy_audit:
+        return ACCURATE_BOOKS
+    return PRESETS[scene.preset]
+
+
+AVERAGED_PRESETS: dict[str, AccuracyPreset] = {
+    "reference": AccuracyPreset(
+        "reference", reltol=1e-4, max_step_per_pwm=None, method="gear", max_step_per_period=1 / 2000
+    ),
+    "accurate": AccuracyPreset(
+        "accurate", reltol=1e-3, max_step_per_pwm=None, method="gear", max_step_per_period=1 / 500
+    ),
+    "fast": AccuracyPreset(
+        "fast", reltol=3e-3, max_step_per_pwm=None, method="gear", max_step_per_period=1 / 200
+    ),
+}
+"""The presets of the ``averaged`` level (:mod:`drive.levels.averaged`): no PWM edge is left to
+resolve, so the step is capped at a fraction of the actuation period instead, and the
+tolerances are the device level's."""
+
+NAIVE = AccuracyPreset("naive", reltol=1e-3, max_step_per_pwm=None, method="trap", defaults=True)
+"""What a user would run by hand: ngspice defaults (trapezoidal, reltol 1e-3, TMAX = TSTEP
+= 1 µs), every vector saved, a fixed number of periods from rest. The bench's baseline."""
+
+SWITCH_LIBRARIES = {
+    "q1": "switch/2n7002k.lib",
+    "q2": "switch/bss127s.lib",
+    "t1": "switch/atb322515.lib",
+    "d1": "switch/cmsd2004s.lib",
+}
+"""The ``switch`` fidelity level: simplified switch and diode models with the same
+subcircuit names and pins, calibrated from the device models (see spice/switch/)."""
+
+LIBRARIES = {
+    "q1": "2n7002k.lib",
+    "q2": "bss127s.lib",
+    "t1": "atb322515.lib",
+    "d1": "cmsd2004s.lib",
+    "cell": "lp311013.lib",
+    "mcu": "lpc1102.lib",
+    "dea": "dea.lib",
+    "channel": "channel.lib",
+}
+
+
+@dataclass(frozen=True)
+class ChannelTiming:
+    """Absolute timing of one channel's sources [s]."""
+
+    channel: Channel
+    start_s: float
+    pwm_period_s: float
+    charge_window_s: float
+    discharge_start_s: float
+    discharge_on_s: float
+
+
+def channel_timing(scene: Scene, channel: Channel) -> ChannelTiming:
+    """When each of a channel's phases starts and how long it lasts."""
+    period = scene.period_s
+    start = channel.phase_deg / 360.0 * period
+    pwm_period = 1.0 / channel.charge.pwm_frequency_Hz
+    window = scene.charge_window_s(channel)
+    if channel.charge.mode == "burst":
+        assert channel.charge.burst_pulses is not None
+        # close the window half-way through the gap after the last pulse
+        n = channel.charge.burst_pulses
+        last_gap = 0.5 * (pwm_period + channel.charge.on_time_s)
+        window = min(window, PWM_OFFSET_S + (n - 1) * pwm_period + last_gap)
+    return ChannelTiming(
+        channel=channel,
+        start_s=start,
+        pwm_period_s=pwm_period,
+        charge_window_s=window,
+        discharge_start_s=(
+            start + scene.charge_window_s(channel) + channel.discharge.delay_s + DEAD_TIME_S
+        ),
+        discharge_on_s=scene.discharge_on_time_s(channel),
+    )
+
+
+def stop_time(scene: Scene, cycles: int) -> float:
+    """Simulated time for ``cycles`` full cycles of every channel [s]."""
+    latest = max(channel_timing(scene, c).start_s for c in scene.active_channels)
+    return latest + cycles * scene.period_s
+
+
+POINTS_PER_PWM_SLOT = {"reference": 2000.0, "accurate": 400.0, "fast": 200.0, "naive": 400.0}
+"""Accepted time points per PWM slot of the charge windows, by preset (an upper estimate
+from the bench's device-level runs at 86 Hz and 250 kHz, reports/bench/results.csv: the
+reference takes about 1,900 a slot, accurate 82 on a regulated scene and 380 on the 3.0 V
+cell that fires every slot, fast 61-190). The averaged level has no slots."""
+
+
+def estimated_size(
+    scene: Scene, cycles: int, preset: AccuracyPreset | None = None
+) -> tuple[float, float]:
+    """The simulated span [s] and an upper estimate of the raw file [bytes] of a run of
+    ``cycles`` cycles: points from the step cap over the span plus
+    :data:`POINTS_PER_PWM_SLOT` per PWM slot of every charge window (none at the averaged
+    level), 8 bytes per saved vector and the time axis per point."""
+    preset = preset or preset_of(scene)
+    span = stop_time(scene, cycles)
+    caps = [scene.period_s * preset.print_step_per_period]
+    if preset.max_step_per_period is not None:
+        caps.append(scene.period_s * preset.max_step_per_period)
+    pwm = min(1.0 / c.charge.pwm_frequency_Hz for c in scene.active_channels)
+    if preset.max_step_per_pwm is not None:
+        caps.append(pwm * preset.max_step_per_pwm)
+    points = span / min(caps)
+    if scene.fidelity != "averaged":
+        per_slot = POINTS_PER_PWM_SLOT.get(preset.name.split("/")[0], 2000.0)
+        if preset.name.endswith("/2"):
+            per_slot *= 2
+        for ch in scene.active_channels:
+            slots = scene.charge_window_s(ch) * ch.charge.pwm_frequency_Hz * cycles
+            points += slots * per_slot
+    vectors = len(saved_vectors(scene)) + 1
+    return span, points * 8.0 * vectors
+
+
+def saved_vectors(scene: Scene) -> list[str]:
+    """The vectors the scene's outputs need, and no others."""
+    vectors = ["v(vbus)", "i(vcs)"]
+    for ch in scene.active_channels:
+        k = ch.id
+        vectors += [f"v(vc{k})", f"v(out{k})", f"i(v.x{k}.vip)"]
+        if scene.outputs.stress:
+            vectors += [f"v(x{k}.drain)", f"v(x{k}.s2)", f"i(v.x{k}.vq2)", f"i(v.x{k}.vid)"]
+        if scene.outputs.plots:
+            vectors += [f"v(x{k}.g1)", f"v(x{k}.g2)"]
+    if scene.outputs.stress:
+        vectors.append("v(vdd)")
+    if scene.outputs.energy_audit:
+        from drive.analysis.metrics import audit_vectors
+
+        for ch in scene.active_channels:
+            vectors += audit_vectors(ch.id)
+    return list(dict.fromkeys(vectors))
+
+
+def _pulse(
+    circuit: Circuit, name: str, node: str, delay: float, width: float, period: float
+) -> None:
+    circuit.PulseVoltageSource(
+        name,
+        node,
+        circuit.gnd,
+        initial_value=0,
+        pulsed_value=1,
+        delay_time=delay,
+        rise_time=EDGE_TIME_S,
+        fall_time=EDGE_TIME_S,
+        pulse_width=max(width - EDGE_TIME_S, EDGE_TIME_S),
+        period=period,
+    )
+
+
+def pwm_pulses_per_window(scene: Scene, channel: Channel) -> int:
+    """PWM pulses a channel fires per charge window at most [1]: a burst's count, or
+    every pulse whose on-time ends inside the window."""
+    tm = channel_timing(scene, channel)
+    if channel.charge.mode == "burst":
+        assert channel.charge.burst_pulses is not None
+        return channel.charge.burst_pulses
+    room = tm.charge_window_s - PWM_OFFSET_S - channel.charge.on_time_s
+    return max(1, math.floor(room / tm.pwm_period_s + 1e-9) + 1)
+
+
+def pwm_carrier_lines(scene: Scene, channel: Channel, cycles: int) -> list[str]:
+    """The PWM carrier of a channel as one PULSE source per cycle, in series.
+
+    Each source fires only the pulses of its own charge window (PULSE's pulse
+    count), so ngspice gets no breakpoints from the carrier outside the windows,
+    and the carrier restarts at every window (the firmware starts its PWM timer
+    when the charge phase opens).
+    """
+    k = channel.id
+    tm = channel_timing(scene, channel)
+    count = pwm_pulses_per_window(scene, channel)
+    width = max(channel.charge.on_time_s - EDGE_TIME_S, EDGE_TIME_S)
+    # a channel that starts early runs past its own `cycles` while the later ones
+    # finish theirs: give it the windows up to the end of the run
+    windows = math.ceil((stop_time(scene, cycles) - tm.start_s) / scene.period_s - 1e-9)
+    lines = []
+    below = "0"
+    for j in range(windows):
+        node = f"pwm{k}" if j == windows - 1 else f"pwm{k}_{j}"
+        delay = tm.start_s + j * scene.period_s + PWM_OFFSET_S
+        lines.append(
+            f"Vpwm{k}_{j} {node} {below} PULSE(0 1 {delay:.15g} {EDGE_TIME_S:g} {EDGE_TIME_S:g} "
+            f"{width:.15g} {tm.pwm_period_s:.15g} {count})"
+        )
+        below = node
+    return lines
+
+
+def _channel_instance(c: Circuit, k: int, **params: float) -> None:
+    """One ``flyback_channel`` on the top-level nets of channel ``k``."""
+    nets = ("vbus", c.gnd, "vdd", f"pwm{k}", f"chg{k}", f"dis{k}", f"out{k}", f"vc{k}")
+    c.X(str(k), "flyback_channel", *nets, **params)
+
+
+MCU_CLOCK_HZ = 50e6
+"""The LPC1102's core clock [Hz] (datasheet: up to 50 MHz), for the benchmark's
+"MCU as a device" comparison only."""
+
+
+def add_supply(c: Circuit, scene: Scene) -> None:
+    """The shared rail of a scene on ``c``: the cell (``XB``, EMF behind its internal
+    resistance), the sense source ``Vcs`` (the cell current, ``i(vcs)``), the 10 µF
+    capacitor with its ESR on ``vbus``, and the MCU supply ``Xsup`` onto ``vdd``."""
+    cell = scene.cell
+    c.X(
+        "B",
+        "lp311013",
+        "cellp",
+        c.gnd,
+        voc=cell.open_circuit_voltage_V,
+        rint=cell.internal_resistance_ohm,
+    )
+    c.V("cs", "cellp", "vbus", 0)
+    c.C("bus", "vbus", "vbesr", cell.bus_capacitance_F)
+    c.R("besr", "vbesr", c.gnd, 0.01)  # ESR of the 10 uF ceramic [ohm], estimate
+    mcu = scene.mcu
+    if mcu.supply == "regulator":
+        c.X(
+            "sup",
+            "mcu_supply_regulated",
+            "vbus",
+            "vdd",
+            c.gnd,
+            vreg=mcu.regulator_voltage_V,
+            imcu=mcu.supply_current_A,
+        )
+    else:
+        c.X("sup", "mcu_supply_cell", "vbus", "vdd", c.gnd, imcu=mcu.supply_current_A)
+
+
+def add_timing(c: Circuit, scene: Scene, channel: Channel) -> None:
+    """A channel's charge window ``chgk`` and discharge window ``disk`` (0/1 PULSE
+    sources, one period each)."""
+    k = channel.id
+    tm = channel_timing(scene, channel)
+    _pulse(c, f"chg{k}", f"chg{k}", tm.start_s, tm.charge_window_s, scene.period_s)
+    _pulse(c, f"dis{k}", f"dis{k}", tm.discharge_start_s, tm.discharge_on_s, scene.period_s)
+
+
+def build_circuit(
+    scene: Scene, cycles: int = 1, *, idle_channels: bool = False, mcu_clock: bool = False
+) -> Circuit:
+    """The PySpice top level of a scene (without the inlined libraries), for ``cycles``
+    actuation cycles (the PWM carrier has one source per cycle). See :func:`build_deck`
+    for the keyword switches."""
+    c = Circuit(f"drive-sim {deckguard.comment_text(scene.name)}")
+    add_supply(c, scene)
+    if mcu_clock:
+        half = 0.5 / MCU_CLOCK_HZ
+        c.raw_spice += (
+            f"Vclk mclk 0 PULSE(0 1 0 1n 1n {half - 1e-9:.6g} {2 * half:.6g})\nRclk mclk 0 1meg\n"
+        )
+    for ch in scene.channels:
+        if ch.active or not idle_channels:
+            continue
+        k = ch.id
+        c.V(f"pwm{k}", f"pwm{k}", c.gnd, 0)
+        c.V(f"chg{k}", f"chg{k}", c.gnd, 0)
+        c.V(f"dis{k}", f"dis{k}", c.gnd, 0)
+        _channel_instance(c, k, **scene.parts.channel_params())
+    for ch in scene.active_channels:
+        k = ch.id
+        # the carrier starts PWM_OFFSET_S after the window opens, so its edges never
+        # coincide with the window's
+        c.raw_spice += "\n".join(pwm_carrier_lines(scene, ch, cycles)) + "\n"
+        add_timing(c, scene, ch)
+        _channel_instance(
+            c,
+            k,
+            regulate=1 if ch.charge.mode == "regulate" else 0,
+            vtarget=scene.target_voltage_V,
+            tsense=ch.charge.sense_delay_s,
+            vhyst=ch.charge.hysteresis_V,
+            **channel_parameters(scene),
+        )
+    return c
+
+
+def channel_parameters(scene: Scene) -> dict[str, float]:
+    """The ``flyback_channel`` parameters a scene sets besides its regulation: the MCU pin,
+    the gate-resistor topology, the DEA load and the parts overrides (the reduced model's
+    characterisation decks use the same)."""
+    mcu, load = scene.mcu, scene.load
+    if mcu.gate_resistor_topology == "pulldown":
+        gates = {"rgser": 1e-3, "rgpd": 10e3}
+    else:
+        gates = {"rgser": 10e3, "rgpd": 1e12}
+    return {
+        "rout": mcu.output_resistance_ohm,
+        "r_dea": load.resistance_ohm,
+        "c_dea": load.capacitance_F,
+        "rleak": load.leakage_ohm if load.leakage_ohm is not None else 1e15,
+        **gates,
+        **scene.parts.channel_params(),
+    }
+
+
+def libraries_for(fidelity: str) -> dict[str, str]:
+    """The model file of each part at a fidelity level (``device`` or ``switch``)."""
+    if fidelity == "switch":
+        return {**LIBRARIES, **SWITCH_LIBRARIES}
+    if fidelity == "device":
+        return dict(LIBRARIES)
+    raise ValueError(f"no ngspice libraries for fidelity {fidelity!r}")
+
+
+def _libraries(scene: Scene) -> str:
+    """Every model file: the channel subcircuit uses all of them, whatever the scene."""
+    chunks = []
+    libs = libraries_for("device" if scene.fidelity == "auto" else scene.fidelity)
+    for key in ("q1", "q2", "t1", "d1", "cell", "mcu", "dea", "channel"):
+        path = SPICE_DIR / libs[key]
+        chunks.append(f"* ---- {libs[key]} (inlined from spice/) ----\n{path.read_text()}")
+    return "\n".join(chunks)
+
+
+def analysis_lines(
+    scene: Scene, cycles: int, preset: AccuracyPreset | None = None, *, save_all: bool = False
+) -> list[str]:
+    """The ``.options``, ``.save`` and ``.tran`` lines (``save_all``: no ``.save``, so
+    ngspice keeps every node and branch)."""
+    preset = preset or preset_of(scene)
+    tstop = stop_time(scene, cycles)
+    if preset.defaults:
+        return [".options acct", f".tran 1u {tstop:.9g}"]
+    pwm = min(1.0 / c.charge.pwm_frequency_Hz for c in scene.active_channels)
+    tstep = scene.period_s * preset.print_step_per_period
+    extra = ""
+    if preset.trtol is not None:
+        extra += f" trtol={preset.trtol:g}"
+    if preset.xmu is not None:
+        extra += f" xmu={preset.xmu:g}"
+    lines = [
+        (
+            f".options reltol={preset.reltol:g} abstol={preset.abstol_A:g} vntol={preset.vntol_V:g} "
+            f"method={preset.method}{extra} acct"
+        )
+    ]
+    if not save_all:
+        lines.append(".save " + " ".join(saved_vectors(scene)))
+    if preset.max_step_per_pwm is None:
+        lines.append(f".tran {tstep:.6g} {tstop:.9g}")
+    else:
+        tmax = pwm * preset.max_step_per_pwm
+        lines.append(f".tran {min(tmax, tstep):.6g} {tstop:.9g} 0 {tmax:.6g}")
+    return lines
+
+
+def build_deck(
+    scene: Scene,
+    cycles: int,
+    preset: AccuracyPreset | None = None,
+    initial_V: dict[str, float] | None = None,
+    *,
+    save_all: bool = False,
+    idle_channels: bool = False,
+    mcu_clock: bool = False,
+) -> str:
+    """The complete, self-contained deck text of a scene.
+
+    ``initial_V`` maps node names (``vc1``, ``out1``, ``x1.sn``) to voltages [V]
+    written as ``.ic``: the operating point is solved with them held, then the
+    transient starts from there (a warm start).
+
+    The three keyword switches undo a skip, for the benchmark to measure what it saves:
+    ``save_all`` saves every vector, ``idle_channels`` puts the idle channels in the deck
+    (switches held off), ``mcu_clock`` adds the MCU's 50 MHz core clock as a source (what
+    simulating the MCU as a clocked device would cost at the least: its breakpoints).
+
+    At ``fidelity = "averaged"`` the deck is :func:`drive.levels.averaged.build_deck`'s (the
+    keyword switches do not apply there and must be left off)."""
+    if scene.fidelity == "averaged":
+        if save_all or idle_channels or mcu_clock:
+            raise ValueError("the averaged level has no skips to undo")
+        from drive.levels import averaged
+
+        return averaged.build_deck(scene, cycles, preset, initial_V)
+    circuit = build_circuit(scene, cycles, idle_channels=idle_channels, mcu_clock=mcu_clock)
+    body = str(circuit).splitlines()
+    title, elements = body[0], body[1:]
+    preset = preset or preset_of(scene)
+    header = [
+        title,
+        deckguard.comment_line(f"scene {scene.name}: {scene.description}"),
+        deckguard.comment_line(
+            f"{cycles} cycles at {scene.actuation_frequency_Hz:g} Hz, preset {preset.name}"
+        ),
+        "* generated by drive-sim; runs as it is in: ngspice -b -r out.raw deck.cir",
+    ]
+    analysis = analysis_lines(scene, cycles, preset, save_all=save_all)
+    lines = header + [_libraries(scene)] + elements + analysis
+    if initial_V:
+        lines.append(".ic " + " ".join(f"v({n})={v:.9g}" for n, v in initial_V.items()))
+    lines.append(".end")
+    return "\n".join(lines) + "\n"

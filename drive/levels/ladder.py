@@ -1,0 +1,227 @@
+"""The fidelity ladder: which level and preset a scene runs at under ``fidelity = "auto"``.
+
+Levels, cheapest first (:data:`LEVELS`):
+
+* ``reduced``: the per-pulse energy map in Python (:mod:`drive.levels.reduced`);
+* ``averaged``: ngspice with each flyback averaged over its PWM period (:mod:`drive.levels.averaged`);
+* ``switch``: ngspice with simplified switches and diodes (``spice/switch/``);
+* ``device``: ngspice with the full device models (``spice/``).
+
+``auto`` picks the cheapest (level, preset) whose error, as measured by ``drive-sim bench``
+against each bench scene's reference and taken at its worst over the bench scenes, stays
+within the scene's :class:`~drive.scene.model.Tolerance` for the outputs the scene asks for. The
+measured errors ship with the package (``drive/data/ladder.json``, written by a full bench
+run: ``drive-sim bench`` writes ``reports/bench/ladder.json``, which is copied here). A scene
+that asks for part stress or an energy audit always gets device models: only they resolve
+the drain spike, the diode's breakdown and the rail's branch currents. A level that was not
+benchmarked (no rung in the data) is never chosen, nor is a rung of a level this version
+does not know.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any
+
+from drive.scene.model import Scene
+
+LEVELS = ("reduced", "averaged", "switch", "device")
+"""The fidelity levels, cheapest and coarsest first; rungs of equal measured speed are taken
+in this order."""
+
+METRICS = {
+    "charge_deficit": ("err_charge_deficit_pp", "charge_deficit_pp", "pp"),
+    "v_c_peak": ("err_v_c_peak_rel", "v_c_peak_rel", "%"),
+    "stroke": ("err_stroke_floored", "stroke_rel", "%"),
+}
+"""metric → (column of the bench's error table, field of Tolerance, unit shown)."""
+
+
+def _shown(metric: str, value: float) -> str:
+    unit = METRICS[metric][2]
+    return f"{metric} {value * (100 if unit == '%' else 1):.3g} {unit}"
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The level and preset a scene runs at, and why."""
+
+    fidelity: str
+    preset: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class Rung:
+    """One (level, preset) with its worst measured error over the bench scenes."""
+
+    fidelity: str
+    preset: str
+    errors: dict[str, float]
+    """Error column (as in results.csv) → worst value over the bench scenes."""
+    speedup_vs_accurate: float
+    """Median over the bench scenes of the device/accurate wall time over this one's [1]."""
+    scenes: int
+
+
+def load_rungs(data: dict[str, Any] | None = None) -> list[Rung]:
+    """The measured rungs of the known levels (:data:`LEVELS`), fastest first (from the
+    package's ``data/ladder.json``)."""
+    if data is None:
+        try:
+            text = (resources.files("drive") / "data" / "ladder.json").read_text()
+        except FileNotFoundError:
+            return []
+        data = json.loads(text)
+    rungs = [
+        Rung(
+            fidelity=r["fidelity"],
+            preset=r["preset"],
+            errors={k: float(v) for k, v in r["errors"].items()},
+            speedup_vs_accurate=float(r["speedup_vs_accurate"]),
+            scenes=int(r["scenes"]),
+        )
+        for r in data.get("rungs", [])
+        if r.get("fidelity") in LEVELS
+    ]
+    return sorted(rungs, key=lambda r: (-r.speedup_vs_accurate, LEVELS.index(r.fidelity)))
+
+
+def asked_metrics(scene: Scene) -> list[str]:
+    """The metrics whose error a scene's outputs depend on."""
+    names = ["charge_deficit", "v_c_peak"]
+    if scene.outputs.stroke:
+        names.append("stroke")
+    return names
+
+
+def choose(scene: Scene, rungs: list[Rung] | None = None, *, keep_preset: bool = False) -> Choice:
+    """The fidelity level and preset a scene runs at.
+
+    An explicit ``scene.fidelity`` is kept as it is (with ``scene.preset``). Under ``auto``
+    the preset is chosen too, unless ``keep_preset`` (the user named one): then only
+    ngspice levels at ``scene.preset`` are weighed."""
+    if scene.fidelity != "auto":
+        return Choice(scene.fidelity, scene.preset, f"{scene.fidelity} models, as the scene asks")
+    if scene.outputs.stress or scene.outputs.energy_audit:
+        asked = "part stress" if scene.outputs.stress else "an energy audit"
+        return Choice(
+            "device",
+            scene.preset,
+            f"the scene asks for {asked}: device models at preset {scene.preset}",
+        )
+    unlike = _unlike_the_bench(scene)
+    if unlike:
+        return Choice(
+            "device",
+            scene.preset,
+            f"the bench measured no level on {unlike}: device models at preset {scene.preset}",
+        )
+    if scene.preset == "reference":
+        return Choice("device", "reference", "the scene asks for the reference preset")
+    rungs = load_rungs() if rungs is None else [r for r in rungs if r.fidelity in LEVELS]
+    if not rungs:
+        return Choice(
+            "device",
+            scene.preset,
+            f"no benchmark data shipped: device models at preset {scene.preset}",
+        )
+    wanted = asked_metrics(scene)
+    if keep_preset:
+        rungs = [r for r in rungs if r.preset == scene.preset]
+    for rung in rungs:
+        misses = []
+        for metric in wanted:
+            column, tol_field, _ = METRICS[metric]
+            limit = getattr(scene.tolerance, tol_field)
+            measured = rung.errors.get(column)
+            if measured is None or not measured <= limit:
+                misses.append(metric)
+        if not misses:
+            shown = ", ".join(_shown(m, rung.errors[METRICS[m][0]]) for m in wanted)
+            label = "reduced" if rung.fidelity == "reduced" else f"{rung.fidelity}/{rung.preset}"
+            return Choice(
+                rung.fidelity,
+                # the reduced model has no ngspice preset: the scene keeps its own
+                scene.preset if rung.fidelity == "reduced" else rung.preset,
+                f"{label}: the cheapest level whose worst benchmarked "
+                f"error over {rung.scenes} scenes ({shown}) meets the scene's tolerance, "
+                f"{rung.speedup_vs_accurate:.3g}x the speed of device/accurate",
+            )
+    if keep_preset and not rungs:
+        return Choice(
+            "device",
+            scene.preset,
+            f"no level was benchmarked at preset {scene.preset}: device models at it",
+        )
+    return Choice(
+        "device",
+        scene.preset,
+        "no cheaper level is benchmarked within the scene's tolerance: device models at "
+        f"preset {scene.preset} (their own benchmarked error is in reports/bench/README.md)",
+    )
+
+
+ENVELOPE_MARGIN = 1.5
+"""How far past the span of the bench scenes, as a factor either way, ``auto`` still takes
+their measured errors for a scene's [1]. A judgement, not a measurement: over the bench
+scenes (DEA 0.4-3 nF, PWM 150-250 kHz) the worst errors of each level changed by less than
+a factor of two, with no trend that would make them jump just outside. Past it ``auto``
+runs device models and says why; an explicit fidelity is always run as asked."""
+
+_SCALED: dict[str, Callable[[Scene], list[float]]] = {
+    "PWM frequency [Hz]": lambda s: [c.charge.pwm_frequency_Hz for c in s.active_channels],
+    "PWM on-time [s]": lambda s: [c.charge.on_time_s for c in s.active_channels],
+    "DEA capacitance [F]": lambda s: [s.load.capacitance_F],
+    "electrode resistance [ohm]": lambda s: [s.load.resistance_ohm],
+    "cell internal resistance [ohm]": lambda s: [s.cell.internal_resistance_ohm],
+    "actuation frequency [Hz]": lambda s: [s.actuation_frequency_Hz],
+    "target voltage [V]": lambda s: [s.target_voltage_V],
+}
+"""Inputs whose bench span is widened by :data:`ENVELOPE_MARGIN` (scale-like quantities)."""
+
+_EXACT: dict[str, Callable[[Scene], list[float]]] = {
+    "cell open-circuit voltage [V]": lambda s: [s.cell.open_circuit_voltage_V],
+}
+"""Inputs held to the bench's own span: the cell's 3.0-4.2 V already is its whole state of
+charge."""
+
+
+@functools.cache
+def bench_envelope() -> dict[str, tuple[float, float]]:
+    """The span of each checked input over the full bench's scenes (:func:`drive.studies.bench.
+    bench_scenes`, those ``data/ladder.json`` was measured on), widened where
+    :data:`ENVELOPE_MARGIN` says: name → (low, high)."""
+    from drive.studies import bench  # here: bench needs the circuit layer, the ladder does not
+
+    scenes = list(bench.bench_scenes(quick=False).values())
+    out: dict[str, tuple[float, float]] = {}
+    for table, margin in ((_SCALED, ENVELOPE_MARGIN), (_EXACT, 1.0)):
+        for name, get in table.items():
+            values = [v for s in scenes for v in get(s)]
+            out[name] = (min(values) / margin, max(values) * margin)
+    return out
+
+
+def _unlike_the_bench(scene: Scene) -> str:
+    """What puts a scene outside what the bench measured ("" when nothing does): its scenes
+    are single regulated channels run to periodic steady state from a warm start, without a
+    parallel leakage, inside :func:`bench_envelope`. Part overrides are not checked: the
+    table-based levels are rebuilt from device-level runs of the scene's own parts."""
+    if any(c.charge.mode != "regulate" for c in scene.active_channels):
+        return "open-loop bursts"
+    if len(scene.active_channels) > 1:
+        return "several channels at once"
+    if scene.duration.mode != "steady_state" or not scene.duration.warm_start:
+        return "runs from rest"
+    if scene.load.leakage_ohm is not None:
+        return "a DEA with a parallel leakage"
+    for name, (low, high) in bench_envelope().items():
+        for value in (_SCALED | _EXACT)[name](scene):
+            if not low * (1 - 1e-9) <= value <= high * (1 + 1e-9):
+                return f"a {name} of {value:.4g} (benchmarked near {low:.4g} to {high:.4g})"
+    return ""

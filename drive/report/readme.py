@@ -1,0 +1,142 @@
+"""The README's figures, copied from the committed reference reports by a program, never by hand.
+
+Every run figure the README quotes sits in a block between ``<!-- from: KEY -->`` and
+``<!-- end: KEY -->``; :func:`blocks` makes each block's text from a committed report under
+``reports/`` (what ``make reports`` regenerates), and
+
+* ``python -m drive.report.readme`` rewrites the blocks of ``README.md`` in place;
+* ``python -m drive.report.readme --check`` exits 1 naming each block that differs
+  (``tests/unit/test_readme.py`` runs the same check, so a report regenerated without the
+  README, or a README edited by hand, fails the suite).
+
+Keys: ``run:<scene>`` (the figures of ``reports/<scene>/summary.md``: its verdict and the
+text block), ``verdict:<scene>`` (its verdict alone), ``findings`` (the tables of
+``reports/findings/summary.md``).
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+"""The repository (README.md and reports/ beside pyproject.toml)."""
+
+BLOCK = re.compile(
+    r"(<!-- from: (?P<key>[\w:.-]+) -->\n)(?P<body>.*?)(<!-- end: (?P=key) -->)", re.DOTALL
+)
+
+
+def _report(root: Path, *parts: str) -> str:
+    path = root.joinpath("reports", *parts)
+    try:
+        return path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise SystemExit(f"drive.report.readme: cannot read {path}: {err.strerror}") from None
+
+
+def _between(text: str, start: str, end: str, where: str) -> str:
+    """The text between the first ``start`` and the next ``end`` of ``text``."""
+    _, found, rest = text.partition(start)
+    body, found_end, _ = rest.partition(end)
+    if not found or not found_end:
+        raise SystemExit(f"drive.report.readme: {where} has no {start!r} ... {end!r}: made by an older "
+                         "drive-sim? Run make reports")  # fmt: skip
+    return body
+
+
+def run_block(root: Path, scene: str) -> str:
+    """The verdict and the text figures of ``reports/<scene>/summary.md``, as a fenced block."""
+    md = _report(root, scene, "summary.md")
+    where = f"reports/{scene}/summary.md"
+    verdict = _between(md, "## Verdict", "## Figures", where).strip()
+    figures = _between(md, "## Figures\n\n```\n", "```", where).strip("\n")
+    return f"{verdict}\n\n```\n$ drive-sim run {scene}\n{figures}\n```\n"
+
+
+def verdict_block(root: Path, scene: str) -> str:
+    """The verdict section of ``reports/<scene>/summary.md``."""
+    md = _report(root, scene, "summary.md")
+    return _between(md, "## Verdict", "## Figures", f"reports/{scene}/summary.md").strip() + "\n"
+
+
+def findings_block(root: Path) -> str:
+    """The sensitivity tables of ``reports/findings/summary.md`` (its sections from the first
+    table up to "What the paper does and does not show"), headings one level down."""
+    md = _report(root, "findings", "summary.md")
+    body = "## " + _between(
+        md, "\n## ", "## What the paper does and does not show", "reports/findings/summary.md"
+    ).strip("\n")
+    return re.sub(r"^## ", "#### ", body, flags=re.MULTILINE) + "\n"
+
+
+def blocks(root: Path = ROOT) -> dict[str, str]:
+    """Each block key and its text, from the committed reports under ``root``."""
+    return {
+        "run:paper-demo": run_block(root, "paper-demo"),
+        "verdict:paper-demo-regulated": verdict_block(root, "paper-demo-regulated"),
+        "findings": findings_block(root),
+    }
+
+
+def render(text: str, made: dict[str, str]) -> tuple[str, list[str]]:
+    """``text`` with every block replaced by its made text, and the keys it has no text
+    for."""
+    unknown: list[str] = []
+
+    def one(m: re.Match[str]) -> str:
+        key = m.group("key")
+        if key not in made:
+            unknown.append(key)
+            return m.group(0)
+        return f"{m.group(1)}{made[key]}{m.group(4)}"
+
+    return BLOCK.sub(one, text), unknown
+
+
+def stale(root: Path = ROOT) -> list[str]:
+    """What keeps README.md from being its blocks as the reports make them: each block whose
+    text differs (every copy of a key is compared), each made key with no block, each block
+    key nothing makes; empty when README.md is current."""
+    text = (root / "README.md").read_text(encoding="utf-8")
+    made = blocks(root)
+    _, unknown = render(text, made)
+    found = [m.group("key") for m in BLOCK.finditer(text)]
+    differ = sorted(
+        {
+            m.group("key")
+            for m in BLOCK.finditer(text)
+            if m.group("key") in made and m.group("body") != made[m.group("key")]
+        }
+    )
+    missing = [f"{k} (no such block in README.md)" for k in made if k not in found]
+    return [*differ, *missing, *(f"{k} (unknown block)" for k in unknown)]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Rewrite README.md's blocks, or with ``--check`` report the stale ones (exit 1)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    readme = ROOT / "README.md"
+    if args == ["--check"]:
+        bad = stale()
+        for key in bad:
+            print(f"README.md: block {key} differs from the committed report", file=sys.stderr)
+        return 1 if bad else 0
+    if args:
+        print("usage: python -m drive.report.readme [--check]", file=sys.stderr)
+        return 2
+    new, unknown = render(readme.read_text(encoding="utf-8"), blocks())
+    if unknown:
+        print(f"README.md: unknown block(s) {', '.join(unknown)}", file=sys.stderr)
+        return 1
+    from drive import io as dio
+
+    dio.write_text_atomic(readme, new)
+    print("README.md: blocks rewritten from reports/")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,565 @@
+"""The report of ``drive-sim whatif capacitance``: summary.md and the plots (PNG bytes).
+
+Pure functions of a finished :class:`drive.studies.whatif.Study`; :func:`drive.studies.whatif.write` writes
+what they return, atomically.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from typing import TYPE_CHECKING, Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+
+from drive.dea import geometry as geo
+from drive.studies.whatif import CHECK_ERRORS
+
+if TYPE_CHECKING:
+    from drive.studies.whatif import Policy, Study
+
+POLICY_TEXT = {"fixed": "fixed 86 Hz", "resonance": "tracking the resonance"}
+STYLE = {"fixed": ("tab:blue", "-", "o"), "resonance": ("tab:orange", "--", "s")}
+
+PLOTS: tuple[tuple[str, str, float, str, bool], ...] = (
+    # row key, axis label, scale, file, depends on the policy
+    ("capacitance_F", "DEA capacitance C [nF]", 1e9, "capacitance.png", False),
+    ("charge_deficit", "charge deficit [% of 220 V]", 100.0, "charge-deficit.png", True),
+    (
+        "discharge_residual",
+        "discharge residual [% of 220 V]",
+        100.0,
+        "discharge-residual.png",
+        True,
+    ),
+    ("stroke_pp_m", "effective stroke [µm pp]", 1e6, "stroke.png", True),
+    ("reference_stroke_pp_m", "stroke, reference drive [µm pp]", 1e6, "reference-stroke.png", True),
+    ("stroke_ratio", "effective / reference stroke [%]", 100.0, "stroke-ratio.png", True),
+    (
+        "stroke_x_frequency_m_per_s",
+        "stroke × frequency [mm/s]",
+        1e3,
+        "stroke-x-frequency.png",
+        True,
+    ),
+    ("blocking_force_N", "blocking force at 220 V [mN]", 1e3, "blocking-force.png", False),
+    ("natural_frequency_Hz", "natural frequency f_n [Hz]", 1.0, "natural-frequency.png", False),
+    ("cell_energy_per_cycle_J", "energy per cycle from the cell [µJ]", 1e6, "energy.png", True),
+)
+"""What is plotted against the active area, one PNG each (and all in overview.png)."""
+
+AREA_LABEL = "active area, all layers as bonded [mm²]"
+
+NEAR_OPTIMUM = 0.10
+"""The answer names the largest area whose stroke is within this fraction of the maximum
+[1]: where a plateau starts, and the blocking force kept there."""
+
+
+def _level(study: Study) -> str:
+    spec = study.spec
+    return spec.fidelity if spec.fidelity == "reduced" else f"{spec.fidelity}/{spec.preset}"
+
+
+def _where(row: dict[str, Any]) -> str:
+    fraction = row["area_fraction"]
+    return "the paper's own area" if fraction == 1.0 else f"{fraction:g} of the area"
+
+
+def _png(fig: Any) -> bytes:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def _area_mm2(row: dict[str, Any]) -> float:
+    return float(row["total_area_m2"]) * 1e6
+
+
+def _panel(ax: Any, study: Study, key: str, label: str, scale: float, per_policy: bool) -> None:
+    spec = study.spec
+    policies = spec.policies if per_policy else spec.policies[:1]
+    for policy in policies:
+        rows = [r for r in study.of(policy) if r.get(key) is not None]
+        if not rows:
+            continue
+        colour, line, marker = STYLE[policy] if per_policy else ("tab:gray", "-", "o")
+        name = POLICY_TEXT[policy] if per_policy else "geometry only (both policies)"
+        ax.plot(
+            [_area_mm2(r) for r in rows],
+            [r[key] * scale for r in rows],
+            line,
+            marker=marker,
+            color=colour,
+            label=name,
+            markersize=4,
+        )
+        if per_policy and key in ("stroke_pp_m", "stroke_x_frequency_m_per_s"):
+            best = study.optimum(policy, key)
+            if best is not None:
+                ax.plot(
+                    [_area_mm2(best)],
+                    [best[key] * scale],
+                    "*",
+                    color=colour,
+                    markersize=14,
+                    label=f"maximum, {POLICY_TEXT[policy]}",
+                )
+    paper = study.paper(spec.policies[0])
+    ax.axvline(_area_mm2(paper), color="tab:red", linestyle=":", label="paper's design")
+    ax.set_xlabel(AREA_LABEL)
+    ax.set_ylabel(label)
+    ax.grid(True, alpha=0.3)
+    top = ax.secondary_xaxis(
+        "top",
+        functions=(
+            lambda a: a / _area_mm2(paper),
+            lambda f: f * _area_mm2(paper),
+        ),
+    )
+    top.set_xlabel("fraction of the paper's area [1]")
+
+
+def plots(study: Study) -> dict[str, bytes]:
+    """One PNG per metric of :data:`PLOTS` and ``overview.png`` with all of them."""
+    out: dict[str, bytes] = {}
+    for key, label, scale, name, per_policy in PLOTS:
+        fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+        _panel(ax, study, key, label, scale, per_policy)
+        ax.set_title(label.split(" [")[0])
+        ax.legend(fontsize=8)
+        out[name] = _png(fig)
+    fig, axes = plt.subplots(2, 5, figsize=(24, 9), constrained_layout=True)
+    for ax, (key, label, scale, _name, per_policy) in zip(axes.flat, PLOTS, strict=True):
+        _panel(ax, study, key, label, scale, per_policy)
+    axes.flat[0].legend(fontsize=8)
+    axes.flat[3].legend(fontsize=8)
+    fig.suptitle(
+        "TS-DEA area under the onboard driver (drive-sim whatif capacitance); "
+        f"{_level(study)} level, Q = {study.spec.quality_factor:g}"
+    )
+    out["overview.png"] = _png(fig)
+    return out
+
+
+# summary.md -----------------------------------------------------------------------------------
+def _f(value: Any, scale: float = 1.0, spec: str = ".3g") -> str:
+    if value is None:
+        return "-"
+    return format(value * scale, spec)
+
+
+def _pct(value: Any, spec: str = ".1f") -> str:
+    return _f(value, 100.0, spec)
+
+
+def _um(value: Any, spec: str = ".1f") -> str:
+    return _f(value, 1e6, spec)
+
+
+def _table(study: Study, policy: Policy) -> list[str]:
+    head = (
+        "| area fraction | area [mm²] | C [nF] | R [MΩ] | f_n [Hz] | drive [Hz] | V_C peak [V] "
+        "| charge deficit [%] | discharge residual [%] | effective stroke [µm] "
+        "| reference stroke [µm] | ratio [%] | stroke × f [mm/s] | blocking force [mN] "
+        "| cell energy / cycle [µJ] | flyback input / cycle [µJ] | note |"
+    )
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in study.of(policy):
+        note = r["error"][:80] if r["error"] else (r["flags"] or "")
+        if not r["error"] and r.get("steady_state") is False:
+            note = (note + "; " if note else "") + "not periodic"
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    f"{r['area_fraction']:g}" + (" (paper)" if r["area_fraction"] == 1.0 else ""),
+                    _f(r["total_area_m2"], 1e6, ".0f"),
+                    _f(r["capacitance_F"], 1e9, ".3f"),
+                    _f(r["electrode_resistance_ohm"], 1e-6, ".3g"),
+                    _f(r["natural_frequency_Hz"], 1.0, ".2f"),
+                    _f(r["actuation_frequency_Hz"], 1.0, ".2f"),
+                    _f(r["v_c_peak_V"], 1.0, ".1f"),
+                    _pct(r["charge_deficit"], ".2f"),
+                    _pct(r["discharge_residual"], ".1f"),
+                    _um(r["stroke_pp_m"]),
+                    _um(r["reference_stroke_pp_m"]),
+                    _pct(r["stroke_ratio"], ".1f"),
+                    _f(r["stroke_x_frequency_m_per_s"], 1e3, ".2f"),
+                    _f(r["blocking_force_N"], 1e3, ".2f"),
+                    _f(r["cell_energy_per_cycle_J"], 1e6, ".1f"),
+                    _f(r["flyback_energy_per_cycle_J"], 1e6, ".1f"),
+                    note,
+                ]
+            )
+            + " |"
+        )
+    return lines
+
+
+def _answer(study: Study) -> list[str]:
+    """The closing note: the three questions of the issue, answered from the rows."""
+    spec = study.spec
+    lines: list[str] = []
+    verdicts = []
+    for policy in spec.policies:
+        optima = study.optima(policy)
+        if optima is None:
+            lines.append(f"- **{POLICY_TEXT[policy]}**: no point ran; no answer.")
+            continue
+        paper, best, speed, lost = optima.paper, optima.stroke, optima.speed, optima.force_lost
+        gain = (
+            best["stroke_pp_m"] / paper["stroke_pp_m"] - 1.0
+            if paper["stroke_pp_m"] > 0
+            else (math.inf if best["stroke_pp_m"] > 0 else 0.0)
+        )
+        smallest = study.of(policy)[-1]
+        edge = ""
+        if best["area_fraction"] == spec.fractions[0]:
+            edge = " (the largest area swept: the maximum may lie above it)"
+        elif best["area_fraction"] == spec.fractions[-1]:
+            edge = " (the smallest area swept: the maximum may lie below it)"
+        verdicts.append(gain > 0.01)
+        where = (
+            "**the paper's own area** (fraction 1)"
+            if best["area_fraction"] == 1.0
+            else f"**{best['area_fraction']:g} of the paper's area**"
+        )
+        change = (
+            ""
+            if best is paper
+            else f", against {_um(paper['stroke_pp_m'])} µm at the paper's design "
+            f"({'+' if gain >= 0 else ''}{gain * 100:.1f} %)"
+        )
+        force = (
+            f"**{lost * 100:.0f} % less** than the paper's "
+            f"{_f(paper['blocking_force_N'], 1e3, '.1f')} mN"
+            if lost > 1e-6
+            else "the paper's own: nothing is lost"
+        )
+        smaller = [
+            r
+            for r in study.of(policy)
+            if r["area_fraction"] < best["area_fraction"] and r.get("stroke_pp_m") is not None
+        ]
+        falls = ""
+        if smaller and best["stroke_pp_m"] > 0:
+            mid = min(smaller, key=lambda r: abs(r["area_fraction"] - 0.5))
+            picks = [mid] if mid is smaller[-1] else [mid, smaller[-1]]
+            falls = (
+                " Smaller areas give less: "
+                + ", ".join(
+                    f"{_um(r['stroke_pp_m'])} µm at {r['area_fraction']:g} of the area "
+                    f"({(r['stroke_pp_m'] / best['stroke_pp_m'] - 1) * 100:+.0f} %)"
+                    for r in picks
+                )
+                + "."
+            )
+        near = [
+            r
+            for r in study.of(policy)
+            if r.get("stroke_pp_m") is not None
+            and r["stroke_pp_m"] >= (1.0 - NEAR_OPTIMUM) * best["stroke_pp_m"]
+        ]
+        knee = max(near, key=lambda r: r["area_fraction"])
+        within = (
+            ""
+            if knee is best
+            else f" Within {NEAR_OPTIMUM:.0%} of that stroke from {knee['area_fraction']:g} of "
+            f"the area ({_um(knee['stroke_pp_m'])} µm, blocking force "
+            f"{_f(knee['blocking_force_N'], 1e3, '.2f')} mN)."
+        )
+        lines.append(
+            f"- **{POLICY_TEXT[policy]}**: the effective stroke is largest at {where}{edge} "
+            f"({_f(best['total_area_m2'], 1e6, '.0f')} mm², C = "
+            f"{_f(best['capacitance_F'], 1e9, '.3f')} nF): **{_um(best['stroke_pp_m'])} µm** at "
+            f"{_f(best['actuation_frequency_Hz'], 1.0, '.2f')} Hz{change}. The blocking force "
+            f"there is {_f(best['blocking_force_N'], 1e3, '.2f')} mN, {force}.{within}{falls}"
+            f" Stroke × frequency peaks at {_where(speed)} "
+            f"({_f(speed['stroke_x_frequency_m_per_s'], 1e3, '.2f')} mm/s; paper's design "
+            f"{_f(paper['stroke_x_frequency_m_per_s'], 1e3, '.2f')} mm/s). At the smallest area "
+            f"swept ({smallest['area_fraction']:g}) the discharge residual is "
+            f"{_pct(smallest['discharge_residual'])} % (paper's design "
+            f"{_pct(paper['discharge_residual'])} %) and the cell gives "
+            f"{_f(smallest['cell_energy_per_cycle_J'], 1e6, '.1f')} µJ a cycle, of which the "
+            f"flyback takes {_f(smallest['flyback_energy_per_cycle_J'], 1e6, '.1f')} µJ (paper's "
+            f"design {_f(paper['cell_energy_per_cycle_J'], 1e6, '.1f')} and "
+            f"{_f(paper['flyback_energy_per_cycle_J'], 1e6, '.1f')} µJ; the rest is the MCU's "
+            "own draw and the gate resistors)."
+        )
+    head = "**Is reducing the capacitance worth it under the onboard driver?** "
+    if verdicts and not any(verdicts):
+        head += (
+            "**No**, not for stroke: no smaller area gives more than 1 % more effective stroke "
+            "than the paper's design under either policy."
+        )
+    elif verdicts and all(verdicts):
+        head += "**Yes**, for stroke, under every policy swept (numbers below)."
+    elif verdicts:
+        head += "It depends on the drive policy (below)."
+    else:
+        head += "No point ran."
+    why = []
+    first = spec.policies[0]
+    paper, smallest = study.paper(first), study.of(first)[-1]
+    scaled = spec.tensioner == "scaled"
+    if all(
+        r.get(k) is not None
+        for r in (paper, smallest)
+        for k in ("stroke_ratio", "reference_stroke_pp_m")
+    ):
+        bench = (
+            "and the bench drive's own stroke stays "
+            f"({_um(paper['reference_stroke_pp_m'])} → {_um(smallest['reference_stroke_pp_m'])} "
+            "µm): with the tensioner narrowed too, force, stiffness and mass scale together; "
+            "only the blocking force and C fall with the area."
+            if scaled
+            else "but the bench drive's own stroke falls with the area "
+            f"({_um(paper['reference_stroke_pp_m'])} → {_um(smallest['reference_stroke_pp_m'])} "
+            "µm): the voltage force scales with the area, against a tensioner that does not."
+        )
+        weak = (paper.get("discharge_residual") or 0.0) > 0.05
+        cause = (
+            "Q2 below its threshold sinks a few µA whatever the capacitance, so the charge it "
+            "removes in the discharge half is a larger part of a smaller one"
+            if weak
+            else "the driver already swings the paper's design between the target and zero "
+            f"(discharge residual {_pct(paper.get('discharge_residual'))} %), so there is "
+            "little for a smaller one to gain"
+        )
+        why.append(
+            f"What a smaller area buys and what it costs ({POLICY_TEXT[first]}): effective over "
+            f"reference stroke {_pct(paper['stroke_ratio'])} % at the paper's design, "
+            f"{_pct(smallest['stroke_ratio'])} % at {smallest['area_fraction']:g} of the area "
+            f"({cause}), " + bench
+        )
+    d = geo.derive(spec.geometry)
+    reason = (
+        "the stiffness and the mass scale together"
+        if scaled
+        else f"the tensioner ({d.k_tensioner_N_per_m:.0f} of the "
+        f"{d.k_tensioner_N_per_m + d.k_actuator_N_per_m:.0f} N/m at the paper's design) and "
+        f"the frame ({spec.geometry.frame_mass_kg / spec.geometry.mass_kg:.0%} of the mass) "
+        "are fixed"
+    )
+    why.append(
+        f"Tracking the resonance changes little: {reason}, so f_n moves from "
+        f"{_f(paper['natural_frequency_Hz'], 1.0, '.2f')} Hz to "
+        f"{_f(smallest['natural_frequency_Hz'], 1.0, '.2f')} Hz over the sweep."
+    )
+    return [head, "", *lines, "", *why]
+
+
+def _fidelity_lines(study: Study) -> list[str]:
+    from drive.studies.whatif import benchmarked_error
+
+    spec = study.spec
+    err = benchmarked_error(spec.fidelity, spec.preset)
+    level = _level(study)
+    caps = [r["capacitance_F"] for r in study.rows]
+    lines = [f"Fidelity of the sweep: **{level}**."]
+    if err is None:
+        lines.append("This level and preset were not benchmarked (no rung in ladder.json).")
+    else:
+        lines.append(
+            f"Its error as `drive-sim bench` measured it (commit {err['commit']}; worst over "
+            f"the {err['scenes']} bench scenes, DEA 0.4-3 nF, against each scene's device-model "
+            f"reference): charge deficit **{err['charge_deficit_pp']:.3g} pp**, V_C peak "
+            f"**{err['v_c_peak_rel'] * 100:.3g} %**, stroke **{err['stroke_rel'] * 100:.3g} %** "
+            "(of the reference's stroke or 1 % of the bench drive's, whichever is larger)."
+        )
+    lines.append(
+        f"The sweep's capacitances span {min(caps) * 1e9:.3f}-{max(caps) * 1e9:.3f} nF; below "
+        "0.4 nF the bench did not go, which the spot check below covers."
+    )
+    return lines
+
+
+def _check_lines(study: Study) -> list[str]:
+    if not study.checks:
+        return ["No spot check was run (`--no-check`)."]
+    lines = [
+        (
+            "The sweep's level against the device models at `accurate` (each warm-started and run "
+            "to its periodic state) on the paper's design, the optima and the smallest area. "
+            "Errors as the bench scores them: deficit and residual in percentage points of the "
+            "target, V_C peak relative, stroke relative to the device stroke or 1 % of the "
+            "reference drive's."
+        ),
+        "",
+        (
+            "| policy | area fraction | C [nF] | stroke, sweep / device [µm] | residual, sweep / "
+            "device [%] | err deficit [pp] | err residual [pp] | err V_C peak [%] | err stroke [%] "
+            "| err cell energy [%] | device run [s] |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    worst: dict[str, float] = {}
+    for c in study.checks:
+        if c["error"]:
+            lines.append(
+                f"| {c['policy']} | {c['area_fraction']:g} | {_f(c['capacitance_F'], 1e9, '.3f')} "
+                f"| failed: {c['error'][:100]} | | | | | | | |"
+            )
+            continue
+        for k in CHECK_ERRORS:
+            worst[k] = max(worst.get(k, 0.0), c[k])
+        lines.append(
+            f"| {c['policy']} | {c['area_fraction']:g} | {_f(c['capacitance_F'], 1e9, '.3f')} "
+            f"| {_um(c['stroke_pp_m_sweep'], '.2f')} / {_um(c['stroke_pp_m_device'], '.2f')} "
+            f"| {_pct(c['discharge_residual_sweep'], '.2f')} / "
+            f"{_pct(c['discharge_residual_device'], '.2f')} "
+            f"| {_pct(c['err_charge_deficit'], '.3f')} | {_pct(c['err_discharge_residual'], '.3f')} "
+            f"| {_pct(c['err_v_c_peak_rel'], '.3f')} | {_pct(c['err_stroke_floored'], '.2f')} "
+            f"| {_pct(c['err_cell_energy_rel'], '.2f')} "
+            f"| {_f(c['device_wall_s'], 1.0, '.1f')} |"
+        )
+    if worst:
+        lines += [
+            "",
+            (
+                f"Worst over the points checked: deficit {worst['err_charge_deficit'] * 100:.3g} pp, "
+                f"residual {worst['err_discharge_residual'] * 100:.3g} pp, V_C peak "
+                f"{worst['err_v_c_peak_rel'] * 100:.3g} %, stroke "
+                f"{worst['err_stroke_floored'] * 100:.3g} %, cell energy per cycle "
+                f"{worst['err_cell_energy_rel'] * 100:.3g} % (not benchmarked)."
+            ),
+        ]
+    return lines
+
+
+def _geometry_lines(study: Study) -> list[str]:
+    spec = study.spec
+    g = spec.geometry
+    d = geo.derive(g, spec.base.target_voltage_V)
+    changed = geo.describe_changes(g)
+    if spec.by == "width":
+        swept = (
+            "the active width of every layer (as bonded "
+            f"{g.bonded_width_m * 1e3:.0f} mm × fraction); the length along the actuation axis "
+            f"stays the tensioner's span ({g.bonded_length_m * 1e3:.0f} mm as bonded), the "
+            f"{g.layer_count} layers their {g.bonded_thickness_m * 1e6:.0f} µm"
+        )
+    else:
+        swept = f"the layer count (of {g.layer_count}); each layer keeps its size"
+    return [
+        f"Swept: {swept}. Base geometry: {changed} (drive/dea/geometry.py).",
+        "",
+        (
+            (
+                "Narrowed with the layers (`--tensioner scaled`): the tensioning mechanism, "
+                "fewer linkages in parallel, its stiffness and the frame's mass times the "
+                f"fraction (at the paper's design {d.k_tensioner_N_per_m:.1f} N/m and "
+                f"{g.frame_mass_kg * 1e3:.3f} g). Fixed at every area: "
+                if spec.tensioner == "scaled"
+                else "Fixed at every area: the tensioning mechanism (Table 2: eq. 5 stiffness "
+                f"times the calibrated factor, {d.k_tensioner_N_per_m:.1f} N/m; frame mass "
+                f"{g.frame_mass_kg * 1e3:.3f} g), "
+            )
+            + "the elastomer's Gent constants and ε_r = "
+            f"{g.relative_permittivity:g}, the electrodes' calibrated capacitance factor "
+            f"κ_C = {g.capacitance_factor:.4f} and sheet resistance "
+            f"{g.electrode_sheet_resistance_ohm / 1e6:.3g} MΩ/sq, and the calibrated reading's "
+            "force, tensioner and mass factors. Derived at each area: C (∝ n · area / "
+            "thickness at the free length), R (∝ length / (width · n): RC stays about "
+            f"{d.electrode_resistance_ohm * d.capacitance_F * 1e3:.2f} ms), the free length, the "
+            "layers' Gent pretension and stiffness, the voltage and blocking force, the mass and "
+            "eq. 7's natural frequency. At the paper's design they give "
+            f"{d.capacitance_F * 1e9:.3f} nF, {d.electrode_resistance_ohm / 1e6:.3f} MΩ, "
+            f"{d.blocking_force_N * 1e3:.2f} mN, {d.displacement_m * 1e6:.1f} µm and "
+            f"{d.natural_frequency_Hz:.2f} Hz (paper: 1.69 nF, 0.41 MΩ, 15 mN, 82 µm, 86 Hz)."
+        ),
+        "",
+        (
+            f"Stroke: eq. 7's mass-spring-damper driven by V_C(t), Q = {spec.quality_factor:g} "
+            "(an estimate, plausible 2-20: the stroke in µm scales about with Q, the ratios and "
+            "the location of the optimum much less)."
+        ),
+    ]
+
+
+def summary_text(study: Study) -> str:
+    """summary.md."""
+    spec = study.spec
+    info = study.info
+    cached = sum(1 for r in study.rows if r.get("cached"))
+    computed = [r for r in study.rows if not r.get("cached") and r.get("wall_s") is not None]
+    failed = [r for r in study.rows if r["error"]]
+    fractions = ", ".join(f"{f:g}" for f in spec.fractions)
+    lines = [
+        "# What if the TS-DEA were smaller? (`drive-sim whatif capacitance`)",
+        "",
+        (
+            f"Written by `drive-sim whatif capacitance` at commit {info.get('commit', '?')} "
+            f"(drive-sim {info.get('tool_version', '?')}), {info.get('date', '?')}. Machine: "
+            f"{info.get('cpu', '?')}, {info.get('cores', '?')} cores, {info.get('os', '?')}, Python "
+            f"{info.get('python', '?')}, ngspice {info.get('ngspice', '?')}. The whole study took "
+            f"**{study.wall_s:.0f} s** ({study.wall_s / 60:.1f} min): {len(study.rows)} points "
+            f"({len(spec.fractions)} areas × {len(spec.policies)} policies; {cached} from the "
+            f"result cache, {len(computed)} computed, {len(failed)} failed) and "
+            f"{len(study.checks)} device-model spot checks."
+        ),
+        "",
+        (
+            "The question (paper, section 6): the onboard electronics could not fully charge and "
+            "discharge the 1.69 nF TS-DEA, and the authors propose to reduce its capacitance by "
+            "reducing its area. Is it worth it under the onboard driver?"
+        ),
+        "",
+        "## The answer",
+        "",
+        *_answer(study),
+        "",
+        "## What was run",
+        "",
+        f"Base scene `{spec.base.name}` (the paper's onboard driver: cell "
+        f"{spec.base.cell.open_circuit_voltage_V:g} V, "
+        + (
+            "the MCU on the cell"
+            if spec.base.mcu.supply == "cell"
+            else f"the MCU on a {spec.base.mcu.regulator_voltage_V:g} V regulator"
+        )
+        + ", regulation to "
+        + f"{spec.base.target_voltage_V:g} V, Q2 on for the discharge half). Areas (fractions of "
+        f"the paper's): {fractions}. Policies: "
+        + ", ".join(POLICY_TEXT[p] for p in spec.policies)
+        + " (the resonance policy drives at eq. 7's natural frequency of each area).",
+        "",
+        *_geometry_lines(study),
+        "",
+        *_fidelity_lines(study),
+        "",
+    ]
+    for policy in spec.policies:
+        lines += [f"## Results: {POLICY_TEXT[policy]}", "", *_table(study, policy), ""]
+    lines += [
+        (
+            "Blocking force: the voltage force at 220 V with the length held at the free length "
+            "(the driver's V_C does not enter it). Cell energy per cycle: the cell's EMF times "
+            "its charge over the last cycle, the MCU's own draw (2 mA, an estimate) and the gate "
+            "resistors included; flyback input: what the flyback draws from the rail per cycle. "
+            "Stroke × frequency: the effective stroke times the actuation frequency, a proxy of "
+            "crawling speed."
+        ),
+        "",
+        "## Spot check against the device models",
+        "",
+        *_check_lines(study),
+        "",
+        "## Files",
+        "",
+        (
+            "- `results.csv`: one row per (policy, area), SI units (the unit ends each name; "
+            "`charge_deficit`, `discharge_residual` and `stroke_ratio` are fractions)."
+        ),
+        "- `spot-check.csv`: the spot check, the sweep's and the device models' figures.",
+        "- `overview.png` and one PNG per metric ("
+        + ", ".join(f"`{p[3]}`" for p in PLOTS)
+        + ") against the total active area, the paper's design dotted, the maxima starred.",
+        "",
+    ]
+    return "\n".join(lines)

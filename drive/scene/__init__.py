@@ -1,0 +1,2 @@
+"""Scenes: the data model of a board and its drive (:mod:`.model`), loaded from TOML and
+checked field by field, and dotted paths into it (:mod:`.paths`)."""

@@ -1,0 +1,684 @@
+"""The runner chain: scene → deck → ngspice → waveforms → metrics → DEA model → result.
+
+Library use, three lines::
+
+    sim = drive.Simulation(drive.scene.model.resolve("paper-demo"))  # after: import drive
+    result = sim.run()
+    result.report("reports/paper-demo")
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drive import __version__
+from drive.analysis import guards
+from drive.analysis import metrics as analysis
+from drive.analysis import verdict as verdict_mod
+from drive.analysis.metrics import CycleMetrics, StressCheck, Waveforms
+from drive.circuit import deck as circuit
+from drive.dea import dynamics
+from drive.dea.params import PAPER, TSDEAParameters, with_overrides
+from drive.engine import ngspice as engine
+from drive.engine import recovery
+from drive.errors import InputError
+from drive.scene.model import Scene
+
+Progress = Callable[[str], None]
+
+
+MAX_SPAN_S = 600.0
+"""Default longest simulated span of one ngspice run [s] (``--max-span``): 60 cycles at
+0.1 Hz, the slowest actuation a scene takes."""
+
+MAX_RAW_BYTES = 16e9
+"""Default largest estimated raw file of one ngspice run [bytes] (``--max-raw-mb``): the
+run reads it into memory whole, and this machine class has 24 GiB."""
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One ngspice run of a scene."""
+
+    cycles: int
+    stats: engine.RunStats
+    max_change: float | None
+    preset: str = ""
+    warm_up: bool = False
+    """True for the cheap run whose end state starts the others."""
+    fidelity: str = "device"
+    recovery: recovery.Recovered | None = None
+    """How ngspice got its answer (None for runs not in ngspice): the tries of the
+    recovery ladder when the deck as built did not converge."""
+    start: str = ""
+    """Where a reduced-model run began (``"rest"``, ``"floor"``: the discharge floor of the
+    target, ``"given"``: a state passed in, ``"rest after floor"``: the floor guess failed
+    its first cycle, whose time and steps are counted here but not its cycle); empty for
+    ngspice runs, whose start the warm-up attempts say (the reduced warm-up of an ngspice
+    run is a run from rest)."""
+
+    @property
+    def recovered(self) -> bool:
+        """True when the deck as built failed and a rung of the recovery ladder worked."""
+        return self.recovery is not None and self.recovery.recovered
+
+
+@dataclass
+class ChannelResult:
+    """Everything drive-sim reports for one channel."""
+
+    channel_id: int
+    cycles: list[CycleMetrics]
+    target_V: float
+    stroke_pp_m: float | None = None
+    reference_stroke_pp_m: float | None = None
+    stress: list[StressCheck] = field(default_factory=list)
+    audit: analysis.Audit | None = None
+    warm: bool = False
+    """True when the run started from a warm state, not from rest."""
+
+    @property
+    def final(self) -> CycleMetrics:
+        """The last simulated cycle (the steady-state one when steady)."""
+        return self.cycles[-1]
+
+    @property
+    def steady_cycles(self) -> list[CycleMetrics]:
+        """The cycles energy figures are averaged over: the last two, once a start-up
+        cycle from rest is left out (the last one alone for shorter runs)."""
+        enough = 2 if self.warm else 3
+        return self.cycles[-2:] if len(self.cycles) >= enough else self.cycles[-1:]
+
+    @property
+    def energy_per_cycle_J(self) -> float:
+        """Mean flyback input from the rail per cycle over :attr:`steady_cycles` [J]."""
+        return float(np.mean([c.energy_J for c in self.steady_cycles]))
+
+    @property
+    def delivered_per_cycle_J(self) -> float:
+        """Mean energy put into the DEA capacitance per cycle over :attr:`steady_cycles` [J]."""
+        return float(np.mean([c.delivered_J for c in self.steady_cycles]))
+
+    @property
+    def efficiency(self) -> float | None:
+        """Energy into the DEA capacitance over the flyback's input, per cycle [1]."""
+        energy = self.energy_per_cycle_J
+        return self.delivered_per_cycle_J / energy if energy > 0 else None
+
+    @property
+    def stroke_ratio(self) -> float | None:
+        """Stroke over the reference drive's stroke [1]."""
+        if self.stroke_pp_m is None or not self.reference_stroke_pp_m:
+            return None
+        return self.stroke_pp_m / self.reference_stroke_pp_m
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON form (SI units)."""
+        f = self.final
+        return {
+            "channel": self.channel_id,
+            "v_c_peak_V": f.v_c_peak_V,
+            "charge_deficit": f.charge_deficit(self.target_V),
+            "discharge_residual": f.discharge_residual(self.target_V),
+            "v_c_start_V": f.v_c_start_V,
+            "rail_min_during_charge_V": f.rail_min_V,
+            "t95_s": f.t95_s,
+            "energy_per_cycle_J": self.energy_per_cycle_J,
+            "delivered_per_cycle_J": self.delivered_per_cycle_J,
+            "efficiency": self.efficiency,
+            "stroke_pp_m": self.stroke_pp_m,
+            "reference_stroke_pp_m": self.reference_stroke_pp_m,
+            "stroke_ratio": self.stroke_ratio,
+            "stress": [s.as_dict() for s in self.stress],
+            "energy_audit": None
+            if self.audit is None
+            else {
+                "cell_J": self.audit.cell_J,
+                "terms_J": self.audit.terms_J,
+                "energy_error": self.audit.energy_error,
+                "charge_error": self.audit.charge_error,
+            },
+            "per_cycle": [
+                {
+                    "cycle": c.index,
+                    "v_c_start_V": c.v_c_start_V,
+                    "v_c_peak_V": c.v_c_peak_V,
+                    "v_c_min_V": c.v_c_min_V,
+                    "t95_s": c.t95_s,
+                    "energy_J": c.energy_J,
+                    "rail_min_V": c.rail_min_V,
+                }
+                for c in self.cycles
+            ],
+        }
+
+
+@dataclass
+class Result:
+    """One run of a scene, saved whole by :meth:`report`."""
+
+    scene: Scene
+    channels: list[ChannelResult]
+    attempts: list[Attempt]
+    steady_state: bool
+    cell_energy_per_cycle_J: float
+    vbus_min_V: float
+    vbus_max_V: float
+    wall_s: float
+    deck: str
+    waveforms: Waveforms | None = field(default=None, repr=False)
+    quality_factor: float = dynamics.QUALITY_FACTOR
+    fidelity_reason: str = ""
+    """Why this fidelity level ran (``--fidelity auto`` says what it weighed)."""
+    flags: list[guards.Flag] = field(default_factory=list)
+    """The sanity checks the result failed (:mod:`drive.analysis.guards`); empty when all passed."""
+
+    def verdict(self, ch: ChannelResult) -> verdict_mod.Verdict:
+        """The answer for channel ``ch`` in words (:func:`drive.analysis.verdict.judge`)."""
+        return verdict_mod.judge(self, ch)
+
+    @property
+    def recovered(self) -> bool:
+        """True when any ngspice run of the result needed the recovery ladder."""
+        return any(a.recovered for a in self.attempts)
+
+    @property
+    def recovery_rungs(self) -> list[str]:
+        """The recovery rungs that worked, one per recovered run, in run order."""
+        return [a.recovery.rung for a in self.attempts if a.recovery and a.recovery.recovered]
+
+    @property
+    def cycles_simulated(self) -> int:
+        """Cycles simulated at the scene's preset, over all runs (a warm start's cheap
+        run from rest is counted apart, in :attr:`warm_up_cycles`)."""
+        return sum(a.cycles for a in self.attempts if not a.warm_up)
+
+    @property
+    def warm_up_cycles(self) -> int:
+        """Cycles simulated from rest at the ``fast`` preset to start the others warm."""
+        return sum(a.cycles for a in self.attempts if a.warm_up)
+
+    @property
+    def system_efficiency(self) -> float | None:
+        """Energy into all DEA capacitances over the cell's energy, per cycle [1]."""
+        delivered = sum(ch.delivered_per_cycle_J for ch in self.channels)
+        if self.cell_energy_per_cycle_J <= 0:
+            return None
+        return delivered / self.cell_energy_per_cycle_J
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON form (SI units); ``None`` where a figure does not exist."""
+        last = self.attempts[-1].stats
+        return _clean(
+            {
+                "scene": self.scene.name,
+                "tool_version": __version__,
+                "ngspice_version": last.ngspice_version,
+                "preset": self.scene.preset,
+                "fidelity": self.scene.fidelity,
+                "fidelity_reason": self.fidelity_reason,
+                "wall_s": self.wall_s,
+                "cycles_simulated": self.cycles_simulated,
+                "warm_up_cycles": self.warm_up_cycles,
+                "steady_state": self.steady_state,
+                "recovered": self.recovered,
+                "recovery_rungs": self.recovery_rungs,
+                "flags": [f.as_dict() for f in self.flags],
+                "target_V": self.scene.target_voltage_V,
+                "actuation_frequency_Hz": self.scene.actuation_frequency_Hz,
+                "quality_factor": self.quality_factor,
+                "cell_energy_per_cycle_J": self.cell_energy_per_cycle_J,
+                "system_efficiency": self.system_efficiency,
+                "vbus_min_V": self.vbus_min_V,
+                "vbus_max_V": self.vbus_max_V,
+                "channels": [
+                    {**ch.as_dict(), **self.verdict(ch).as_dict()} for ch in self.channels
+                ],
+                "runs": [
+                    {
+                        "cycles": a.cycles,
+                        "fidelity": a.fidelity,
+                        "preset": a.preset,
+                        "warm_up": a.warm_up,
+                        "wall_s": a.stats.wall_s,
+                        "accepted_points": a.stats.accepted_points,
+                        "rejected_points": a.stats.rejected_points,
+                        "raw_bytes": a.stats.raw_bytes,
+                        "max_cycle_change": a.max_change,
+                        "recovery": None if a.recovery is None else a.recovery.describe(),
+                        "start": a.start or None,
+                    }
+                    for a in self.attempts
+                ],
+            }
+        )
+
+    def report(self, folder: str | Path) -> Path:
+        """Write ``summary.md``, plots, ``result.json`` and the deck to ``folder`` (atomically)."""
+        from drive.report import run as report
+
+        return report.write_report(self, Path(folder))
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_clean(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, np.floating):
+        return _clean(float(value))
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def dea_parameters(scene: Scene) -> TSDEAParameters:
+    """The TS-DEA parameter set with the scene's electrical load: the paper's TS-DEA, or
+    the one the scene's ``[geometry]`` gives (:func:`drive.dea.geometry.parameters`, whose
+    R and C the scene's load already holds)."""
+    base = PAPER
+    if scene.geometry is not None:
+        from drive.dea import geometry
+
+        base = geometry.parameters(scene.geometry)
+    return with_overrides(
+        base,
+        {
+            "electrode_resistance_ohm": scene.load.resistance_ohm,
+            "capacitance_F": scene.load.capacitance_F,
+        },
+    )
+
+
+class Simulation:
+    """Run a scene end to end.
+
+    Parameters
+    ----------
+    scene : Scene
+        A validated scene.
+    quality_factor : float
+        Q of the TS-DEA's first mode for the stroke [1].
+    progress : callable, optional
+        Receives one-line progress messages (the CLI prints them to stderr).
+    timeout_s : float
+        Wall-time budget of each ngspice run [s].
+    max_span_s : float
+        Longest simulated span of one ngspice run [s]; a longer one is refused before it
+        starts (:class:`~drive.errors.InputError`, with the estimate).
+    max_raw_bytes : float
+        Largest raw file of one ngspice run [bytes], as
+        :func:`drive.circuit.deck.estimated_size` estimates it; a larger one is refused so.
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        *,
+        quality_factor: float = dynamics.QUALITY_FACTOR,
+        progress: Progress | None = None,
+        timeout_s: float = 1800.0,
+        preset: circuit.AccuracyPreset | None = None,
+        deck_options: dict[str, bool] | None = None,
+        keep_preset: bool = False,
+        nudge_V: float = 0.0,
+        max_span_s: float = MAX_SPAN_S,
+        max_raw_bytes: float = MAX_RAW_BYTES,
+    ) -> None:
+        self.scene = scene
+        self.max_span_s = max_span_s
+        self.max_raw_bytes = max_raw_bytes
+        self.quality_factor = quality_factor
+        self.progress = progress or _quiet
+        self.timeout_s = timeout_s
+        self.preset = preset
+        """Settings that replace the scene's preset (the bench's ``naive`` baseline and the
+        halved reference); None: ``circuit.preset_of(scene)``."""
+        self.nudge_V = nudge_V
+        """Added to each V_C of the warm-start state [V]: the bench's probe of how much a
+        run's metrics move for a change far below any tolerance (pulse-skipping dither)."""
+        self.keep_preset = keep_preset
+        """``fidelity = "auto"`` keeps ``scene.preset`` (the user named it) instead of
+        choosing one."""
+        self.deck_options = deck_options or {}
+        self._recovery: recovery.Recovered | None = None
+        """How the last ngspice run got its answer (set by :meth:`_run_once`)."""
+        """Keyword switches of :func:`drive.circuit.deck.build_deck` (the bench undoes skips)."""
+
+    def _run_once(
+        self,
+        cycles: int,
+        scene: Scene | None = None,
+        initial_V: dict[str, float] | None = None,
+        what: str = "",
+    ) -> tuple[str, engine.RunOutput]:
+        main = scene is None
+        scene = scene or self.scene
+        preset = self.preset if main and self.preset is not None else None
+        options = self.deck_options if main else {}
+        self._check_size(scene, cycles, preset)
+        deck = circuit.build_deck(scene, cycles, preset, initial_V=initial_V, **options)
+        shown = preset.name if preset is not None else scene.preset
+        simulated = circuit.stop_time(scene, cycles)
+        start_from = "from a warm state" if initial_V else "from rest"
+        self.progress(
+            f"ngspice{what}: {len(scene.active_channels)} channel(s), {cycles} cycle(s), "
+            f"{simulated * 1e3:.1f} ms simulated {start_from}, {scene.fidelity} models, preset {shown}"
+        )
+        done = threading.Event()
+        start = time.perf_counter()
+
+        def heartbeat() -> None:
+            while not done.wait(15.0):
+                self.progress(f"  ... still running, {time.perf_counter() - start:.0f} s")
+
+        beat = threading.Thread(target=heartbeat, daemon=True)
+        beat.start()
+        try:
+            out, how = recovery.run(deck, timeout_s=self.timeout_s, progress=self.progress)
+        finally:
+            done.set()
+        self._recovery = how
+        if how.recovered:
+            self.progress(f"  {how.describe()}")
+            deck = how.deck
+        st = out.stats
+        self.progress(
+            f"  done in {st.wall_s:.1f} s: {st.accepted_points or 0:,} accepted and "
+            f"{st.rejected_points or 0:,} rejected time points, raw {st.raw_bytes / 1e6:.1f} MB"
+        )
+        return deck, out
+
+    def _check_size(self, scene: Scene, cycles: int, preset: circuit.AccuracyPreset | None) -> None:
+        """Refuse a run whose span or raw file would pass the limits, before it starts."""
+        span, raw = circuit.estimated_size(scene, cycles, preset)
+        if span > self.max_span_s:
+            raise InputError(
+                "--max-span",
+                f"{span:.4g} s ({cycles} cycle(s) at {scene.actuation_frequency_Hz:g} Hz)",
+                f"a run of at most {self.max_span_s:g} s simulated; raise --max-span or "
+                "run fewer cycles",
+            )
+        if raw > self.max_raw_bytes:
+            raise InputError(
+                "--max-raw-mb",
+                f"an estimated {raw / 1e6:,.0f} MB raw file ({cycles} cycle(s), preset "
+                f"{(preset or circuit.preset_of(scene)).name})",
+                f"at most {self.max_raw_bytes / 1e6:,.0f} MB; raise --max-raw-mb, run fewer "
+                "cycles, or a faster preset or fidelity",
+            )
+
+    def run(self) -> Result:
+        """Simulate until the scene's duration is met and analyse the waveforms.
+
+        ``fidelity = "auto"`` is resolved first (:func:`drive.levels.ladder.choose`); the
+        ``reduced`` level runs in Python (:mod:`drive.levels.reduced`), the others in ngspice.
+        """
+        from drive.levels import ladder
+
+        start = time.perf_counter()
+        choice = ladder.choose(self.scene, keep_preset=self.keep_preset)
+        if choice.fidelity != self.scene.fidelity or choice.preset != self.scene.preset:
+            self.progress(f"fidelity auto: {choice.reason}")
+        self.scene = dataclasses.replace(
+            self.scene,
+            fidelity=choice.fidelity,  # type: ignore[arg-type]
+            preset=choice.preset,  # type: ignore[arg-type]
+        )
+        if self.scene.outputs.stress and choice.fidelity != "device":
+            self.progress(
+                "note: part stress needs device models; "
+                + {
+                    "reduced": "the reduced model reports none",
+                    "averaged": "the averaged level (no switching) reports none",
+                }.get(
+                    choice.fidelity,
+                    "at the switch level the Q1 drain spike and D1's reverse current "
+                    "read low (damped leakage ring, linear capacitances)",
+                )
+            )
+        if self.scene.outputs.energy_audit and choice.fidelity == "averaged":
+            self.progress("note: the averaged level has no energy audit (no device branches)")
+        if choice.fidelity == "reduced":
+            from drive.levels import reduced
+
+            result = reduced.simulate(
+                self.scene, quality_factor=self.quality_factor, progress=self.progress
+            )
+        else:
+            result = self._run_ngspice()
+        result.fidelity_reason = choice.reason
+        result.flags = guards.check(result)
+        for flag in result.flags:
+            self.progress(f"WARNING ({flag.check}): {flag.message}")
+        result.wall_s = time.perf_counter() - start
+        return result
+
+    def _run_ngspice(self) -> Result:
+        scene = self.scene
+        cycles = scene.duration.cycles
+        attempts: list[Attempt] = []
+        initial: dict[str, float] | None = None
+        warm = scene.duration.mode == "steady_state" and scene.duration.warm_start
+        if warm:
+            initial = self._warm_up(attempts)
+            if self.nudge_V:
+                initial = {
+                    k: v + (self.nudge_V if k.startswith("vc") else 0.0) for k, v in initial.items()
+                }
+        if scene.fidelity == "averaged":  # its deck is written from these tables
+            from drive.levels import reduced
+
+            for ch in scene.active_channels:
+                reduced.characterise(scene, ch, progress=self.progress)
+        done_cycles = 0
+        while True:
+            deck, out = self._run_once(cycles, initial_V=initial)
+            wave = Waveforms(
+                out.raw.data["time"], {k: v for k, v in out.raw.data.items() if k != "time"}
+            )
+            per_channel = {ch.id: self._cycles(wave, ch, cycles) for ch in scene.active_channels}
+            change = self._max_change(wave, per_channel, cycles)
+            preset = self.preset.name if self.preset is not None else scene.preset
+            attempts.append(
+                Attempt(
+                    cycles,
+                    out.stats,
+                    change,
+                    preset,
+                    fidelity=scene.fidelity,
+                    recovery=self._recovery,
+                )
+            )
+            done_cycles += cycles
+            steady = change <= scene.duration.tolerance
+            limit = done_cycles >= scene.duration.max_cycles
+            if scene.duration.mode == "fixed" or steady or limit:
+                break
+            if warm:
+                # continue from where this run ended
+                initial = self._end_state(wave, cycles)
+                cycles = min(cycles, scene.duration.max_cycles - done_cycles)
+                how = "continuing from its end"
+            else:
+                cycles = min(2 * cycles, scene.duration.max_cycles)
+                how = "rerunning longer from rest"
+            self.progress(
+                f"  not yet periodic (change over the last cycle {change:.2e} > "
+                f"{scene.duration.tolerance:g}); {how}"
+            )
+        channels = [
+            self._channel_result(wave, ch, per_channel[ch.id]) for ch in scene.active_channels
+        ]
+        for ch_result in channels:
+            ch_result.warm = warm
+        cell_energy = self._cell_energy(wave, cycles)
+        vbus = wave["v(vbus)"]
+        return Result(
+            scene=scene,
+            channels=channels,
+            attempts=attempts,
+            steady_state=bool(steady),
+            cell_energy_per_cycle_J=cell_energy,
+            vbus_min_V=float(vbus.min()),
+            vbus_max_V=float(vbus.max()),
+            wall_s=0.0,
+            deck=deck,
+            waveforms=wave,
+            quality_factor=self.quality_factor,
+        )
+
+    # helpers -------------------------------------------------------------------
+    def _warm_up(self, attempts: list[Attempt]) -> dict[str, float]:
+        """The state a warm start begins from: the reduced model's periodic state, or (where
+        the reduced model cannot run the scene) the end of one ``fast`` cycle from rest."""
+        began = time.perf_counter()
+        try:
+            from drive.levels import reduced
+
+            state = reduced.periodic_state(self.scene, progress=self.progress)
+        except Exception as why:  # noqa: BLE001 (a warm start is only a shortcut: fall back)
+            self.progress(f"warm start: the reduced model cannot run this scene ({why!r})")
+        else:
+            wall = time.perf_counter() - began
+            attempts.append(
+                Attempt(
+                    0,
+                    engine.RunStats(wall_s=wall, ngspice_version="reduced model"),
+                    None,
+                    "",
+                    warm_up=True,
+                    fidelity="reduced",
+                    start="rest",
+                )
+            )
+            self.progress(f"warm start: periodic state of the reduced model ({wall:.2f} s)")
+            return state
+        cheap = dataclasses.replace(
+            self.scene,
+            preset="fast",
+            outputs=dataclasses.replace(
+                self.scene.outputs, stress=False, plots=False, energy_audit=False
+            ),
+        )
+        _, out = self._run_once(1, scene=cheap, what=" warm-up")
+        wave = Waveforms(
+            out.raw.data["time"], {k: v for k, v in out.raw.data.items() if k != "time"}
+        )
+        attempts.append(
+            Attempt(
+                1,
+                out.stats,
+                None,
+                "fast",
+                warm_up=True,
+                fidelity=self.scene.fidelity,
+                recovery=self._recovery,
+            )
+        )
+        return self._end_state(wave, 1)
+
+    def _end_state(self, wave: Waveforms, cycles: int) -> dict[str, float]:
+        """Each channel's V_C, output and sense voltages at the end of its last cycle [V]:
+        the initial condition of a run that continues it (the flyback is quiet then)."""
+        state: dict[str, float] = {}
+        for ch in self.scene.active_channels:
+            k = ch.id
+            t_end = circuit.channel_timing(self.scene, ch).start_s + cycles * self.scene.period_s
+            t_end = min(t_end, float(wave.time_s[-1]))
+            out = float(np.interp(t_end, wave.time_s, wave[f"v(out{k})"]))
+            state[f"vc{k}"] = float(np.interp(t_end, wave.time_s, wave[f"v(vc{k})"]))
+            state[f"out{k}"] = out
+            state[f"x{k}.sn"] = out
+        return state
+
+    def _cycles(self, wave: Waveforms, ch: Any, cycles: int) -> list[CycleMetrics]:
+        scene = self.scene
+        timing = circuit.channel_timing(scene, ch)
+        t0 = timing.start_s
+        return [
+            analysis.cycle_metrics(
+                wave,
+                ch.id,
+                t0 + j * scene.period_s,
+                scene.period_s,
+                j,
+                scene.target_voltage_V,
+                scene.load.capacitance_F,
+                timing.charge_window_s,
+            )
+            for j in range(cycles)
+        ]
+
+    def _max_change(
+        self, wave: Waveforms, per_channel: dict[int, list[CycleMetrics]], cycles: int
+    ) -> float:
+        """How far the run is from periodic [1]: the largest change of V_C over the last
+        cycle (end against start), relative to the target, and, with two cycles or more,
+        of the last two cycles' metrics (:func:`drive.analysis.metrics.cycle_change`)."""
+        target = self.scene.target_voltage_V
+        end = self._end_state(wave, cycles)
+        changes = []
+        for k, metrics in per_channel.items():
+            changes.append(abs(end[f"vc{k}"] - metrics[-1].v_c_start_V) / target)
+            if len(metrics) >= 2:
+                changes.append(analysis.cycle_change(metrics[-1], metrics[-2], target))
+        return max(changes)
+
+    def _channel_result(
+        self, wave: Waveforms, ch: Any, metrics: list[CycleMetrics]
+    ) -> ChannelResult:
+        scene = self.scene
+        result = ChannelResult(ch.id, metrics, scene.target_voltage_V)
+        if scene.outputs.stroke:
+            params = dea_parameters(scene)
+            vmax = max(1.5 * scene.target_voltage_V, float(wave[f"v(vc{ch.id})"].max()) * 1.01)
+            osc = dynamics.oscillator(
+                params, quality_factor=self.quality_factor, max_voltage_V=vmax
+            )
+            last = metrics[-1]
+            w = wave.window(last.start_s, last.start_s + scene.period_s)
+            result.stroke_pp_m = osc.steady_stroke(
+                w.time_s, w[f"v(vc{ch.id})"], scene.actuation_frequency_Hz
+            )
+            result.reference_stroke_pp_m = dynamics.reference_stroke(
+                params, osc, scene.target_voltage_V, scene.actuation_frequency_Hz
+            )
+        switching = scene.fidelity != "averaged"  # the averaged level has no Q1, T1, D1
+        if scene.outputs.stress and switching:
+            result.stress = analysis.stress_checks(wave, ch.id)
+            from drive import parts
+
+            vdd = float(wave["v(vdd)"].max())
+            result.stress += [
+                StressCheck.of(parts.MCU_VDD_OPERATING, vdd),
+                StressCheck.of(parts.MCU_VDD_ABSOLUTE, vdd),
+            ]
+        if scene.outputs.energy_audit and switching:
+            last = metrics[-1]
+            result.audit = analysis.energy_audit(
+                wave, scene, ch.id, last.start_s, last.start_s + scene.period_s
+            )
+        return result
+
+    def _cell_energy(self, wave: Waveforms, cycles: int) -> float:
+        """The cell's EMF energy over the last full period [J]."""
+        scene = self.scene
+        stop = circuit.stop_time(scene, cycles)
+        w = wave.window(stop - scene.period_s, stop)
+        return scene.cell.open_circuit_voltage_V * analysis.integrate(w.time_s, w["i(vcs)"])

@@ -1,0 +1,1268 @@
+"""``drive-sim bench``: run time against error for every fidelity level and preset.
+
+What runs (full grid; ``--quick`` runs a small one, see :func:`plan`):
+
+* **grid**: on the default scene and on scene variants no level was tuned on, every
+  (fidelity, preset) the tool offers, the naive baseline (ngspice defaults, every vector
+  saved, a fixed 5 periods from rest), the reference (device models, preset
+  ``reference``) and the reference with its step cap and tolerances halved (which shows
+  that the reference has converged). Errors are taken against the scene's reference.
+* **skip**: each skip of the pipeline undone, one at a time, on the default scene, with
+  its time and raw-file size beside the normal run.
+* **scaling**: wall time against simulated periods, active channels and PWM frequency.
+
+Every case runs in a worker process (``--jobs`` at once), so one ngspice run cannot grow
+another's memory and an error in one case is that case's row, not the bench's end (a worker
+process that dies outright, e.g. out of memory, breaks the pool: the cases still pending are
+then recorded as failed). Ratios are taken within
+one bench run. Results: ``results.csv`` (one row per run), ``pareto.png``, ``README.md``
+and ``ladder.json`` (the worst error of each rung, which ``--fidelity auto`` reads from the
+package's copy, ``drive/data/ladder.json``).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import json
+import math
+import os
+import platform
+import subprocess
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from drive import io as dio
+from drive.circuit import deck as circuit
+from drive.errors import DriveError
+from drive.scene import model as scene_mod
+from drive.scene import paths as scenepath
+from drive.scene.model import Scene
+from drive.studies import pool as workers
+
+Progress = Callable[[str], None]
+
+BUDGETS: dict[str, dict[str, float]] = {
+    "accurate": {
+        "err_charge_deficit_pp": 0.2,
+        "err_v_c_peak_rel": 3e-3,
+        "err_stroke_floored": 5e-3,
+    },
+    "fastest ngspice": {
+        "err_charge_deficit_pp": 1.0,
+        "err_v_c_peak_rel": 1e-2,
+        "err_stroke_floored": 2e-2,
+    },
+    "reduced": {
+        "err_charge_deficit_pp": 1.0,
+        "err_v_c_peak_rel": 2e-2,
+        "err_stroke_floored": 2e-2,
+    },
+}
+"""Error budgets of issue 4's targets table (deficit in pp, the others relative)."""
+
+SPEED_TARGETS = {
+    "accurate": ("naive", 5.0),
+    "fastest ngspice": ("accurate", 20.0),
+    "reduced": ("accurate", 500.0),
+}
+"""Speed targets: (what the wall time is compared with, the least ratio)."""
+
+REFERENCE_TOLERANCE = 2e-4
+"""Periodicity tolerance of the reference runs [1 of the target] (scenes use 2e-3): a
+cycle whose V_C ends within 0.044 V of where it began at 220 V. At 2e-3 the start of the
+"periodic" cycle may sit 0.44 V off, which moved a 0.4 nF scene's stroke by 0.4 %: more
+than the convergence check resolves."""
+
+REFERENCE_MAX_CYCLES = 3
+"""Most cycles a regulated reference run simulates [1]. Its steady-state test compares V_C
+at the starts of successive cycles to :data:`REFERENCE_TOLERANCE` (0.044 V), about the
+step one pulse more or less puts on V_C: whether a cycle passes is as much the dither's
+draw as the state's, and runs took 1 to 8 cycles (at 20-140 s each) on the same scenes.
+Past 3 the run ends on its last cycle (``steady_state`` false in results.csv); its metrics
+then sit within the dither of a periodic cycle's."""
+
+QUICK_REFERENCE_MAX_CYCLES = 2
+""":data:`REFERENCE_MAX_CYCLES` of ``--quick``, which must stay under 3 minutes: its 0.5 nF
+scene's reference runs (14 s a cycle) dither the most and ran to the cap."""
+
+RUN_TIMEOUT_S = 1800.0
+"""Wall-time budget of each ngspice run of the bench [s]; a run over it is a failed row."""
+
+NUDGE_V = 1e-3
+"""Change of the warm start's V_C for the dither probe [V]: a millionth of the target, far
+below any tolerance. The reference is run three times, with the warm start's V_C as it is,
+1 mV higher and 1 mV lower; the scene's reference value of each metric is the mean of the
+three, and half their range is the reference's dither: the spread that the regulation's
+pulse skipping (a pulse fires or not) puts on one run, which no step or tolerance removes."""
+
+ENSEMBLE = {"reference": 0.0, "reference+1mV": NUDGE_V, "reference-1mV": -NUDGE_V}
+"""The reference runs (preset label → change of the warm start's V_C [V])."""
+
+STROKE_FULL_SCALE_FRACTION = 0.01
+"""Floor of the stroke a stroke error is taken relative to, as a fraction of the scene's
+full scale [1]: ``err_stroke_floored`` is |stroke − reference| / max(reference, 1 % of the
+stroke the reference drive gives the same DEA (the ideal 220 V, 86 Hz square wave of the
+paper's bench supply, :func:`drive.dea.dynamics.reference_stroke`: 490 µm at the paper's
+DEA). "Of reading or of full scale, whichever is larger", as instruments are specified:
+where the onboard driver stalls the actuator (the 3.0 V cell's scene: V_C stuck near
+125 V, a residual ripple of 0.11 µm, 0.02 % of full scale, most of it the cycle's own slow
+drift), a relative error of that ripple says nothing a user can act on, and it is scored
+against 4.9 µm instead. ``err_stroke_rel`` (no floor) and ``err_stroke_um`` are reported
+beside it; for every stroke above 1 % of full scale all three agree."""
+
+ERROR_COLUMNS = ("err_charge_deficit_pp", "err_v_c_peak_rel", "err_stroke_floored")
+"""The scored errors: budgets, verdicts, the ladder and the Pareto plot use these."""
+
+COLUMNS = [
+    "group",
+    "scene",
+    "fidelity",
+    "preset",
+    "variant",
+    "wall_s",
+    "first_run_s",
+    "ngspice_s",
+    "calibration_s",
+    "cycles",
+    "warm_start",
+    "steady_state",
+    "accepted_points",
+    "rejected_points",
+    "raw_bytes",
+    "v_c_peak_V",
+    "charge_deficit_pp",
+    "stroke_um",
+    "reference_stroke_um",
+    *ERROR_COLUMNS,
+    "err_stroke_rel",
+    "err_stroke_um",
+    "speedup_vs_accurate",
+    "speedup_vs_naive",
+    "error",
+]
+
+BENCH_OUTPUTS = {"stroke": True, "stress": False, "plots": False, "waveforms": False}
+"""What bench scenes ask for: the three scored metrics, no stress (so every level can run
+them; stress needs device models whatever the bench says)."""
+
+
+# Scenes ------------------------------------------------------------------------------
+def _variant(base: Scene, name: str, description: str, **changes: Any) -> Scene:
+    data = scenepath.scene_table(base)
+    for path, value in changes.items():
+        scenepath.set_path(data, path, value)
+    data["channels"] = [c for c in data["channels"] if c["active"]]
+    data["name"], data["description"] = name, description
+    data["outputs"] = {**data["outputs"], **BENCH_OUTPUTS}
+    return scene_mod.from_dict(data)
+
+
+def bench_scenes(quick: bool) -> dict[str, Scene]:
+    """The scenes of the grid: the default scene and variants no level was tuned on."""
+    base = scene_mod.resolve("paper-demo")
+    if quick:
+        short = _variant(
+            base,
+            "short-250Hz",
+            "paper-demo at 250 Hz with a 0.5 nF DEA (quick bench)",
+            actuation_frequency_Hz=250.0,
+            **{"load.capacitance_F": 0.5e-9},
+        )
+        return {
+            "short-250Hz": short,
+            "short-250Hz-mcu-on-regulator": _variant(
+                short,
+                "short-250Hz-mcu-on-regulator",
+                "the quick scene with the MCU on a 3.3 V regulator (Q2 gate at 3.3 V)",
+                **{"mcu.supply": "regulator"},
+            ),
+        }
+    return {
+        "paper-demo": _variant(base, "paper-demo", base.description),
+        "dea-0.4nF": _variant(
+            base, "dea-0.4nF", "paper-demo with a 0.4 nF DEA", **{"load.capacitance_F": 0.4e-9}
+        ),
+        "dea-3nF": _variant(
+            base, "dea-3nF", "paper-demo with a 3 nF DEA", **{"load.capacitance_F": 3e-9}
+        ),
+        "cell-3.0V": _variant(
+            base, "cell-3.0V", "paper-demo, empty cell", **{"cell.open_circuit_voltage_V": 3.0}
+        ),
+        "cell-4.2V": _variant(
+            base, "cell-4.2V", "paper-demo, full cell", **{"cell.open_circuit_voltage_V": 4.2}
+        ),
+        "pwm-150kHz": _variant(
+            base,
+            "pwm-150kHz",
+            "paper-demo with a 150 kHz PWM",
+            **{"channels.0.charge.pwm_frequency_Hz": 150e3},
+        ),
+        "mcu-on-regulator": _variant(
+            base,
+            "mcu-on-regulator",
+            "paper-demo with the MCU on a 3.3 V regulator (paper-demo-regulated)",
+            **{"mcu.supply": "regulator"},
+        ),
+    }
+
+
+# Cases -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Case:
+    """One run of the bench."""
+
+    group: str
+    scene: Scene
+    fidelity: str
+    preset: str
+    variant: str = ""
+    options: dict[str, bool] = field(default_factory=dict)
+    label: str = ""
+    """The scene's name in the table (defaults to the scene's own)."""
+
+    @property
+    def scene_label(self) -> str:
+        return self.label or self.scene.name
+
+
+def _steady(
+    scene: Scene,
+    cycles: int | None = None,
+    tolerance: float | None = None,
+    max_cycles: int | None = None,
+) -> Scene:
+    """A warm, steady-state run; ``cycles`` fixes the count (cycles = max_cycles)."""
+    d = scene.duration
+    if tolerance is not None:
+        d = dataclasses.replace(d, tolerance=tolerance)
+    if max_cycles is not None:
+        d = dataclasses.replace(d, max_cycles=max_cycles)
+    if cycles is None:
+        duration = dataclasses.replace(d, mode="steady_state", warm_start=True)
+    else:
+        duration = dataclasses.replace(
+            d, mode="steady_state", warm_start=True, cycles=cycles, max_cycles=cycles
+        )
+    return dataclasses.replace(scene, duration=duration)
+
+
+def _naive(scene: Scene) -> Scene:
+    duration = dataclasses.replace(
+        scene.duration, mode="fixed", cycles=5, max_cycles=max(5, scene.duration.max_cycles)
+    )
+    duration = dataclasses.replace(duration, warm_start=False)
+    return dataclasses.replace(scene, duration=duration)
+
+
+TWIN_GROUP = "convergence"
+"""``group`` of the open-loop twins' rows (:func:`twin_cases`)."""
+
+
+def _reduced_peak(scene: Scene) -> float:
+    """V_C peak of the reduced model's periodic cycle of a scene [V]."""
+    from drive.levels import reduced
+
+    quiet = dataclasses.replace(
+        scene,
+        fidelity="reduced",
+        outputs=dataclasses.replace(scene.outputs, stroke=False, stress=False, plots=False),
+    )
+    return float(reduced.simulate(quiet).channels[0].final.v_c_peak_V)
+
+
+def _most_pulses(scene: Scene) -> int:
+    """The longest burst the scene's charge window holds (its validation: burst_pulses x
+    PWM period <= window) [1]."""
+    ch = scene.active_channels[0]
+    return max(1, math.floor(scene.charge_window_s(ch) * ch.charge.pwm_frequency_Hz * (1 + 1e-9)))
+
+
+def twin_pulses(scene: Scene) -> int:
+    """The pulses per cycle of the scene's open-loop twin [1]: the fewest whose burst, in the
+    reduced model's periodic cycle, brings V_C to the regulated scene's V_C peak (so the
+    twin delivers the charge the regulation does, back to back, by the reduced model's
+    count: the device models' bursts have delivered less, so their twins peak below the
+    regulated V_C, 180-220 V against 219 V on the bench scenes); every pulse that fits the window where no burst reaches it (a scene whose
+    regulation never cuts a pulse). A bisection of reduced runs, ~0.5 s."""
+    goal = _reduced_peak(scene)
+    high = _most_pulses(scene)
+    if _reduced_peak(burst_twin(scene, high)) < goal:
+        return high
+    low = 0  # (no burst of 0 pulses: the bound is never run)
+    while high - low > 1:
+        mid = (low + high) // 2
+        if _reduced_peak(burst_twin(scene, mid)) >= goal:
+            high = mid
+        else:
+            low = mid
+    return high
+
+
+def burst_twin(scene: Scene, pulses: int) -> Scene:
+    """The scene's open-loop twin: the same parts, load and drive, but each cycle's charge a
+    burst of ``pulses`` PWM pulses (:func:`twin_pulses`) instead of the regulation. No
+    comparator decides a pulse, so its metrics are smooth functions of the numerics: where
+    halving the reference's step and tolerances moves a regulated scene's metrics by the
+    dither of pulse skipping, on the twin it moves them only by the step's own error."""
+    data = scenepath.scene_table(scene)
+    for c in data["channels"]:
+        c["charge"]["mode"] = "burst"
+        c["charge"]["burst_pulses"] = pulses
+    data["description"] = f"{scene.description}; open loop, bursts of {pulses} pulses"
+    return scene_mod.from_dict(data)
+
+
+TWIN_CYCLES = 1
+"""Cycles each run of a twin simulates, from the twin's reduced periodic state [1]: the
+reference and the halved reference start from the same state and run the same time, so
+what differs is the numerics alone (no steady-state loop to stop at another cycle)."""
+
+
+def twin_cases(scenes: dict[str, Scene], progress: Progress, *, quick: bool = False) -> list[Case]:
+    """The reference and the halved reference of each scene's open-loop twin (the
+    convergence check without pulse-skipping dither); none for a scene whose regulation
+    never cuts a pulse (every pulse of the window fires: the scene is its own twin, and
+    its regulated reference runs are the check). None with ``quick``: the quick bench keeps
+    under 3 minutes (the twins' code runs in tests/unit/test_bench.py on shipped tables, and
+    tests/integration/test_ladder_ordering.py halves the reference on an open-loop burst).
+    Needs the reduced model's tables."""
+    cases: list[Case] = []
+    if quick:
+        return cases
+    for name, sc in scenes.items():
+        try:
+            n = twin_pulses(sc)
+        except DriveError as err:  # the reduced model cannot size it: no twin, said why
+            progress(f"convergence twin of {name}: none, the reduced model failed: {err}")
+            continue
+        if n >= _most_pulses(sc):
+            progress(f"convergence twin of {name}: none, the regulation cuts no pulse")
+            continue
+        twin = _steady(burst_twin(sc, n), cycles=TWIN_CYCLES)
+        what = f"open loop, bursts of {n} pulses"
+        progress(f"convergence twin of {name}: {what}")
+        for preset in ("reference", "reference/2"):
+            cases.append(Case(TWIN_GROUP, twin, "device", preset, what, label=name))
+    return cases
+
+
+def grid_cases(scenes: dict[str, Scene], *, quick: bool = False) -> list[Case]:
+    """Every (fidelity, preset) on every scene, the naive baseline and the reference."""
+    cases = []
+    most = QUICK_REFERENCE_MAX_CYCLES if quick else REFERENCE_MAX_CYCLES
+    for sc in scenes.values():
+        s = _steady(sc)
+        tight = _steady(sc, tolerance=REFERENCE_TOLERANCE, max_cycles=most)
+        cases.append(Case("grid", tight, "device", "reference"))
+        cases.append(Case("grid", tight, "device", "reference/2"))
+        for label, nudge in ENSEMBLE.items():
+            if nudge:
+                what = f"V_C of the warm start {nudge * 1e3:+g} mV"
+                cases.append(Case("grid", tight, "device", label, what))
+        cases.append(Case("grid", _naive(sc), "device", "naive", "defaults, save all, 5 periods"))
+        for preset in ("accurate", "fast"):
+            cases.append(Case("grid", s, "device", preset))
+            cases.append(Case("grid", s, "switch", preset))
+            cases.append(Case("grid", s, "averaged", preset))
+        cases.append(Case("grid", s, "reduced", "-"))
+    return cases
+
+
+def skip_cases(base: Scene, quick: bool) -> list[Case]:
+    """Each skip undone, one at a time, beside the normal run (device models, accurate)."""
+    s = _steady(base)
+    cases = [
+        Case("skip", s, "device", "accurate", "normal (every skip)"),
+        Case("skip", s, "device", "accurate", "idle channels in the deck", {"idle_channels": True}),
+        Case("skip", s, "device", "accurate", "save all vectors", {"save_all": True}),
+        Case("skip", _naive(base), "device", "accurate", "fixed 5 periods from rest"),
+    ]
+    if not quick:
+        cases.append(
+            Case("skip", s, "device", "accurate", "MCU 50 MHz clock simulated", {"mcu_clock": True})
+        )
+    return cases
+
+
+def scaling_cases(base: Scene, quick: bool) -> list[Case]:
+    """Wall time against simulated periods, active channels and PWM frequency."""
+    cases = []
+    for n in (1, 2) if quick else (1, 2, 4):
+        cases.append(Case("scaling", _steady(base, n), "device", "accurate", f"periods={n}"))
+    if quick:
+        return cases
+    three = scene_mod.resolve("three-channel")
+    for n in (1, 2, 3):
+        chans = tuple(dataclasses.replace(c, active=c.id <= n) for c in three.channels)
+        sc = dataclasses.replace(
+            three, channels=chans, outputs=dataclasses.replace(three.outputs, **BENCH_OUTPUTS)
+        )
+        cases.append(
+            Case(
+                "scaling",
+                _steady(sc, 1),
+                "device",
+                "accurate",
+                f"channels={n}",
+                label="three-channel",
+            )
+        )
+    for f in (150e3, 250e3, 400e3):
+        ch = base.channels[0]
+        chans = (
+            dataclasses.replace(ch, charge=dataclasses.replace(ch.charge, pwm_frequency_Hz=f)),
+        )
+        sc = dataclasses.replace(base, channels=chans)
+        cases.append(Case("scaling", _steady(sc, 1), "device", "accurate", f"pwm_kHz={f / 1e3:g}"))
+    return cases
+
+
+def plan(quick: bool) -> tuple[dict[str, Scene], list[Case]]:
+    """The bench's scenes and cases."""
+    scenes = bench_scenes(quick)
+    base = next(iter(scenes.values()))
+    cases = grid_cases(scenes, quick=quick) + skip_cases(base, quick) + scaling_cases(base, quick)
+    return scenes, cases
+
+
+# Running -----------------------------------------------------------------------------
+def run_case(case: Case) -> dict[str, Any]:
+    """Run one case (in a worker process) and return its row (errors not yet filled)."""
+    from drive.simulation import Simulation
+
+    row: dict[str, Any] = {
+        "group": case.group,
+        "scene": case.scene_label,
+        "fidelity": case.fidelity,
+        "preset": case.preset,
+        "variant": case.variant,
+    }
+    preset: circuit.AccuracyPreset | None = None
+    nudge = 0.0
+    sc = dataclasses.replace(case.scene, fidelity=case.fidelity)  # type: ignore[arg-type]
+    if case.preset == "naive":
+        preset = circuit.NAIVE
+        options = {"save_all": True, **case.options}
+    elif case.preset == "reference/2":
+        preset = circuit.PRESETS["reference"].halved()
+        sc = dataclasses.replace(sc, preset="reference")
+        options = dict(case.options)
+    elif case.preset in ENSEMBLE:
+        sc = dataclasses.replace(sc, preset="reference")
+        options = dict(case.options)
+        nudge = ENSEMBLE[case.preset]
+    else:
+        if case.preset in circuit.PRESETS:
+            sc = dataclasses.replace(sc, preset=case.preset)  # type: ignore[arg-type]
+        options = dict(case.options)
+    first: float | None = None
+    start = time.perf_counter()
+    try:
+        if case.fidelity == "reduced":
+            # the first reduced run of a scene in a process loads its tables and builds its
+            # matrices and the DEA's static table (2-5 ms, as much as a run): a sweep pays
+            # that once, so the run timed is the second, the first is reported beside it
+            first = Simulation(sc, timeout_s=RUN_TIMEOUT_S).run().wall_s
+        start = time.perf_counter()
+        sim = Simulation(
+            sc, preset=preset, deck_options=options, timeout_s=RUN_TIMEOUT_S, nudge_V=nudge
+        )
+        result = sim.run()
+    except DriveError as err:
+        row["error"] = f"{type(err).__name__}: {err}"
+        row["wall_s"] = time.perf_counter() - start
+        return row
+    ch = result.channels[0]
+    final = ch.final
+    real = [a for a in result.attempts if not a.warm_up]
+    row.update(
+        wall_s=result.wall_s,
+        first_run_s=first,
+        ngspice_s=sum(a.stats.wall_s for a in result.attempts if a.fidelity != "reduced"),
+        cycles=result.cycles_simulated,
+        warm_start=any(a.warm_up for a in result.attempts),
+        steady_state=result.steady_state,
+        accepted_points=sum(a.stats.accepted_points or 0 for a in real),
+        rejected_points=sum(a.stats.rejected_points or 0 for a in real),
+        raw_bytes=sum(a.stats.raw_bytes for a in real),
+        v_c_peak_V=final.v_c_peak_V,
+        charge_deficit_pp=100.0 * final.charge_deficit(ch.target_V),
+        stroke_um=None if ch.stroke_pp_m is None else ch.stroke_pp_m * 1e6,
+        reference_stroke_um=(
+            None if ch.reference_stroke_pp_m is None else ch.reference_stroke_pp_m * 1e6
+        ),
+        error="",
+    )
+    return row
+
+
+def _characterise(sc: Scene) -> tuple[float, bool]:
+    """The reduced model's tables of a scene (worker process): their ngspice cost [s] and
+    whether they came from the cache."""
+    from drive.levels import reduced
+
+    costs = [reduced.characterise(sc, ch) for ch in sc.active_channels]
+    return sum(c.cost_s for c in costs), all(c.cached for c in costs)
+
+
+def calibrate(scenes: dict[str, Scene], jobs: int, progress: Progress) -> dict[str, float]:
+    """Characterise every scene for the reduced model first (cached on disk, so the warm
+    starts of the ngspice runs reuse it), ``jobs`` at once. Returns each scene's
+    characterisation cost [s]: the ngspice time it took when it was made, cached or not."""
+    times = {}
+    with workers.process_pool(jobs, warm_up=None) as pool:
+        futures = {pool.submit(_characterise, sc): name for name, sc in scenes.items()}
+        for fut in cf.as_completed(futures):
+            name = futures[fut]
+            try:
+                cost, cached = fut.result()
+            except Exception as err:  # noqa: BLE001 (the bench reports a failed level, goes on)
+                progress(f"reduced model: characterisation of {name} failed: {err!r}")
+                continue
+            times[name] = cost
+            how = "read from the cache (made in" if cached else "made in"
+            progress(f"reduced model tables for {name}: {how} {cost:.1f} s{')' if cached else ''}")
+    return times
+
+
+def execute(cases: list[Case], jobs: int, progress: Progress) -> list[dict[str, Any]]:
+    """Run the cases, ``jobs`` processes at once, longest first; rows in case order."""
+    order = sorted(range(len(cases)), key=lambda i: -_cost_guess(cases[i]))
+    rows: list[dict[str, Any] | None] = [None] * len(cases)
+    start = time.perf_counter()
+    with workers.process_pool(jobs) as pool:
+        futures = {pool.submit(run_case, cases[i]): i for i in order}
+        for n, fut in enumerate(cf.as_completed(futures), 1):
+            i = futures[fut]
+            c = cases[i]
+            try:
+                row = fut.result()
+            except Exception as err:  # noqa: BLE001 (a crashed worker takes one case down)
+                row = {
+                    "group": c.group,
+                    "scene": c.scene_label,
+                    "fidelity": c.fidelity,
+                    "preset": c.preset,
+                    "variant": c.variant,
+                    "error": f"{type(err).__name__}: {err}",
+                }
+            rows[i] = row
+            shown = f"{row['wall_s']:.2f} s" if row.get("wall_s") is not None else "failed"
+            tail = f"  ERROR {row['error']}" if row.get("error") else ""
+            progress(
+                f"[{n}/{len(cases)}, {time.perf_counter() - start:.0f} s] {c.group} "
+                f"{c.scene_label} {c.fidelity}/{c.preset} {c.variant}: {shown}{tail}"
+            )
+    return [r for r in rows if r is not None]
+
+
+PARALLEL_PROBE_RUNS = 4
+"""Runs of the parallel-processes probe: the same case, one after another, then in two
+worker processes."""
+
+
+def parallel_probe(base: Scene, progress: Progress) -> list[dict[str, Any]]:
+    """The "parallel runs are separate processes" skip, measured: the same
+    :data:`PARALLEL_PROBE_RUNS` runs (device models, ``fast``, one warm cycle of the first
+    scene) one after another in one worker, then in two, each total timed [s]."""
+    case = Case("skip", _steady(base, 1), "device", "fast")
+    out = []
+    for jobs in (1, 2):
+        start = time.perf_counter()
+        rows = execute([case] * PARALLEL_PROBE_RUNS, jobs, progress)
+        ok = [r for r in rows if not r.get("error")]
+        how = "one after another" if jobs == 1 else f"in {jobs} processes at once"
+        out.append(
+            {
+                "group": "skip",
+                "scene": case.scene_label,
+                "fidelity": "device",
+                "preset": "fast",
+                "variant": f"{PARALLEL_PROBE_RUNS} runs {how} (total)",
+                "wall_s": time.perf_counter() - start,
+                "cycles": sum(r.get("cycles") or 0 for r in ok),
+                "accepted_points": sum(r.get("accepted_points") or 0 for r in ok),
+                "raw_bytes": sum(r.get("raw_bytes") or 0 for r in ok),
+                "v_c_peak_V": ok[0]["v_c_peak_V"] if ok else None,
+                "error": "" if len(ok) == len(rows) else "a probe run failed",
+            }
+        )
+    return out
+
+
+def _cost_guess(case: Case) -> float:
+    """A rough cost for scheduling the longest cases first [s]."""
+    cost = {"reference/2": 300.0, **dict.fromkeys(ENSEMBLE, 120.0), "naive": 45.0}.get(
+        case.preset, 5.0
+    )
+    if case.group == TWIN_GROUP:
+        cost /= 2.0  # one cycle, where the regulated references run up to the cap
+    if case.fidelity in ("reduced", "averaged"):
+        cost = 0.1
+    if case.options.get("mcu_clock"):
+        cost = 120.0
+    return cost * len(case.scene.active_channels)
+
+
+def _find(rows: list[dict[str, Any]], **match: str) -> dict[str, Any] | None:
+    for row in rows:
+        if all(row.get(k) == v for k, v in match.items()) and not row.get("error"):
+            return row
+    return None
+
+
+REFERENCE_METRICS = ("charge_deficit_pp", "v_c_peak_V", "stroke_um", "reference_stroke_um")
+
+
+def _members(rows: list[dict[str, Any]], scene: str) -> list[dict[str, Any]]:
+    """The reference runs of a scene that succeeded."""
+    found = (_find(rows, group="grid", scene=scene, fidelity="device", preset=p) for p in ENSEMBLE)
+    return [r for r in found if r is not None]
+
+
+def reference_values(rows: list[dict[str, Any]], scene: str) -> dict[str, float] | None:
+    """A scene's reference: the mean of each metric over its reference runs (the warm start
+    as it is and nudged by ±1 mV, :data:`ENSEMBLE`), with ``members`` their count; None
+    when none ran."""
+    members = _members(rows, scene)
+    if not members:
+        return None
+    out: dict[str, float] = {"members": float(len(members))}
+    for key in REFERENCE_METRICS:
+        values = [r[key] for r in members if r.get(key) is not None]
+        if len(values) == len(members):
+            out[key] = sum(values) / len(values)
+    return out
+
+
+def _errors(row: dict[str, Any], ref: dict[str, float]) -> dict[str, float]:
+    """The error columns of a row against reference values (a dict with the metrics)."""
+    out = {
+        "err_charge_deficit_pp": abs(row["charge_deficit_pp"] - ref["charge_deficit_pp"]),
+        "err_v_c_peak_rel": abs(row["v_c_peak_V"] / ref["v_c_peak_V"] - 1.0),
+    }
+    if row.get("stroke_um") is not None and ref.get("stroke_um"):
+        diff = abs(row["stroke_um"] - ref["stroke_um"])
+        out["err_stroke_um"] = diff
+        out["err_stroke_rel"] = diff / abs(ref["stroke_um"])
+        full = ref.get("reference_stroke_um") or 0.0
+        floor = STROKE_FULL_SCALE_FRACTION * abs(full)
+        out["err_stroke_floored"] = diff / max(abs(ref["stroke_um"]), floor)
+    return out
+
+
+def dither(rows: list[dict[str, Any]], scene: str) -> dict[str, float] | None:
+    """Half the range of the error columns over a scene's reference runs: how far one run
+    of the reference may sit from the ensemble's mean by the regulation's pulse skipping
+    alone; None with fewer than two members."""
+    ref = reference_values(rows, scene)
+    members = _members(rows, scene)
+    if ref is None or len(members) < 2 or not all(k in ref for k in REFERENCE_METRICS[:2]):
+        return None
+    half = {
+        k: ref[k] + (max(r[k] for r in members) - min(r[k] for r in members)) / 2
+        for k in REFERENCE_METRICS
+        if k in ref
+    }
+    return _errors(half, ref)
+
+
+def fill_errors(rows: list[dict[str, Any]]) -> None:
+    """Errors against each scene's reference (the ensemble's mean), and the speed ratios,
+    in place."""
+    refs = {r["scene"]: reference_values(rows, r["scene"]) for r in rows if r["group"] == "grid"}
+    for row in rows:
+        if row["group"] != "grid" or row.get("error"):
+            continue
+        match = {"group": "grid", "scene": row["scene"], "fidelity": "device"}
+        ref = refs.get(row["scene"])
+        acc = _find(rows, **match, preset="accurate")
+        naive = _find(rows, **match, preset="naive")
+        if ref is not None and "v_c_peak_V" in ref:
+            row.update(_errors(row, ref))
+        if acc is not None and row.get("wall_s"):
+            row["speedup_vs_accurate"] = acc["wall_s"] / row["wall_s"]
+        if naive is not None and row.get("wall_s"):
+            row["speedup_vs_naive"] = naive["wall_s"] / row["wall_s"]
+
+
+def rungs(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Worst error and median speed-up of each (fidelity, preset) over the grid's scenes."""
+    out = []
+    keys = sorted({(r["fidelity"], r["preset"]) for r in rows if r["group"] == "grid"})
+    scenes = {r["scene"] for r in rows if r["group"] == "grid"}
+    for fidelity, preset in keys:
+        if preset in ("reference/2", "naive", *ENSEMBLE):
+            continue
+        mine = [
+            r
+            for r in rows
+            if r["group"] == "grid" and r["fidelity"] == fidelity and r["preset"] == preset
+        ]
+        ok = [r for r in mine if not r.get("error")]
+        errors = {}
+        for col in ERROR_COLUMNS:
+            values = [r.get(col) for r in ok]
+            errors[col] = (
+                max(v for v in values if v is not None)
+                if ok and all(v is not None for v in values) and len(ok) == len(scenes)
+                else math.inf
+            )
+        speed = sorted(r["speedup_vs_accurate"] for r in ok if r.get("speedup_vs_accurate"))
+        out.append(
+            {
+                "fidelity": fidelity,
+                "preset": preset,
+                "errors": errors,
+                "speedup_vs_accurate": speed[len(speed) // 2] if speed else 0.0,
+                "min_speedup_vs_accurate": speed[0] if speed else 0.0,
+                "scenes": len(ok),
+                "failed": len(mine) - len(ok),
+            }
+        )
+    return out
+
+
+def targets(rows: list[dict[str, Any]], rung_list: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The issue's targets table against what this bench measured."""
+    ngspice = [r for r in rung_list if r["fidelity"] != "reduced" and r["scenes"]]
+    fastest = max(ngspice, key=lambda r: r["speedup_vs_accurate"], default=None)
+    chosen = {
+        "accurate": next(
+            (r for r in rung_list if (r["fidelity"], r["preset"]) == ("device", "accurate")), None
+        ),
+        "fastest ngspice": fastest,
+        "reduced": next((r for r in rung_list if r["fidelity"] == "reduced"), None),
+    }
+    out = []
+    for name, rung in chosen.items():
+        if rung is None:
+            continue
+        versus, least = SPEED_TARGETS[name]
+        mine = [
+            r
+            for r in rows
+            if r["group"] == "grid"
+            and (r["fidelity"], r["preset"]) == (rung["fidelity"], rung["preset"])
+            and not r.get("error")
+        ]
+        col = "speedup_vs_naive" if versus == "naive" else "speedup_vs_accurate"
+        speeds = [r[col] for r in mine if r.get(col)]
+        worst_speed = min(speeds) if speeds else 0.0
+        budget = BUDGETS[name]
+        err_ok = {c: rung["errors"][c] <= budget[c] for c in ERROR_COLUMNS}
+        out.append(
+            {
+                "target": name,
+                "rung": f"{rung['fidelity']}/{rung['preset']}",
+                "errors": rung["errors"],
+                "budget": budget,
+                "errors_ok": err_ok,
+                "speed_versus": versus,
+                "speed_least": least,
+                "speed_worst": worst_speed,
+                "speed_median": sorted(speeds)[len(speeds) // 2] if speeds else 0.0,
+                "speed_ok": worst_speed >= least,
+            }
+        )
+    return out
+
+
+def convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The halved reference against the reference from the same warm start, per scene,
+    against a tenth of the accurate budgets (the issue's convergence criterion), and against
+    the reference's dither (:func:`dither`).
+
+    ``verdict`` is ``yes`` when every change is within a tenth of the budget, ``within
+    dither`` when each is within the larger of that and the full range of the reference's
+    three runs (twice the dither: halving the step moves the result no more than a 1 mV
+    change of the start does, so the step's error is below what the regulation lets any
+    run resolve), else ``NO``."""
+    out = []
+    for row in rows:
+        if row["group"] != "grid" or row["preset"] != "reference/2" or row.get("error"):
+            continue
+        same = _find(rows, group="grid", scene=row["scene"], preset="reference")
+        if same is None:
+            continue
+        tenth = {c: BUDGETS["accurate"][c] / 10 for c in ERROR_COLUMNS}
+        changes = _errors(row, same)
+        values = {c: changes.get(c) for c in ERROR_COLUMNS}
+        spread = dither(rows, row["scene"]) or {}
+        floor = {c: spread.get(c) for c in ERROR_COLUMNS}
+        ok = all(v is not None and v <= tenth[c] for c, v in values.items())
+        loose = all(
+            v is not None and v <= max(tenth[c], 2.0 * (floor[c] or 0.0)) for c, v in values.items()
+        )
+        out.append(
+            {
+                "scene": row["scene"],
+                "values": values,
+                "limits": tenth,
+                "floor": floor,
+                "ok": ok,
+                "verdict": "yes" if ok else "within dither" if loose else "NO",
+            }
+        )
+    return out
+
+
+def twin_convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The halved reference against the reference on each scene's open-loop twin (same
+    start, same cycle), against a tenth of the accurate budgets: the issue's convergence
+    criterion where no comparator decides a pulse. ``ok`` None when a run failed."""
+    out = []
+    for row in rows:
+        if row["group"] != TWIN_GROUP or row["preset"] != "reference":
+            continue
+        half = next(
+            (
+                r
+                for r in rows
+                if r["group"] == TWIN_GROUP
+                and r["scene"] == row["scene"]
+                and r["preset"] == "reference/2"
+            ),
+            None,
+        )
+        tenth = {c: BUDGETS["accurate"][c] / 10 for c in ERROR_COLUMNS}
+        entry: dict[str, Any] = {
+            "scene": row["scene"],
+            "variant": row.get("variant", ""),
+            "limits": tenth,
+            "reference": row,
+            "halved": half,
+            "values": dict.fromkeys(ERROR_COLUMNS),
+            "ok": None,
+        }
+        if half is not None and not row.get("error") and not half.get("error"):
+            changes = _errors(half, row)
+            entry["values"] = {c: changes.get(c) for c in ERROR_COLUMNS}
+            entry["ok"] = all(v is not None and v <= tenth[c] for c, v in entry["values"].items())
+        out.append(entry)
+    return out
+
+
+# Outputs -----------------------------------------------------------------------------
+def results_csv(rows: list[dict[str, Any]]) -> str:
+    """``results.csv``: one row per run, SI units except where the name says."""
+    return dio.csv_text(rows, COLUMNS)
+
+
+def _git(*args: str) -> str:
+    """Output of a git command in the package's folder ("" without git)."""
+    try:
+        return subprocess.run(
+            ["git", *args],
+            capture_output=True,
+            text=True,
+            check=False,
+            cwd=Path(__file__).resolve().parent,
+        ).stdout.strip()
+    except OSError:
+        return ""
+
+
+def _first_runs(rows: list[dict[str, Any]]) -> str:
+    """The sentence on the reduced model's first runs (``first_run_s``) against accurate."""
+    pairs = []
+    for r in rows:
+        if r["group"] != "grid" or r["fidelity"] != "reduced" or not r.get("first_run_s"):
+            continue
+        acc = _find(rows, group="grid", scene=r["scene"], fidelity="device", preset="accurate")
+        if acc is not None and acc.get("wall_s"):
+            pairs.append((acc["wall_s"] / r["first_run_s"], r["scene"], r["first_run_s"]))
+    if not pairs:
+        return "The reduced model's runs were timed alone (no first run recorded)."
+    worst = min(pairs)
+    middle = sorted(pairs)[len(pairs) // 2]
+    return (
+        "The reduced model's times are each scene's second run in its worker process: the "
+        "first also loads the scene's tables, builds its matrices and the DEA's static "
+        "table, which a sweep or a what-if study pays once per scene and process (as every "
+        "run here leaves out the imports). That first run (`first_run_s`) is "
+        f"{worst[0]:.0f}x faster than `accurate` at worst ({worst[1]}, "
+        f"{worst[2] * 1e3:.1f} ms), median {middle[0]:.0f}x."
+    )
+
+
+def machine(*paths: str) -> dict[str, str]:
+    """What a study ran on: the commit (marked when tracked files under ``paths``, or
+    anywhere without them, have uncommitted changes), versions, CPU and date."""
+    from drive import __version__
+    from drive.engine import ngspice as engine
+
+    commit = _git("rev-parse", "--short", "HEAD")
+    dirty = _git("status", "--porcelain", "-uno", *(("--", *paths) if paths else ()))
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "commit": (commit or "unknown") + (" (with uncommitted changes)" if dirty else ""),
+        "tool_version": __version__,
+        "ngspice": engine.ngspice_version(),
+        "python": platform.python_version(),
+        "cpu": cpu,
+        "cores": str(os.cpu_count()),
+        "os": platform.platform(),
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+    }
+
+
+def ladder_json(rung_list: list[dict[str, Any]], info: dict[str, str], quick: bool) -> str:
+    """``ladder.json``: what ``--fidelity auto`` weighs."""
+    return (
+        json.dumps(
+            {
+                "source": "drive-sim bench" + (" --quick" if quick else ""),
+                "machine": info,
+                "rungs": [
+                    {**r, "errors": {k: _json_float(v) for k, v in r["errors"].items()}}
+                    for r in rung_list
+                ],
+            },
+            indent=2,
+        )
+        + "\n"
+    )
+
+
+def _json_float(v: float) -> float | str:
+    return "inf" if math.isinf(v) else v
+
+
+def run_bench(
+    out: Path, *, quick: bool, jobs: int, progress: Progress
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The whole bench: plan, characterise, run, score and write ``out`` atomically.
+
+    Returns the rows and the targets table."""
+    from drive.report import plots
+
+    scenes, cases = plan(quick)
+    progress(f"bench: {len(cases)} runs on {len(scenes)} scenes, {jobs} at once")
+    start = time.perf_counter()
+    info = machine()  # the commit the runs are made of, taken before they start
+    calibration = calibrate(scenes, jobs, progress)
+    # the skip and scaling cases' scenes too (another PWM frequency is another table), so no
+    # timed run builds tables in its warm start; their cost is not reported
+    extra = {f"{c.scene_label} {c.variant}": c.scene for c in cases if c.group != "grid"}
+    calibrate(extra, jobs, lambda _: None)
+    cases += twin_cases(scenes, progress, quick=quick)
+    rows = execute(cases, jobs, progress)
+    rows += parallel_probe(next(iter(scenes.values())), progress)
+    for row in rows:
+        if row["fidelity"] == "reduced" and row["group"] == "grid":
+            row["calibration_s"] = calibration.get(row["scene"])
+    fill_errors(rows)
+    rung_list = rungs(rows)
+    target_rows = targets(rows, rung_list)
+    info["bench_wall_s"] = f"{time.perf_counter() - start:.0f}"
+    readme = readme_text(
+        rows, rung_list, target_rows, convergence(rows), info, quick, jobs, twin_convergence(rows)
+    )
+    with dio.atomic_directory(out) as tmp:
+        dio.write_text_atomic(tmp / "results.csv", results_csv(rows))
+        dio.write_bytes_atomic(tmp / "pareto.png", plots.pareto_png(rows))
+        dio.write_text_atomic(tmp / "README.md", readme)
+        dio.write_text_atomic(tmp / "ladder.json", ladder_json(rung_list, info, quick))
+    return rows, target_rows
+
+
+def _pct(v: float | None, scale: float = 100.0, fmt: str = ".3f") -> str:
+    if v is None or (isinstance(v, float) and math.isinf(v)):
+        return "n/a"
+    return f"{v * scale:{fmt}}"
+
+
+def _change_cells(values: dict[str, Any], limits: dict[str, float]) -> str:
+    """The deficit, V_C peak and stroke cells of a convergence table: each change beside its
+    limit (a tenth of the accurate budget), joined by the table's separators."""
+    return " | ".join(
+        f"{_pct(values[c], scale, '.4f')} (≤ {limits[c] * scale:g})"
+        for c, scale in zip(ERROR_COLUMNS, (1.0, 100.0, 100.0), strict=True)
+    )
+
+
+def readme_text(
+    rows: list[dict[str, Any]],
+    rung_list: list[dict[str, Any]],
+    target_rows: list[dict[str, Any]],
+    conv: list[dict[str, Any]],
+    info: dict[str, str],
+    quick: bool,
+    jobs: int,
+    twins: list[dict[str, Any]] | None = None,
+) -> str:
+    """``README.md`` of the bench folder: what ran, where, and what the figures mean."""
+    twins = twins or []
+    scenes = sorted({r["scene"] for r in rows if r["group"] == "grid"})
+    lines = [
+        "# drive-sim bench: run time against error",
+        "",
+        (
+            f"Written by `drive-sim bench{' --quick' if quick else ''}` at commit {info['commit']} "
+            f"(drive-sim {info['tool_version']}), {info['date']}."
+        ),
+        (
+            f"Machine: {info['cpu']}, {info['cores']} cores, {info['os']}, Python {info['python']}, "
+            f"ngspice {info['ngspice']}. {jobs} runs at once, each in its own process; the whole "
+            f"bench took {info.get('bench_wall_s', '?')} s. Times are wall-clock seconds of one run "
+            "of `drive-sim run` as a user would start it (warm start, steady-state loop and analysis "
+            "included, plot writing excluded); ratios are taken within this one bench run."
+        ),
+        "",
+        (
+            "Errors are against each scene's reference: the mean of three runs of the device "
+            "models at preset `reference` (the warm start's V_C as it is and "
+            f"±{NUDGE_V * 1e3:g} mV: regulation by pulse skipping makes one run a sample of a "
+            "spread, shown below as the dither). Charge deficit absolute in percentage points "
+            "of the target, V_C peak relative; stroke relative to the reference stroke or "
+            f"{STROKE_FULL_SCALE_FRACTION:.0%} of the full scale (the stroke of the reference "
+            "drive, an ideal 220 V square wave), whichever is larger (`err_stroke_floored`; "
+            "the strictly "
+            "relative `err_stroke_rel` and the absolute `err_stroke_um` are in results.csv: "
+            "they differ only on a stalled actuator). The reduced model's one-time "
+            "characterisation (ngspice runs of the device models, cached on disk) is in "
+            "`calibration_s`, not in its `wall_s`."
+        ),
+        "",
+        f"Scenes: {', '.join(scenes)}.",
+        "",
+        "## Targets (issue 4)",
+        "",
+        (
+            "| target | rung | charge deficit [pp] | V_C peak [%] | stroke [%] | speed (worst scene) "
+            "| verdict |"
+        ),
+        "|---|---|---|---|---|---|---|",
+    ]
+    for t in target_rows:
+        e, b = t["errors"], t["budget"]
+        cells = [
+            f"{_pct(e['err_charge_deficit_pp'], 1.0)} (≤ {b['err_charge_deficit_pp']:g})",
+            f"{_pct(e['err_v_c_peak_rel'])} (≤ {b['err_v_c_peak_rel'] * 100:g})",
+            f"{_pct(e['err_stroke_floored'])} (≤ {b['err_stroke_floored'] * 100:g})",
+            (
+                f"{t['speed_worst']:.1f}x vs {t['speed_versus']} (≥ {t['speed_least']:g}x; "
+                f"median {t['speed_median']:.1f}x)"
+            ),
+        ]
+        missed = [c for c, ok in t["errors_ok"].items() if not ok]
+        if not t["speed_ok"]:
+            missed.append("speed")
+        verdict = "met" if not missed else "MISSED: " + ", ".join(missed)
+        lines.append(f"| {t['target']} | {t['rung']} | " + " | ".join(cells) + f" | {verdict} |")
+    lines += ["", _first_runs(rows)]
+    lines += [
+        "",
+        "## Every rung (worst error over the scenes, median speed-up against device/accurate)",
+        "",
+        (
+            "| fidelity | preset | charge deficit [pp] | V_C peak [%] | stroke [%] | speed-up | "
+            "scenes | failed |"
+        ),
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(rung_list, key=lambda r: -r["speedup_vs_accurate"]):
+        e = r["errors"]
+        lines.append(
+            f"| {r['fidelity']} | {r['preset']} | {_pct(e['err_charge_deficit_pp'], 1.0)} | "
+            f"{_pct(e['err_v_c_peak_rel'])} | {_pct(e['err_stroke_floored'])} | "
+            f"{r['speedup_vs_accurate']:.1f}x | {r['scenes']} | {r['failed']} |"
+        )
+    ref_preset = circuit.PRESETS["reference"]
+    lines += [
+        "",
+        "## Has the reference converged?",
+        "",
+        (
+            f"The reference is the device models at preset `reference` ({ref_preset.method}"
+            f"{'' if ref_preset.xmu is None else f' xmu {ref_preset.xmu:g}'}, reltol "
+            f"{ref_preset.reltol:g}, a step cap of 1/{1 / (ref_preset.max_step_per_pwm or 1):g} "
+            "of the PWM period). The criterion: halving its step cap and tolerances moves the "
+            "charge deficit, V_C peak and stroke by less than a tenth of the `accurate` budgets. "
+            "On a regulated scene no run can show that: whether a pulse fires near the "
+            "threshold turns on microvolts, so a 1 mV change of the start moves the metrics "
+            "by the dither below, as halving does. The check is therefore made on each "
+            "scene's **open-loop twin**: the same parts, load, drive and PWM, but each cycle's "
+            "charge a burst of N pulses back to back (N the fewest whose burst brings V_C to "
+            "the regulated scene's V_C peak in the reduced model, so the twin delivers the "
+            "regulation's charge by the reduced model's count; the device models' bursts "
+            "deliver less, so the twins peak lower, as the table shows), no comparator; "
+            f"{TWIN_CYCLES} cycle from the twin's periodic state (reduced model), the "
+            "reference and the halved reference from the same state. A scene whose "
+            "regulation cuts no pulse is its own twin: its regulated runs are the check."
+        ),
+        "",
+        (
+            "| scene | twin | V_C peak [V] | charge deficit [pp] | V_C peak [%] | stroke [%] "
+            "| wall_s (reference, halved) | converged |"
+        ),
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for t in twins:
+        v, lim = t["values"], t["limits"]
+        ref_row, half = t["reference"], t["halved"] or {}
+        verdict = "failed" if t["ok"] is None else "yes" if t["ok"] else "NO"
+        walls = ", ".join(
+            f"{r['wall_s']:.0f}" if r.get("wall_s") is not None else "-" for r in (ref_row, half)
+        )
+        peak = ref_row.get("v_c_peak_V")
+        lines.append(
+            f"| {t['scene']} | {t['variant']} | {'' if peak is None else f'{peak:.2f}'} | "
+            f"{_change_cells(v, lim)} | {walls} | {verdict} |"
+        )
+    twinned = {t["scene"] for t in twins}
+    own = [c for c in conv if c["scene"] not in twinned]
+    why = (
+        "none in `--quick` (its regulated runs below)"
+        if quick
+        else "none: the regulation cuts no pulse (its regulated runs below)"
+    )
+    for c in own:
+        lines.append(f"| {c['scene']} | {why} | | | | | | {'yes' if c['ok'] else 'NO'} |")
+    strict = [bool(t["ok"]) for t in twins] + [bool(c["ok"]) for c in own]
+    scenes_run = {r["scene"] for r in rows if r["group"] == "grid"}
+    unchecked = sorted(scenes_run - twinned - {c["scene"] for c in own})
+    lines += [
+        "",
+        (
+            f"Converged on every scene: **{'yes' if strict and all(strict) and not unchecked else 'NO'}** "
+            f"({sum(strict)} of {len(scenes_run)} scenes"
+            + (
+                f"; not checked, a reference run failed: {', '.join(unchecked)}"
+                if unchecked
+                else ""
+            )
+            + ")."
+        ),
+        "",
+        "The regulated scenes themselves:",
+        "",
+        (
+            "How far the reference moves when its step cap and tolerances are halved "
+            "(`reference/2` against `reference`, the same warm start), against a tenth of the "
+            "`accurate` budgets; beside it, the reference's dither: half the range of its three "
+            f"runs whose warm starts differ by ±{NUDGE_V * 1e3:g} mV in V_C, the spread "
+            "that pulse-skipping regulation (a pulse fires or it does not) puts on any one "
+            "run, which no step or tolerance can go below. `within dither`: halving moved "
+            "the result no more than the full range of those three runs (twice the dither)."
+        ),
+        "",
+        (
+            "| scene | charge deficit [pp] | V_C peak [%] | stroke [%] | converged | "
+            "dither of deficit / V_C peak / stroke |"
+        ),
+        "|---|---|---|---|---|---|",
+    ]
+    for c in conv:
+        v, lim, fl = c["values"], c["limits"], c["floor"]
+        lines.append(
+            f"| {c['scene']} | {_change_cells(v, lim)} | {c['verdict']} | "
+            f"{_pct(fl['err_charge_deficit_pp'], 1.0, '.4f')} pp / "
+            f"{_pct(fl['err_v_c_peak_rel'], 100, '.4f')} % / "
+            f"{_pct(fl['err_stroke_floored'], 100, '.4f')} % |"
+        )
+    lines += ["", "## Grid, per scene", ""]
+    lines += _row_table(
+        [r for r in rows if r["group"] == "grid"],
+        [
+            "scene",
+            "fidelity",
+            "preset",
+            "wall_s",
+            "cycles",
+            "accepted_points",
+            "raw_bytes",
+            "v_c_peak_V",
+            "charge_deficit_pp",
+            "stroke_um",
+            *ERROR_COLUMNS,
+            "err_stroke_rel",
+            "speedup_vs_accurate",
+        ],
+    )
+    lines += [
+        "",
+        "## Skips: each one undone, on the first scene, device models at `accurate`",
+        "",
+    ]
+    lines += _row_table(
+        [r for r in rows if r["group"] == "skip"],
+        ["variant", "wall_s", "cycles", "accepted_points", "raw_bytes", "v_c_peak_V"],
+    )
+    lines += [
+        "",
+        (
+            "Parallel runs are separate processes (ngspice in batch mode, one subprocess per "
+            f"run, never threads in one ngspice): the bench runs its cases in {jobs} worker "
+            "processes, and the last two rows time the same runs one after another and two "
+            "at once."
+        ),
+        "",
+        "## Scaling (device models at `accurate`, warm start, a fixed count of cycles)",
+        "",
+    ]
+    lines += _row_table(
+        [r for r in rows if r["group"] == "scaling"],
+        ["scene", "variant", "wall_s", "cycles", "accepted_points", "raw_bytes"],
+    )
+    failed = [r for r in rows if r.get("error")]
+    if failed:
+        lines += ["", "## Runs that failed", ""]
+        for r in failed:
+            lines.append(
+                f"- {r['group']} {r['scene']} {r['fidelity']}/{r['preset']} "
+                f"{r.get('variant', '')}: {r['error']}"
+            )
+    lines += [
+        "",
+        "## Files",
+        "",
+        (
+            "- `results.csv`: one row per run (columns as in the tables; `group` is grid, skip, "
+            "scaling or convergence (the open-loop twins); empty cells are figures that do not apply)."
+        ),
+        "- `pareto.png`: wall time against each error, one mark per grid run.",
+        (
+            "- `ladder.json`: the worst error and median speed-up of each rung, what "
+            "`--fidelity auto` weighs (copied to `drive/data/ladder.json` from a full run)."
+        ),
+        "",
+        (
+            "Rerun: `drive-sim bench` (full, about "
+            f"{info.get('bench_wall_s', '?')} s here) or `drive-sim bench --quick`."
+        ),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _row_table(rows: list[dict[str, Any]], cols: list[str]) -> list[str]:
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        cells = []
+        for c in cols:
+            v = r.get(c)
+            if r.get("error") and c == "wall_s":
+                cells.append("failed")
+            elif c == "raw_bytes" and v is not None:
+                cells.append(f"{v / 1e6:.1f} MB")
+            elif isinstance(v, float):
+                cells.append("inf" if math.isinf(v) else f"{v:.4g}")
+            elif v is None:
+                cells.append("")
+            else:
+                cells.append(str(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
