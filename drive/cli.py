@@ -23,9 +23,9 @@ from typing import Any, TypeVar
 import click
 import numpy as np
 
-from drive import __version__
 from drive import io as dio
 from drive.errors import DriveError, InputError, Terminated
+from drive.provenance import __version__
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -449,12 +449,13 @@ def run(
         folder = None
         target = out if out is not None else dio.default_report_folder(sc.name)
         from drive.engine import ngspice as engine
+        from drive.report import run as run_report
 
         try:
             with engine.time_budget(time_budget):  # characterisation and warm start included
                 result = sim.run()
             if not no_report:
-                folder = result.report(target)
+                folder = run_report.write_report(result, target)
         except KeyboardInterrupt:
             if not no_report and dio.swapped_in(target):
                 _interrupted(f"after the report was written: {target} is complete")

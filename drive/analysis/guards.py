@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from drive.simulation import Result
+    from drive.analysis.result import Result
 
 ENERGY_MARGIN = 0.02
 """Allowed excess of the DEA's energy gain over the energy drawn [1]: the issue's 2 % energy

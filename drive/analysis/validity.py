@@ -33,8 +33,8 @@ from drive.circuit import deck as circuit
 from drive.errors import DriveError
 
 if TYPE_CHECKING:
+    from drive.analysis.result import Result
     from drive.scene.model import Scene
-    from drive.simulation import Result
 
 
 @dataclass(frozen=True)

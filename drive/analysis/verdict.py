@@ -33,8 +33,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from drive.circuit import board
+
 if TYPE_CHECKING:
-    from drive.simulation import ChannelResult, Result
+    from drive.analysis.result import ChannelResult, Result
 
 LIMITS: tuple[str, ...] = ("charge", "discharge", "cell", "ratings")
 """The words of ``limited_by`` (see the module's docstring)."""
@@ -104,11 +106,9 @@ def q2_gate_V(result: Result) -> float:
     """The high level of Q2's gate in the discharge window [V]: the MCU's supply at the
     idle rail (``spice/lpc1102.lib``: the cell, or the regulator's output) through the pin's
     output resistance into the gate resistors (``spice/channel.lib``)."""
-    from drive.levels import reduced
-
     scene = result.scene
-    vdd = reduced.gate_supply_V(scene, reduced.rail_idle_V(scene, discharging=True))
-    p = reduced._channel_params(scene)
+    vdd = board.gate_supply_V(scene, board.rail_idle_V(scene, discharging=True))
+    p = board.channel_params(scene)
     return vdd * p["rgpd"] / (p["rout"] + p["rgser"] + p["rgpd"])
 
 

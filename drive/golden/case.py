@@ -64,6 +64,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from drive import provenance
 from drive.circuit.guard import check_label
 from drive.errors import DriveError, InputError, unknown_name_error
 from drive.golden import compare as check
@@ -1301,9 +1302,8 @@ def update(case: Case, progress: Progress | None = None) -> tuple[Gold, list[str
 
 def _machine() -> dict[str, str]:
     """The commit, versions and machine of an update (as the bench records them)."""
-    from drive.studies import bench
 
-    return bench.machine("drive", "spice")
+    return provenance.machine("drive", "spice")
 
 
 FLOAT32_ROUNDING = 2.0**-23

@@ -89,6 +89,7 @@ import numpy as np
 from PySpice.Spice.Netlist import Circuit
 
 from drive import parts
+from drive.circuit import board
 from drive.circuit import deck as circuit
 from drive.circuit import guard as deckguard
 from drive.levels import reduced
@@ -178,11 +179,11 @@ class Tables:
 
 def output_capacitance_F(scene: Scene) -> float:
     """C1 plus the output node's parasitic capacitance [F] (the reduced model's estimate,
-    :data:`drive.levels.reduced.OUT_PARASITIC_F`)."""
+    :data:`drive.levels.board.OUT_PARASITIC_F`)."""
     c1 = circuit.channel_parameters(scene).get("c1")
     if c1 is None:
         c1 = parts.subckt_defaults("channel.lib", "flyback_channel")["c1"]
-    return float(c1) + reduced.OUT_PARASITIC_F
+    return float(c1) + board.OUT_PARASITIC_F
 
 
 def mean_output_V(

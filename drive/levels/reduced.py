@@ -74,7 +74,10 @@ import scipy.linalg
 
 from drive import io, parts
 from drive.analysis import metrics as analysis
+from drive.analysis import result as result_mod
+from drive.analysis import stroke
 from drive.analysis.metrics import CycleMetrics, Waveforms
+from drive.circuit import board
 from drive.circuit import deck as circuit
 from drive.circuit import guard as deckguard
 from drive.dea import dynamics
@@ -162,12 +165,6 @@ Q2_VDS_GRID_V = (
 current of the BSS127S-7 model collapses within the first 10 mV, then every 20-25 V."""
 
 # Modelling estimates ----------------------------------------------------------------------
-OUT_PARASITIC_F = 3.5e-12
-"""Capacitance of the output node besides C1 [F] (estimate from the models at ~220 V: Q2's
-Cgd floor 2 pF, its body-diode junction 0.3 pF and D1's junction 1.3 pF; uncertainty
-±1.5 pF, it varies with the voltage). It adds to C1 in the jump of V_out per pulse charge
-and in the output time constant."""
-
 DISCHARGE_SAMPLES = 240
 """Samples of the discharge window in the waveforms [1]."""
 
@@ -372,47 +369,8 @@ def cache_dir() -> Path:
     return Path(base) / "drive-sim" / "reduced"
 
 
-def _channel_params(scene: Scene) -> dict[str, float]:
-    """The ``flyback_channel`` parameters of the scene (defaults of channel.lib, with the
-    scene's overrides), as :func:`drive.circuit.deck.build_circuit` passes them."""
-    params = parts.subckt_defaults("channel.lib", "flyback_channel")
-    params.update(circuit.channel_parameters(scene))
-    return params
-
-
-def _supply_params() -> dict[str, float]:
-    return parts.subckt_defaults("lpc1102.lib", "mcu_supply_regulated")
-
-
-def gate_supply_V(scene: Scene, rail_V: float) -> float:
-    """The MCU supply (the gate drivers' high level) at a rail voltage [V], as
-    ``lpc1102.lib`` computes it: the regulator's output with its dropout, or the cell."""
-    if scene.mcu.supply == "cell":
-        return rail_V
-    dropout = _supply_params()["dropout"]
-    return min(scene.mcu.regulator_voltage_V, max(rail_V - dropout, 0.0))
-
-
-def _pin_current_A(scene: Scene, vdd_V: float) -> float:
-    """DC current of one gate pin held high into its gate resistors [A]."""
-    p = _channel_params(scene)
-    return vdd_V / (p["rout"] + p["rgser"] + p["rgpd"])
-
-
-def rail_idle_V(scene: Scene, discharging: bool) -> float:
-    """Rail voltage with no flyback draw [V]: the EMF less the MCU's own current and, in
-    the discharge window, the Q2 pin's current into its gate resistors."""
-    cell = scene.cell
-    v = cell.open_circuit_voltage_V - cell.internal_resistance_ohm * scene.mcu.supply_current_A
-    if discharging:
-        for _ in range(3):
-            i = scene.mcu.supply_current_A + _pin_current_A(scene, gate_supply_V(scene, v))
-            v = cell.open_circuit_voltage_V - cell.internal_resistance_ohm * i
-    return v
-
-
 def _rails(scene: Scene) -> tuple[float, float, float]:
-    top = rail_idle_V(scene, discharging=False)
+    top = board.rail_idle_V(scene, discharging=False)
     span = scene.cell.internal_resistance_ohm * RAIL_SPAN_CURRENT_A
     return (top - span, top - 0.5 * span, top)
 
@@ -460,7 +418,7 @@ def _pulse_deck(
     rails = _rails(scene)
     edge = circuit.EDGE_TIME_S
     offset = circuit.PWM_OFFSET_S
-    params = _channel_params(scene)
+    params = board.channel_params(scene)
     keep: tuple[str, ...] = ("rout", "rgser", "rgpd", "r_dea", "c_dea", "rleak", "q1_vto")
     keep += ("q2_vto", "q2_ksub", "lp", "llk", "cw", "c1", "rp", "rs")
     plist = " ".join(f"{k}={params[k]:.9g}" for k in keep)
@@ -473,7 +431,7 @@ def _pulse_deck(
     ]
     for r, v in enumerate(rails):
         lines.append(f"Vbus{r} vbus{r} 0 {v:.9g}")
-        lines.append(f"Vdd{r} vdd{r} 0 {gate_supply_V(scene, v):.9g}")
+        lines.append(f"Vdd{r} vdd{r} 0 {board.gate_supply_V(scene, v):.9g}")
     fractions = (*ON_TIME_FRACTIONS, 1.0)
     for f in fractions:
         width = max(f * ch.on_time_s - edge, edge)
@@ -524,8 +482,8 @@ def _pulse_deck(
 def _dc_deck(scene: Scene) -> tuple[str, float]:
     """The operating-point deck of Q2 (on at the discharge gate drive, and off) and of D1's
     reverse leakage, one instance per drain voltage."""
-    p = _channel_params(scene)
-    vdd = gate_supply_V(scene, rail_idle_V(scene, discharging=True))
+    p = board.channel_params(scene)
+    vdd = board.gate_supply_V(scene, board.rail_idle_V(scene, discharging=True))
     lines = [
         "* drive-sim reduced model: Q2 and D1 DC characterisation",
         _libraries("q2", "d1", "mcu"),
@@ -838,7 +796,7 @@ class _Linear:
     """Exact stepping of (V_out, V_C, V_sn) with no pulse and Q2 off, and of the rail."""
 
     def __init__(self, scene: Scene, chz: Characterisation, c_out: float) -> None:
-        p = _channel_params(scene)
+        p = board.channel_params(scene)
         r = p["r_dea"]
         c = p["c_dea"]
         g_off = self.off_conductance(scene, chz)
@@ -936,10 +894,10 @@ class _Channel:
         self.scene = scene
         self.ch = ch
         self.chz = chz
-        p = _channel_params(scene)
+        p = board.channel_params(scene)
         p["tsense"] = ch.charge.sense_delay_s
         self.params = p
-        self.c_out = p["c1"] + OUT_PARASITIC_F
+        self.c_out = p["c1"] + board.OUT_PARASITIC_F
         self.lin = _Linear(scene, chz, self.c_out)
         self.lin.a[2, 0] = 1 / ch.charge.sense_delay_s
         self.lin.a[2, 2] = -1 / ch.charge.sense_delay_s
@@ -949,8 +907,8 @@ class _Channel:
         self.v_emf = cell.open_circuit_voltage_V
         self.r_int = cell.internal_resistance_ohm
         self.c_bus = cell.bus_capacitance_F
-        self.v_idle_charge = rail_idle_V(scene, discharging=False)
-        self.v_idle_dis = rail_idle_V(scene, discharging=True)
+        self.v_idle_charge = board.rail_idle_V(scene, discharging=False)
+        self.v_idle_dis = board.rail_idle_V(scene, discharging=True)
         self._discharge_table()
         self._slot_maps()
 
@@ -1614,7 +1572,7 @@ def _waveforms(scene: Scene, run: _Run) -> Waveforms:
         }
     else:
         t = np.unique(np.concatenate([np.asarray(run.samples[k]["t"]) for k in ids]))
-        idle = rail_idle_V(scene, discharging=False)
+        idle = board.rail_idle_V(scene, discharging=False)
         vbus = np.full(t.shape, idle)
         signals = {}
         for k in ids:
@@ -1649,52 +1607,6 @@ def describe(scene: Scene) -> str:
     return "\n".join(lines) + "\n"
 
 
-_STROKE_MEMO_KEPT = 32
-"""Entries kept by each of the memos of :func:`_strokes` [1]."""
-
-_DEA_PARAMETERS: dict[Scene, Any] = {}
-_REFERENCE_STROKES: dict[tuple[Any, ...], float] = {}
-
-
-def _remember(memo: dict[Any, Any], key: Any, value: Any) -> Any:
-    with _LOCK:
-        memo[key] = value
-        while len(memo) > _STROKE_MEMO_KEPT:
-            del memo[next(iter(memo))]
-    return value
-
-
-def _strokes(
-    scene: Scene, quality_factor: float, time_s: np.ndarray, v_c: np.ndarray, start_s: float
-) -> tuple[float, float]:
-    """Peak-to-peak stroke of the cycle from ``start_s`` and of the reference drive [m].
-
-    The TS-DEA parameters of a scene and its reference stroke depend on the scene alone, so
-    they are remembered (they cost ~0.2 ms a run, when the rest of a run costs ~2 ms); only
-    V_C is cut to the cycle (the same samples as the window of the whole waveform).
-    """
-    from drive import simulation as pipeline
-
-    params = _DEA_PARAMETERS.get(scene)
-    if params is None:
-        params = _remember(_DEA_PARAMETERS, scene, pipeline.dea_parameters(scene))
-    vmax = max(1.5 * scene.target_voltage_V, float(v_c.max()) * 1.01)
-    osc = dynamics.oscillator(params, quality_factor=quality_factor, max_voltage_V=vmax)
-    w = Waveforms(time_s, {"vc": v_c}).window(start_s, start_s + scene.period_s)
-    stroke = osc.steady_stroke(w.time_s, w["vc"], scene.actuation_frequency_Hz)
-    key = (params, quality_factor, vmax, scene.target_voltage_V, scene.actuation_frequency_Hz)
-    reference = _REFERENCE_STROKES.get(key)
-    if reference is None:
-        reference = _remember(
-            _REFERENCE_STROKES,
-            key,
-            dynamics.reference_stroke(
-                params, osc, scene.target_voltage_V, scene.actuation_frequency_Hz
-            ),
-        )
-    return stroke, reference
-
-
 def simulate(
     scene: Scene,
     *,
@@ -1703,7 +1615,7 @@ def simulate(
     initial_V: dict[str, float] | None = None,
 ) -> Any:
     """Run a scene with the reduced model until its duration is met; a
-    :class:`drive.simulation.Result` comparable with the full run's.
+    :class:`drive.analysis.result.Result` comparable with the full run's.
 
     Parameters
     ----------
@@ -1720,15 +1632,13 @@ def simulate(
 
     Returns
     -------
-    drive.simulation.Result
+    drive.analysis.result.Result
         ``attempts[-1]`` is the reduced run (``wall_s`` its Python time, ``accepted_points``
         its PWM slots and jumps, ``ngspice_version`` ``"reduced model"``); when the
         characterisation ran in this call (not from the cache), an attempt of 0 cycles,
         preset ``"characterisation"``, ``warm_up`` true, carries its ngspice cost before it.
         ``wall_s`` of the result is the reduced run's alone. No stress checks.
     """
-    from drive import simulation as pipeline
-
     dynamics.check_quality_factor(quality_factor)
     run = _run(scene, progress, initial_V)
     post = time.perf_counter()
@@ -1736,10 +1646,10 @@ def simulate(
     channels = []
     for ch in scene.active_channels:
         metrics = run.metrics[ch.id]
-        result = pipeline.ChannelResult(ch.id, metrics, scene.target_voltage_V)
+        result = result_mod.ChannelResult(ch.id, metrics, scene.target_voltage_V)
         result.warm = initial_V is not None
         if scene.outputs.stroke:
-            result.stroke_pp_m, result.reference_stroke_pp_m = _strokes(
+            result.stroke_pp_m, result.reference_stroke_pp_m = stroke.strokes(
                 scene, quality_factor, wave.time_s, wave[f"v(vc{ch.id})"], metrics[-1].start_s
             )
         channels.append(result)
@@ -1751,7 +1661,7 @@ def simulate(
     attempts = []
     if run.characterised_now:
         attempts.append(
-            pipeline.Attempt(
+            result_mod.Attempt(
                 0,
                 engine.RunStats(wall_s=run.characterisation_s, ngspice_version="characterisation"),
                 None,
@@ -1762,7 +1672,7 @@ def simulate(
         )
     steps = sum(m.steps for m in run.channels.values())
     attempts.append(
-        pipeline.Attempt(
+        result_mod.Attempt(
             n_cycles,
             engine.RunStats(wall_s=wall, accepted_points=steps, ngspice_version="reduced model"),
             run.change,
@@ -1772,7 +1682,7 @@ def simulate(
         )
     )
     vbus = wave["v(vbus)"]
-    return pipeline.Result(
+    return result_mod.Result(
         scene=scene,
         channels=channels,
         attempts=attempts,

@@ -16,7 +16,7 @@ import numpy as np
 from drive.dea.params import PAPER_MEASURED, PAPER_VOLTAGE_V
 
 if TYPE_CHECKING:
-    from drive.simulation import Result
+    from drive.analysis.result import Result
 
 
 def _png(fig: plt.Figure) -> bytes:
@@ -166,8 +166,8 @@ def switching_png(result: Result) -> bytes:
 
 def stroke_png(result: Result) -> bytes:
     """Displacement in periodic steady state against the reference drive."""
+    from drive.analysis.stroke import dea_parameters
     from drive.dea import dynamics
-    from drive.simulation import dea_parameters
 
     wave = result.waveforms
     assert wave is not None, "the result holds no waveforms"

@@ -15,7 +15,7 @@ from drive.circuit import guard as deckguard
 from drive.report import plots
 
 if TYPE_CHECKING:
-    from drive.simulation import Result
+    from drive.analysis.result import Result
 
 WAVEFORM_RATE_HZ = 200e3
 """Sample rate of the resampled waveforms kept in ``waveforms.npz`` [Hz]: enough
@@ -201,8 +201,10 @@ def _resampled(result: Result) -> dict[str, np.ndarray]:
     return out
 
 
-def write_report(result: Result, folder: Path) -> Path:
-    """Write the whole report folder atomically; returns the folder."""
+def write_report(result: Result, folder: str | Path) -> Path:
+    """Write the whole report folder atomically (``summary.md``, plots, ``result.json``, the
+    deck); returns the folder."""
+    folder = Path(folder)
     scene = result.scene
     pngs: dict[str, bytes] = {}
     if scene.outputs.plots and result.waveforms is not None:

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from drive import io as dio
+from drive import provenance
 from drive.analysis import validity
 from drive.studies.stress import (
     AGREEMENT_TOLERANCE,
@@ -194,9 +195,8 @@ def _same(a: Any, b: Any) -> bool:
 
 def machine() -> dict[str, str]:
     """What the study ran on (uncommitted changes count in drive/ and spice/ only)."""
-    from drive.studies import bench
 
-    return bench.machine("drive", "spice")
+    return provenance.machine("drive", "spice")
 
 
 def write(out: Path, study: Study) -> None:

@@ -26,9 +26,6 @@ import concurrent.futures as cf
 import dataclasses
 import json
 import math
-import os
-import platform
-import subprocess
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -36,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from drive import io as dio
+from drive import provenance
 from drive.circuit import deck as circuit
 from drive.errors import DriveError
 from drive.scene import model as scene_mod
@@ -853,20 +851,6 @@ def results_csv(rows: list[dict[str, Any]]) -> str:
     return dio.csv_text(rows, COLUMNS)
 
 
-def _git(*args: str) -> str:
-    """Output of a git command in the package's folder ("" without git)."""
-    try:
-        return subprocess.run(
-            ["git", *args],
-            capture_output=True,
-            text=True,
-            check=False,
-            cwd=Path(__file__).resolve().parent,
-        ).stdout.strip()
-    except OSError:
-        return ""
-
-
 def _first_runs(rows: list[dict[str, Any]]) -> str:
     """The sentence on the reduced model's first runs (``first_run_s``) against accurate."""
     pairs = []
@@ -888,34 +872,6 @@ def _first_runs(rows: list[dict[str, Any]]) -> str:
         f"{worst[0]:.0f}x faster than `accurate` at worst ({worst[1]}, "
         f"{worst[2] * 1e3:.1f} ms), median {middle[0]:.0f}x."
     )
-
-
-def machine(*paths: str) -> dict[str, str]:
-    """What a study ran on: the commit (marked when tracked files under ``paths``, or
-    anywhere without them, have uncommitted changes), versions, CPU and date."""
-    from drive import __version__
-    from drive.engine import ngspice as engine
-
-    commit = _git("rev-parse", "--short", "HEAD")
-    dirty = _git("status", "--porcelain", "-uno", *(("--", *paths) if paths else ()))
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "commit": (commit or "unknown") + (" (with uncommitted changes)" if dirty else ""),
-        "tool_version": __version__,
-        "ngspice": engine.ngspice_version(),
-        "python": platform.python_version(),
-        "cpu": cpu,
-        "cores": str(os.cpu_count()),
-        "os": platform.platform(),
-        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-    }
 
 
 def ladder_json(rung_list: list[dict[str, Any]], info: dict[str, str], quick: bool) -> str:
@@ -951,7 +907,7 @@ def run_bench(
     scenes, cases = plan(quick)
     progress(f"bench: {len(cases)} runs on {len(scenes)} scenes, {jobs} at once")
     start = time.perf_counter()
-    info = machine()  # the commit the runs are made of, taken before they start
+    info = provenance.machine()  # the commit the runs are made of, taken before they start
     calibration = calibrate(scenes, jobs, progress)
     # the skip and scaling cases' scenes too (another PWM frequency is another table), so no
     # timed run builds tables in its warm start; their cost is not reported

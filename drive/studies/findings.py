@@ -28,6 +28,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from drive import provenance
 from drive.analysis.verdict import Q2_VTO_OFFSET_V
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
@@ -106,7 +107,7 @@ def run(
     """Run the grid, the subthreshold points and the spot checks (see the module)."""
     import time
 
-    from drive.studies import bench, study
+    from drive.studies import study
 
     start = time.perf_counter()
     thresholds = QUICK_THRESHOLDS_V if quick else THRESHOLDS_V
@@ -152,7 +153,7 @@ def run(
         thresholds_V=tuple(thresholds),
         cells_V=tuple(cells),
         wall_s=time.perf_counter() - start,
-        info=bench.machine(),
+        info=provenance.machine(),
     )
 
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
-import functools
 import hashlib
 import json
 import math
@@ -27,7 +26,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from drive import __version__
+from drive import provenance
 from drive.errors import DriveError, InputError
 from drive.scene.model import Scene
 from drive.studies import pool as workers
@@ -102,49 +101,6 @@ DEFAULT_CACHE: Any = object()
 """Marker of :func:`run_scenes`'s default ``cache_dir`` (:func:`default_cache_dir`)."""
 
 
-def _tree_digest(root: Path, patterns: Sequence[str], skip: Sequence[str] = ()) -> str:
-    digest = hashlib.sha256()
-    files = sorted({p for pattern in patterns for p in root.rglob(pattern) if p.is_file()})
-    for path in files:
-        if "__pycache__" in path.parts or any(path.name.endswith(s) for s in skip):
-            continue
-        digest.update(path.relative_to(root).as_posix().encode() + b"\0")
-        digest.update(path.read_bytes() + b"\0")
-    return digest.hexdigest()
-
-
-@functools.lru_cache(maxsize=1)
-def model_digest() -> str:
-    """Hash of every file under ``spice/`` (the device models and the channel): a change of
-    a model invalidates every cached point."""
-    from drive.parts import SPICE_DIR
-
-    return _tree_digest(SPICE_DIR, ["*"])
-
-
-@functools.lru_cache(maxsize=1)
-def code_digest() -> str:
-    """Hash of the tool: its version and the content of the package's Python files and
-    data (the ladder, the shipped reduced-model tables). A version number alone would not
-    change when the code does; this does, for every change that could move a number."""
-    package = Path(__file__).resolve().parents[1]
-    # the golden cases and their gold (drive-sim check) change no figure of a point
-    tree = _tree_digest(package, ["*.py", "*.json", "*.toml"], skip=(".gold.json", ".check.toml"))
-    return hashlib.sha256(f"{__version__}\n{tree}".encode()).hexdigest()
-
-
-@functools.lru_cache(maxsize=1)
-def engine_version() -> str:
-    """The ngspice version the points run on ("none" without ngspice): an upgrade can move
-    a figure, so it is part of every key."""
-    from drive.engine import ngspice as engine
-
-    try:
-        return engine.ngspice_version()
-    except DriveError:
-        return "none"
-
-
 def resolve(scene: Scene, *, keep_preset: bool = False) -> Scene:
     """The scene with ``fidelity = "auto"`` resolved to the level and preset that will run
     (:func:`drive.levels.ladder.choose`); other scenes as they are."""
@@ -161,8 +117,8 @@ def resolve(scene: Scene, *, keep_preset: bool = False) -> Scene:
 def point_key(scene: Scene, quality_factor: float) -> str:
     """The cache key of a point [hex]: a SHA-256 of the resolved scene (every field but its
     ``name`` and ``description``, which no figure depends on), the fidelity and preset that
-    run, the stroke's quality factor, the cache format, the tool (:func:`code_digest`), the
-    device models (:func:`model_digest`) and the ngspice version (:func:`engine_version`).
+    run, the stroke's quality factor, the cache format, the tool (:func:`drive.provenance.code_digest`), the
+    device models (:func:`drive.provenance.model_digest`) and the ngspice version (:func:`drive.provenance.engine_version`).
 
     ``scene`` must be resolved already (:func:`resolve`)."""
     data = dataclasses.asdict(scene)
@@ -173,9 +129,9 @@ def point_key(scene: Scene, quality_factor: float) -> str:
             "format": CACHE_FORMAT,
             "scene": data,
             "quality_factor": quality_factor,
-            "tool": code_digest(),
-            "models": model_digest(),
-            "ngspice": engine_version(),
+            "tool": provenance.code_digest(),
+            "models": provenance.model_digest(),
+            "ngspice": provenance.engine_version(),
         },
         sort_keys=True,
         allow_nan=True,
@@ -762,7 +718,7 @@ class Study:
     settings: dict[str, Any]
     wall_s: float
     info: dict[str, str] = dataclasses.field(default_factory=dict)
-    """Where it ran (commit, versions, CPU: :func:`drive.studies.bench.machine`)."""
+    """Where it ran (commit, versions, CPU: :func:`drive.provenance.machine`)."""
 
     @property
     def cache_hits(self) -> int:
@@ -973,9 +929,8 @@ def _run_study(
     """Run a sweep's or a Monte Carlo's scenes and make its :class:`Study`: the machine
     taken before the points run, the settings the kind's own (``own_settings``) then those
     every study records; ``start`` the study's :func:`time.perf_counter` at its start."""
-    from drive.studies import bench
 
-    info = bench.machine("drive", "spice")
+    info = provenance.machine("drive", "spice")
     rows = run_scenes(
         scenes,
         jobs=jobs,

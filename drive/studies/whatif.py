@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from drive import provenance
 from drive.dea import geometry as geo
 from drive.dea.dynamics import QUALITY_FACTOR
 from drive.dea.geometry import Geometry, ScaleBy, TensionerScaling
@@ -629,13 +630,12 @@ def run(
         The default runner's result cache (default :func:`drive.studies.study.default_cache_dir`;
         None: no cache).
     """
-    from drive.studies import bench
 
     say = progress or (lambda _m: None)
     start = time.perf_counter()
     # the commit and machine the points are made of, taken before they run; a runner given
     # by the caller (a test's fake) runs no ngspice, so none is asked for its version
-    info = bench.machine("drive", "spice") if runner is None else {"runner": repr(runner)}
+    info = provenance.machine("drive", "spice") if runner is None else {"runner": repr(runner)}
     points = plan(spec)
     run_scenes = runner or study_runner(
         jobs=jobs, cache_dir=cache_dir, progress=progress, quality_factor=spec.quality_factor

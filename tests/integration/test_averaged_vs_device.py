@@ -20,10 +20,11 @@ import numpy as np
 import pytest
 
 from drive.analysis.metrics import integrate
+from drive.analysis.result import Result
 from drive.engine import ngspice as engine
 from drive.levels import averaged, reduced
 from drive.scene.model import Scene
-from drive.simulation import Result, Simulation
+from drive.simulation import Simulation
 from drive.studies import bench
 
 pytestmark = pytest.mark.ngspice

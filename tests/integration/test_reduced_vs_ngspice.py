@@ -13,9 +13,10 @@ from pathlib import Path
 
 import pytest
 
+from drive.analysis.result import Result
 from drive.levels import reduced
 from drive.scene import model as scene
-from drive.simulation import Result, Simulation
+from drive.simulation import Simulation
 
 pytestmark = pytest.mark.ngspice
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from drive import simulation as pipeline
+from drive.analysis import stroke
 from drive.dea import dynamics, statics
 from drive.dea import geometry as geo
 from drive.dea.params import PAPER, PAPER_CALIBRATION, VACUUM_PERMITTIVITY_F_PER_M
@@ -284,7 +284,7 @@ def test_scene_geometry_sets_the_load_and_the_mechanics() -> None:
     d = geo.derive(geo.scaled(G, 0.5))
     assert sc.load.capacitance_F == pytest.approx(d.capacitance_F, rel=1e-12)
     assert sc.load.resistance_ohm == pytest.approx(d.electrode_resistance_ohm, rel=1e-12)
-    params = pipeline.dea_parameters(sc)
+    params = stroke.dea_parameters(sc)
     assert params.layer_length_x_m == pytest.approx(8e-3)
     assert statics.natural_frequency(params) == pytest.approx(d.natural_frequency_Hz, rel=1e-12)
 

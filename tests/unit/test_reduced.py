@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from drive.circuit import board
 from drive.levels import reduced
 from drive.report import run as report
 from drive.scene import model as scene
@@ -405,7 +406,7 @@ def test_simulate_returns_a_comparable_result(
     assert result.channels[0].stress == []
     assert result.channels[0].stroke_pp_m is not None and result.channels[0].stroke_pp_m > 0
     # the rail sags below the idle voltage while charging and the cell current is positive
-    assert result.vbus_min_V < reduced.rail_idle_V(short, discharging=False)
+    assert result.vbus_min_V < board.rail_idle_V(short, discharging=False)
     assert float(wave["i(vcs)"].min()) > 0
     state = reduced.periodic_state(short)
     assert set(state) == {"vc1", "out1", "x1.sn"}

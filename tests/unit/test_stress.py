@@ -17,6 +17,7 @@ from drive import parts
 from drive import simulation as pipeline
 from drive.analysis import guards, validity
 from drive.analysis import metrics as analysis
+from drive.analysis import result as result_mod
 from drive.analysis.metrics import CycleMetrics, StressCheck, Waveforms
 from drive.circuit import deck as circuit
 from drive.cli import main
@@ -48,10 +49,10 @@ def result(
     checks: list[StressCheck] | None = None,
     wave: Waveforms | None = None,
     flags: list[guards.Flag] | None = None,
-) -> pipeline.Result:
+) -> result_mod.Result:
     sc = stress.scene_for(point or stress.Point(()))
-    ch = pipeline.ChannelResult(1, [cycle()], 220.0, stress=checks or [], audit=audit_)
-    return pipeline.Result(
+    ch = result_mod.ChannelResult(1, [cycle()], 220.0, stress=checks or [], audit=audit_)
+    return result_mod.Result(
         scene=sc,
         channels=[ch],
         attempts=[],
@@ -301,12 +302,12 @@ class FakeSimulation:
     def __init__(self, scene: Any, *, timeout_s: float = 0.0, **_: Any) -> None:
         self.scene = scene
 
-    def run(self) -> pipeline.Result:
+    def run(self) -> result_mod.Result:
         FakeSimulation.runs.append(self.scene.preset)
         what = FakeSimulation.script[self.scene.preset]
         if isinstance(what, BaseException):
             raise what
-        out: pipeline.Result = what(self.scene)
+        out: result_mod.Result = what(self.scene)
         return out
 
 
@@ -319,7 +320,7 @@ def play(
 
 
 def made(audit_: analysis.Audit, checks: list[StressCheck] | None = None) -> Any:
-    def build(sc: Any) -> pipeline.Result:
+    def build(sc: Any) -> result_mod.Result:
         r = result(audit_=audit_, checks=checks)
         return dataclasses.replace(r, scene=sc)
 

@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from drive import provenance
+from drive.analysis import result as result_mod
 from drive.cli import main
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
@@ -106,16 +108,16 @@ def test_the_key_follows_the_device_models_and_the_code(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
     key = study.point_key(BASE, 5.0)
-    monkeypatch.setattr(study, "model_digest", lambda: "another model")
+    monkeypatch.setattr(provenance, "model_digest", lambda: "another model")
     assert study.point_key(BASE, 5.0) != key
     monkeypatch.undo()
-    monkeypatch.setattr(study, "code_digest", lambda: "another version")
+    monkeypatch.setattr(provenance, "code_digest", lambda: "another version")
     assert study.point_key(BASE, 5.0) != key
     # the digest reads the files' content
     (tmp_path / "a.lib").write_text(".model x d is=1e-14\n")
-    first = study._tree_digest(tmp_path, ["*"])
+    first = provenance.tree_digest(tmp_path, ["*"])
     (tmp_path / "a.lib").write_text(".model x d is=2e-14\n")
-    assert study._tree_digest(tmp_path, ["*"]) != first
+    assert provenance.tree_digest(tmp_path, ["*"]) != first
 
 
 def test_auto_is_resolved_before_the_key() -> None:
@@ -454,20 +456,19 @@ class _FakeSimulation:
         self.scene = scene
 
     def run(self) -> Any:
-        from drive import simulation as pipeline
         from drive.analysis import guards
         from drive.analysis import metrics as analysis
 
         if self.fail is not None:
             raise self.fail
 
-        def channel(k: int, peak: float, low: float) -> pipeline.ChannelResult:
+        def channel(k: int, peak: float, low: float) -> result_mod.ChannelResult:
             cycle = analysis.CycleMetrics(0, 0.0, low, peak, low, 1e-3, 4e-5, 1e-5, 3.6)
-            ch = pipeline.ChannelResult(k, [cycle, cycle], 220.0, 80e-6, 400e-6)
+            ch = result_mod.ChannelResult(k, [cycle, cycle], 220.0, 80e-6, 400e-6)
             ch.warm = True
             return ch
 
-        result = pipeline.Result(
+        result = result_mod.Result(
             scene=dataclasses.replace(self.scene, fidelity="reduced"),
             channels=[channel(1, 209.0, 22.0), channel(3, 198.0, 0.0)],
             attempts=[],

@@ -9,7 +9,7 @@ import math
 import pytest
 
 from drive import parts
-from drive import simulation as pipeline
+from drive.analysis import result as result_mod
 from drive.analysis import verdict
 from drive.analysis.metrics import CycleMetrics, StressCheck
 from drive.scene import model as scene_mod
@@ -25,7 +25,7 @@ def outcome(
     stress: list[StressCheck] | None = None,
     cell_V: float | None = None,
     q2_vto_V: float | None = None,
-) -> tuple[pipeline.Result, pipeline.ChannelResult]:
+) -> tuple[result_mod.Result, result_mod.ChannelResult]:
     sc = scene_mod.resolve(scene)
     if cell_V is not None:
         sc = dataclasses.replace(
@@ -35,7 +35,7 @@ def outcome(
         sc = dataclasses.replace(sc, parts=dataclasses.replace(sc.parts, q2_vto_V=q2_vto_V))
     cyc = CycleMetrics(0, 0.0, min_V, peak_V, min_V, 1e-3, 50e-6, 40e-6, rail_V)
     ref = 490e-6
-    ch = pipeline.ChannelResult(
+    ch = result_mod.ChannelResult(
         1,
         [cyc],
         sc.target_voltage_V,
@@ -43,7 +43,7 @@ def outcome(
         reference_stroke_pp_m=None if stroke_ratio is None else ref,
         stress=stress or [],
     )
-    result = pipeline.Result(sc, [ch], [], True, 1e-4, rail_V, 3.7, 1.0, "")
+    result = result_mod.Result(sc, [ch], [], True, 1e-4, rail_V, 3.7, 1.0, "")
     return result, ch
 
 

@@ -384,7 +384,7 @@ def test_cli_runs_the_study_and_writes_the_report(
 ) -> None:
     monkeypatch.setattr(whatif, "study_runner", lambda **_kw: Fake(_peaked))
     # no ngspice in unit tests: the machine's details without asking ngspice its version
-    monkeypatch.setattr("drive.studies.bench.machine", lambda *_a: {"commit": "test"})
+    monkeypatch.setattr("drive.provenance.machine", lambda *_a: {"commit": "test"})
     # the plots are tested once, above; here a stand-in keeps the test short
     monkeypatch.setattr(whatif_report, "plots", lambda _s: {"overview.png": b"png"})
     out = tmp_path / "out"
