@@ -29,6 +29,7 @@ from drive.dea import dynamics
 from drive.engine import ngspice as engine
 from drive.engine import recovery
 from drive.errors import InputError
+from drive.levels import averaged
 from drive.scene.model import Scene
 
 Progress = Callable[[str], None]
@@ -98,9 +99,9 @@ class Simulation:
         """``fidelity = "auto"`` keeps ``scene.preset`` (the user named it) instead of
         choosing one."""
         self.deck_options = deck_options or {}
+        """Keyword switches of :func:`drive.circuit.deck.build_deck` (the bench undoes skips)."""
         self._recovery: recovery.Recovered | None = None
         """How the last ngspice run got its answer (set by :meth:`_run_once`)."""
-        """Keyword switches of :func:`drive.circuit.deck.build_deck` (the bench undoes skips)."""
 
     def _run_once(
         self,
@@ -114,7 +115,12 @@ class Simulation:
         preset = self.preset if main and self.preset is not None else None
         options = self.deck_options if main else {}
         self._check_size(scene, cycles, preset)
-        deck = circuit.build_deck(scene, cycles, preset, initial_V=initial_V, **options)
+        if scene.fidelity == "averaged":
+            if options:
+                raise ValueError("the averaged level has no skips to undo")
+            deck = averaged.build_deck(scene, cycles, preset, initial_V)
+        else:
+            deck = circuit.build_deck(scene, cycles, preset, initial_V=initial_V, **options)
         shown = preset.name if preset is not None else scene.preset
         simulated = circuit.stop_time(scene, cycles)
         start_from = "from a warm state" if initial_V else "from rest"

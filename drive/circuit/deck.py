@@ -515,14 +515,10 @@ def build_deck(
     (switches held off), ``mcu_clock`` adds the MCU's 50 MHz core clock as a source (what
     simulating the MCU as a clocked device would cost at the least: its breakpoints).
 
-    At ``fidelity = "averaged"`` the deck is :func:`drive.levels.averaged.build_deck`'s (the
-    keyword switches do not apply there and must be left off)."""
+    Not for ``fidelity = "averaged"``, whose deck is :func:`drive.circuit.averaged.build_deck`'s
+    (:func:`drive.levels.averaged.build_deck` writes it with its tables)."""
     if scene.fidelity == "averaged":
-        if save_all or idle_channels or mcu_clock:
-            raise ValueError("the averaged level has no skips to undo")
-        from drive.levels import averaged
-
-        return averaged.build_deck(scene, cycles, preset, initial_V)
+        raise ValueError("the averaged level's deck is drive.circuit.averaged.build_deck's")
     circuit = build_circuit(scene, cycles, idle_channels=idle_channels, mcu_clock=mcu_clock)
     body = str(circuit).splitlines()
     title, elements = body[0], body[1:]

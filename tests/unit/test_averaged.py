@@ -9,6 +9,7 @@ import re
 import numpy as np
 import pytest
 
+from drive.circuit import averaged as deck_averaged
 from drive.circuit import deck as circuit
 from drive.errors import InputError
 from drive.levels import averaged, reduced
@@ -20,7 +21,7 @@ def demo(**changes: object) -> scene.Scene:
     return dataclasses.replace(base, fidelity="averaged", **changes)  # type: ignore[arg-type]
 
 
-def demo_tables() -> tuple[scene.Scene, averaged.Tables, reduced.Characterisation]:
+def demo_tables() -> tuple[scene.Scene, deck_averaged.Tables, reduced.Characterisation]:
     sc = demo()
     ch = sc.active_channels[0]
     chz = reduced.characterise(sc, ch)
@@ -29,7 +30,7 @@ def demo_tables() -> tuple[scene.Scene, averaged.Tables, reduced.Characterisatio
 
 def test_the_deck_has_the_averaged_sources_and_no_switching_parts() -> None:
     sc = demo()
-    deck = circuit.build_deck(sc, 1, initial_V={"vc1": 191.0, "out1": 187.6, "x1.sn": 187.6})
+    deck = averaged.build_deck(sc, 1, initial_V={"vc1": 191.0, "out1": 187.6, "x1.sn": 187.6})
     assert deck.rstrip().endswith(".end") and ".include" not in deck
     for element in ("Bd ", "Bs ", "Bqi ", "Bqf ", "Bri ", "Brf ", "Bout gnd out I", "Bq2 "):
         assert f"\n{element}" in deck, element
@@ -57,12 +58,14 @@ def test_the_deck_has_the_averaged_sources_and_no_switching_parts() -> None:
 def test_presets_cap_the_step_at_a_fraction_of_the_actuation_period() -> None:
     for name, cap in (("reference", 1 / 2000), ("accurate", 1 / 500), ("fast", 1 / 200)):
         sc = demo(preset=name)
-        tran = next(ln for ln in circuit.build_deck(sc, 2).splitlines() if ln.startswith(".tran"))
+        tran = next(ln for ln in averaged.build_deck(sc, 2).splitlines() if ln.startswith(".tran"))
         _, tstep, tstop, _, tmax = tran.split()
         assert float(tmax) == pytest.approx(sc.period_s * cap, rel=1e-5)
         assert float(tstep) <= float(tmax)
         assert float(tstop) == pytest.approx(2 * sc.period_s, rel=1e-8)
-    options = next(ln for ln in circuit.build_deck(demo(), 1).splitlines() if ln.startswith(".opt"))
+    options = next(
+        ln for ln in averaged.build_deck(demo(), 1).splitlines() if ln.startswith(".opt")
+    )
     assert "reltol=0.001" in options and "method=gear" in options
 
 
@@ -138,7 +141,7 @@ def test_slot_charge_mixes_isolated_and_follow_pulses() -> None:
     assert averaged.slot_charge_C(0.5, iso, fol) == pytest.approx(0.5 * iso)
     assert averaged.slot_charge_C(0.75, iso, fol) == pytest.approx(0.75 * iso + 0.5 * 0.3e-9)
     # and the deck's source is the same mix, smoothed at d = 1/2
-    deck = circuit.build_deck(demo(), 1)
+    deck = averaged.build_deck(demo(), 1)
     assert "Bs s gnd V = 0.5 * ((2 * V(d) - 1) + sqrt((2 * V(d) - 1) ^ 2 + 0.0004)) - " in deck
     source = "Bout gnd out I = 0.00025 * (V(d) * V(qi) + V(s) * (V(qf) - V(qi)))"
     assert f"\n{source}\n" in deck
@@ -157,7 +160,7 @@ def test_burst_channels_fire_every_slot_of_their_window() -> None:
             *sc.channels[1:],
         ),
     )
-    deck = circuit.build_deck(burst, 1)
+    deck = averaged.build_deck(burst, 1)
     assert "Bd d gnd V = V(chg, gnd)\n" in deck
     assert "tanh" not in deck.split("Bd d gnd V = ")[1].splitlines()[0]
 
@@ -168,7 +171,7 @@ def test_bad_input_is_refused() -> None:
     other = dataclasses.replace(ch, charge=dataclasses.replace(ch.charge, pwm_frequency_Hz=150e3))
     with pytest.raises(ValueError, match="characterisation of a 250000 Hz PWM"):
         averaged.tables(sc, other, chz)
-    with pytest.raises(ValueError, match="no skips to undo"):
+    with pytest.raises(ValueError, match="averaged level's deck"):
         circuit.build_deck(sc, 1, save_all=True)
     with pytest.raises(InputError) as err:
         scene.from_dict({"fidelity": "average"})

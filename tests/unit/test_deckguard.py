@@ -28,7 +28,7 @@ from drive.circuit import deck as circuit
 from drive.circuit import guard as deckguard
 from drive.errors import InputError
 from drive.golden import case as golden
-from drive.levels import reduced
+from drive.levels import averaged, reduced
 from drive.scene import model as scene
 from drive.scene import paths as scenepath
 from drive.studies import sweep as sweepspec
@@ -77,11 +77,19 @@ def assert_safe(deck: str) -> None:
     assert "\r" not in deck and "\u2028" not in deck and "\x85" not in deck
 
 
+def deck_at(sc: scene.Scene, fidelity: str, cycles: int) -> str:
+    """The deck of ``sc`` at an ngspice level."""
+    at = dataclasses.replace(sc, fidelity=fidelity)
+    if fidelity == "averaged":
+        return averaged.build_deck(at, cycles)
+    return circuit.build_deck(at, cycles)
+
+
 def decks_of(sc: scene.Scene) -> list[str]:
     """The decks the levels would run (or save) for ``sc``."""
     out = []
     for fidelity in ("device", "switch", "averaged"):
-        out.append(circuit.build_deck(dataclasses.replace(sc, fidelity=fidelity), 1))
+        out.append(deck_at(sc, fidelity, 1))
     out.append(reduced.describe(sc))
     return out
 
@@ -231,7 +239,7 @@ def test_every_deck_of_the_builtin_scenes_passes_the_guard() -> None:
     for name in scene.builtin_names():
         sc = scene.resolve(name)
         for fidelity in ("device", "switch"):
-            deckguard.check_deck(circuit.build_deck(dataclasses.replace(sc, fidelity=fidelity), 2))
+            deckguard.check_deck(deck_at(sc, fidelity, 2))
     ch = DEMO.active_channels[0]
     deckguard.check_deck(reduced._pulse_deck(DEMO, ch)[0])
     deckguard.check_deck(reduced._dc_deck(DEMO)[0])
