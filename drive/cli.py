@@ -565,6 +565,7 @@ def stress(quick: bool, out: Path | None, jobs: int) -> None:
     explained in the README); 1 when the study cannot run (no ngspice, the folder cannot
     be written); 2 on bad options; 130 on Ctrl-C (the previous folder is left whole).
     """
+    from drive.report import stress as stress_report
     from drive.studies import stress as stress_mod
 
     if out is None:  # a refused default is an input error: the command group says it
@@ -576,7 +577,8 @@ def stress(quick: bool, out: Path | None, jobs: int) -> None:
         click.echo(message, err=True)
 
     try:
-        study = stress_mod.run_study(out, quick=quick, jobs=jobs, progress=progress)
+        study = stress_mod.run_study(quick=quick, jobs=jobs, progress=progress)
+        stress_report.write(out, study)
     except KeyboardInterrupt:
         if dio.swapped_in(out):
             _interrupted(f"after the study was written: {out} is complete")

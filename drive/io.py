@@ -11,6 +11,7 @@ import contextlib
 import csv
 import ctypes
 import errno
+import fcntl
 import io
 import math
 import os
@@ -18,9 +19,12 @@ import shutil
 import signal
 import stat
 import tempfile
+import threading
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+from drive.errors import InputError
 
 
 def _umask() -> int:
@@ -125,8 +129,6 @@ def _signals_held() -> Iterator[list[int]]:
     handlers are swapped for one that only records them (Python runs handlers in the main
     thread whichever thread the kernel hands a signal to, numpy's BLAS threads included);
     yields the list of those that came, for the caller to raise once its work is done."""
-    import threading
-
     got: list[int] = []
     if threading.current_thread() is not threading.main_thread():
         yield got
@@ -159,8 +161,6 @@ def swapped_in(target: Path) -> bool:
 def _parent_lock(target: Path) -> Iterator[None]:
     """An exclusive ``flock`` on ``target``'s parent folder for the block; best effort where
     the file system has no locks (the block then runs unlocked)."""
-    import fcntl
-
     try:
         fd = os.open(target.parent, os.O_RDONLY)
     except OSError:
@@ -286,8 +286,6 @@ def check_out_folder(out: Path, option: str = "--out") -> Path:
     Refused: an existing file (or a link to one); the working folder, one of its parents,
     or the file system's root; a project's root (a folder holding ``.git`` or
     ``pyproject.toml``, e.g. this repository's). Nothing is changed either way."""
-    from drive.errors import InputError
-
     path = Path(out)
     here = Path.cwd().resolve()
     full = (here / path).resolve()
@@ -326,8 +324,6 @@ def default_report_folder(*parts: str) -> Path:
     """``reports/<part>/...`` under the working folder, checked to lie inside ``reports/``
     (the parts are scene names, slugs by construction; this is the second lock), and as
     :func:`check_default_folder` checks it."""
-    from drive.errors import InputError
-
     base = Path("reports")
     target = base.joinpath(*parts)
     check_default_folder(target)
@@ -342,8 +338,6 @@ def check_default_folder(target: Path) -> Path:
     no symbolic link on the way leads it elsewhere (a cloned repository could carry a
     ``reports`` link) and any folder there is one drive-sim may replace; else an
     :class:`~drive.errors.InputError` that asks for ``--out``."""
-    from drive.errors import InputError
-
     step = Path.cwd()
     for part in Path(target).parts:
         step = step / part
@@ -406,8 +400,6 @@ def read_input_text(path: Path, what: str) -> str:
     :class:`~drive.errors.InputError` naming ``what`` and the file: missing, a folder, not a
     regular file (``/dev/zero``, a FIFO that would block), larger than
     :data:`INPUT_MAX_BYTES`, unreadable, or not UTF-8."""
-    from drive.errors import InputError
-
     path = Path(path)
     try:
         fd = _open_input(path)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, get_args
@@ -333,8 +334,6 @@ _SCALE = {
 
 def spice_number(text: str) -> float:
     """A SPICE number with its scale suffix (``0.41meg``, ``10p``, ``2.5``) as a float."""
-    import re
-
     match = re.fullmatch(
         r"([-+]?[0-9.]+(?:e[-+]?\d+)?)(meg|[tgkmunpf])?[a-z]*", text.strip().lower()
     )

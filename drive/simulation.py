@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from drive import parts
 from drive.analysis import guards, stroke
 from drive.analysis import metrics as analysis
 from drive.analysis.metrics import CycleMetrics, StressCheck, Waveforms
@@ -29,7 +30,7 @@ from drive.dea import dynamics
 from drive.engine import ngspice as engine
 from drive.engine import recovery
 from drive.errors import InputError
-from drive.levels import averaged
+from drive.levels import averaged, ladder, reduced
 from drive.scene.model import Scene
 
 Progress = Callable[[str], None]
@@ -177,8 +178,6 @@ class Simulation:
         ``fidelity = "auto"`` is resolved first (:func:`drive.levels.ladder.choose`); the
         ``reduced`` level runs in Python (:mod:`drive.levels.reduced`), the others in ngspice.
         """
-        from drive.levels import ladder
-
         start = time.perf_counter()
         choice = ladder.choose(self.scene, keep_preset=self.keep_preset)
         if choice.fidelity != self.scene.fidelity or choice.preset != self.scene.preset:
@@ -203,8 +202,6 @@ class Simulation:
         if self.scene.outputs.energy_audit and choice.fidelity == "averaged":
             self.progress("note: the averaged level has no energy audit (no device branches)")
         if choice.fidelity == "reduced":
-            from drive.levels import reduced
-
             result = reduced.simulate(
                 self.scene, quality_factor=self.quality_factor, progress=self.progress
             )
@@ -230,8 +227,6 @@ class Simulation:
                     k: v + (self.nudge_V if k.startswith("vc") else 0.0) for k, v in initial.items()
                 }
         if scene.fidelity == "averaged":  # its deck is written from these tables
-            from drive.levels import reduced
-
             for ch in scene.active_channels:
                 reduced.characterise(scene, ch, progress=self.progress)
         done_cycles = 0
@@ -297,8 +292,6 @@ class Simulation:
         the reduced model cannot run the scene) the end of one ``fast`` cycle from rest."""
         began = time.perf_counter()
         try:
-            from drive.levels import reduced
-
             state = reduced.periodic_state(self.scene, progress=self.progress)
         except Exception as why:  # noqa: BLE001 (a warm start is only a shortcut: fall back)
             self.progress(f"warm start: the reduced model cannot run this scene ({why!r})")
@@ -410,7 +403,6 @@ class Simulation:
         switching = scene.fidelity != "averaged"  # the averaged level has no Q1, T1, D1
         if scene.outputs.stress and switching:
             result.stress = analysis.stress_checks(wave, ch.id)
-            from drive import parts
 
             vdd = float(wave["v(vdd)"].max())
             result.stress += [

@@ -26,6 +26,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.integrate import trapezoid
 
+from drive import parts
+from drive.scene.model import Scene
+
 if TYPE_CHECKING:
     from drive.parts import Rating
 
@@ -270,8 +273,6 @@ def d1_avalanche_current(wave: Waveforms, channel_id: int, keep: NDArray[np.bool
 
 def stress_checks(wave: Waveforms, channel_id: int, skip_s: float = 0.0) -> list[StressCheck]:
     """Peak stress of one channel's parts against their ratings (after ``skip_s``)."""
-    from drive import parts
-
     t = wave.time_s
     keep = t >= skip_s
     k = channel_id
@@ -295,21 +296,6 @@ def stress_checks(wave: Waveforms, channel_id: int, skip_s: float = 0.0) -> list
 
 
 # Conservation audits -----------------------------------------------------------
-def audit_vectors(channel_id: int) -> list[str]:
-    """The extra vectors :func:`energy_audit` needs for one channel."""
-    k = channel_id
-    return [
-        f"v(x{k}.drain)",
-        f"v(x{k}.s2)",
-        f"i(v.x{k}.vid)",
-        f"i(v.x{k}.vq2)",
-        f"i(v.x{k}.vdea)",
-        f"i(v.x{k}.xt1.vsns)",
-        f"v(x{k}.xt1.phi)",
-        "i(v.xsup.vdd)",
-    ]
-
-
 @dataclass(frozen=True)
 class Audit:
     """Charge and energy books of one channel over a window [C], [J]."""
@@ -346,9 +332,6 @@ def energy_audit(
     Q2, the electrode resistance, the DEA capacitance and its leakage. Only one
     channel may be active (the rail terms are not split between channels).
     """
-    from drive import parts
-    from drive.scene.model import Scene
-
     assert isinstance(scene, Scene)
     w = wave.window(start_s, stop_s)
     t = w.time_s

@@ -30,6 +30,8 @@ from scipy.integrate import trapezoid
 from drive import parts
 from drive.analysis.metrics import StressCheck
 from drive.circuit import deck as circuit
+from drive.dea import statics
+from drive.dea.params import PAPER
 from drive.errors import DriveError
 
 if TYPE_CHECKING:
@@ -77,9 +79,6 @@ def force_balance_limit_V() -> float:
     """Highest voltage at which the paper's TS-DEA (Gent layers, J_1 = 97, against the
     tensioner) has a static force balance [V], by bisection on
     :func:`drive.dea.statics.actuated_length` (about 797 V for the paper's parameters)."""
-    from drive.dea import statics
-    from drive.dea.params import PAPER
-
     low, high = 0.0, 10_000.0
     for _ in range(40):  # 10 kV / 2**40: far below a millivolt
         middle = 0.5 * (low + high)

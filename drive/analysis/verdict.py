@@ -33,6 +33,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from drive import parts
+from drive.analysis import validity
 from drive.circuit import board
 
 if TYPE_CHECKING:
@@ -115,8 +117,6 @@ def q2_gate_V(result: Result) -> float:
 def q2_threshold_V(result: Result) -> float:
     """The model's Q2 threshold at 250 µA [V]: the scene's Vto (or the model's) less the
     model's offset (the offset holds at the model's subthreshold swing)."""
-    from drive import parts
-
     vto = result.scene.parts.q2_vto_V
     if vto is None:
         vto = parts.subckt_defaults("bss127s.lib", "bss127s")["vto"]
@@ -129,9 +129,6 @@ def _percent(x: float) -> str:
 
 def judge(result: Result, ch: ChannelResult) -> Verdict:
     """The verdict of channel ``ch`` of ``result`` (see the module's docstring)."""
-    from drive import parts
-    from drive.analysis import validity
-
     scene = result.scene
     target = scene.target_voltage_V
     f = ch.final

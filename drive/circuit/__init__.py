@@ -1,2 +1,3 @@
-"""SPICE text: the decks of the ngspice levels (:mod:`.deck`) and the guard that lets nothing
-but numbers and checked names reach a deck (:mod:`.guard`)."""
+"""SPICE text: the decks of the device and switch levels (:mod:`.deck`), of the averaged
+level (:mod:`.averaged`), and the board's DC facts as its libraries define them
+(:mod:`.board`). What may reach a deck is guarded below, in :mod:`drive.deckguard`."""

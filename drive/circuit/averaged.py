@@ -13,9 +13,8 @@ from dataclasses import dataclass
 
 from PySpice.Spice.Netlist import Circuit
 
-from drive import parts
+from drive import deckguard, parts
 from drive.circuit import deck
-from drive.circuit import guard as deckguard
 from drive.scene.model import Channel, Scene
 
 REGULATION_BAND_V = 0.01

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from PySpice.Spice.Netlist import Circuit
 
-from drive.circuit import guard as deckguard
+from drive import deckguard
 from drive.parts import SPICE_DIR
 from drive.scene.model import DEAD_TIME_S, Channel, Scene
 
@@ -258,6 +258,22 @@ def estimated_size(
     return span, points * 8.0 * vectors
 
 
+def audit_vectors(channel_id: int) -> list[str]:
+    """The extra vectors the energy audit (:func:`drive.analysis.metrics.energy_audit`)
+    needs for one channel."""
+    k = channel_id
+    return [
+        f"v(x{k}.drain)",
+        f"v(x{k}.s2)",
+        f"i(v.x{k}.vid)",
+        f"i(v.x{k}.vq2)",
+        f"i(v.x{k}.vdea)",
+        f"i(v.x{k}.xt1.vsns)",
+        f"v(x{k}.xt1.phi)",
+        "i(v.xsup.vdd)",
+    ]
+
+
 def saved_vectors(scene: Scene) -> list[str]:
     """The vectors the scene's outputs need, and no others."""
     vectors = ["v(vbus)", "i(vcs)"]
@@ -271,8 +287,6 @@ def saved_vectors(scene: Scene) -> list[str]:
     if scene.outputs.stress:
         vectors.append("v(vdd)")
     if scene.outputs.energy_audit:
-        from drive.analysis.metrics import audit_vectors
-
         for ch in scene.active_channels:
             vectors += audit_vectors(ch.id)
     return list(dict.fromkeys(vectors))

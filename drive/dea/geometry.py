@@ -101,6 +101,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from drive.dea import statics
 from drive.dea.params import (
     AS_PUBLISHED,
     PAPER,
@@ -412,8 +413,6 @@ def mechanical_parameters(geometry: Geometry) -> TSDEAParameters:
 
 
 def _free_length_m(geometry: Geometry, calibration: Calibration) -> float:
-    from drive.dea import statics  # scipy: imported on first use, not with the dataclass
-
     return statics.free_length(mechanical_parameters(geometry), "calibrated", calibration)
 
 
@@ -570,8 +569,6 @@ def derive(
     calibration: Calibration = PAPER_CALIBRATION,
 ) -> Derived:
     """Every figure that follows from ``geometry`` at ``voltage_V`` [V]."""
-    from drive.dea import statics
-
     params = parameters(geometry, calibration)
     free = statics.free_length(params, "calibrated", calibration)
     return Derived(

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from drive.circuit import guard as deckguard
+from drive import deckguard
 from drive.errors import DriveError
 
 NGSPICE = "ngspice"
@@ -251,7 +251,7 @@ def run_deck(deck: str, *, timeout_s: float = 600.0, keep_dir: Path | None = Non
     ----------
     deck : str
         A complete, self-contained netlist ending in ``.end``, the model files inlined:
-        :func:`drive.circuit.guard.check_deck` refuses ``.include``, ``.control`` and the rest
+        :func:`drive.deckguard.check_deck` refuses ``.include``, ``.control`` and the rest
         before ngspice starts.
     timeout_s : float
         Wall-time budget [s]; past it the process group is killed and

@@ -64,11 +64,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from drive import io as dio
 from drive import provenance
-from drive.circuit.guard import check_label
+from drive.circuit import deck as circuit
+from drive.deckguard import check_label
 from drive.errors import DriveError, InputError, unknown_name_error
 from drive.golden import compare as check
+from drive.io import read_input_text
+from drive.scene import model as scene_mod
+from drive.scene import paths as scenepath
 from drive.scene.model import Scene
+from drive.simulation import Simulation
+from drive.studies import stress
 
 Array = NDArray[np.float64]
 Progress = Callable[[str], None]
@@ -400,7 +407,6 @@ def load_case(path: str | Path) -> Case:
     path = Path(path)
     if not path.name.endswith(CASE_SUFFIX):
         raise InputError("case", str(path), f"a file named <name>{CASE_SUFFIX}")
-    from drive.io import read_input_text
 
     try:
         data = tomllib.loads(read_input_text(path, "case"))
@@ -554,12 +560,7 @@ def find_cases(specs: Sequence[str]) -> list[Case]:
 def case_scene(case: Case) -> Scene:
     """The scene the case runs: its scene file or stress corner, its changes, its
     fidelity and preset."""
-    from drive.scene import model as scene_mod
-    from drive.scene import paths as scenepath
-
     if case.stress_corner is not None:
-        from drive.studies import stress
-
         corners = {c.name: c for c in stress.CORNERS}
         if case.stress_corner not in corners:
             raise unknown_name_error("stress_corner", case.stress_corner, corners)
@@ -598,8 +599,6 @@ def case_scene(case: Case) -> Scene:
 
 def perturbed_settings(scene: Scene, p: Perturbation) -> tuple[Scene, Any]:
     """The scene and accuracy preset of a perturbed run (None: the scene's own preset)."""
-    from drive.circuit import deck as circuit
-
     if p.preset is not None:
         scene = dataclasses.replace(scene, preset=p.preset)  # type: ignore[arg-type]
     changed = p.reltol_scale != 1.0 or p.max_step_s is not None or p.print_step_scale != 1.0
@@ -698,8 +697,6 @@ def event_time_s(
     case: Case, scene: Scene, at: str, cycle: int, window: tuple[float, float]
 ) -> float:
     """When a named instant falls, absolute [s]."""
-    from drive.circuit import deck as circuit
-
     start, stop = window
     if at == "window_start":
         return start
@@ -764,7 +761,6 @@ def sample_of(case: Case, scene: Scene, result: Any) -> Sample:
     for ch in data["channels"]:
         for key in CHANNEL_METRICS:
             metrics[f"ch{ch['channel']}.{key}"] = ch.get(key)
-    from drive.scene import paths as scenepath
 
     info = {
         "fidelity": result.scene.fidelity,
@@ -807,8 +803,6 @@ def run_case(
         Run this scene instead of the case's own (a what-if against the case's gold).
     progress : callable, optional
     """
-    from drive.simulation import Simulation
-
     sc = case_scene(case) if scene is None else scene
     preset = None
     nudge = 0.0
@@ -935,8 +929,6 @@ def _read_gold(case: Case) -> Gold:
 
 def write_gold(case: Case, gold: Gold) -> tuple[int, int]:
     """Write the gold's two files atomically; returns their sizes [bytes]."""
-    from drive import io as dio
-
     arrays: dict[str, np.ndarray] = {"time_s": gold.sample.time_s.astype(np.float64)}
     dtypes = {}
     for s in case.signals:

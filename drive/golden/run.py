@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drive import io as dio
 from drive.errors import DriveError, InputError
 from drive.golden import case as golden
 from drive.golden import compare as check
@@ -122,8 +123,6 @@ def run_checks(
     if out is not None:
         run.written += _write_out(out, run, failures)
     if junit is not None:
-        from drive import io as dio
-
         dio.write_text_atomic(junit, check.junit_xml(run.outcomes, run.times_s))
         run.written.append(junit)
     return run
@@ -206,7 +205,6 @@ def _write_out(
     run: CheckRun,
     failures: dict[str, tuple[golden.Case, golden.Gold, golden.Sample, set[str]]],
 ) -> list[Path]:
-    from drive import io as dio
     from drive.report import check as check_plots
 
     written = [out / "summary.txt"]

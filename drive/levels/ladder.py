@@ -27,6 +27,8 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
+from drive.scene import model as scene_mod
+from drive.scene import paths as scenepath
 from drive.scene.model import Scene
 
 LEVELS = ("reduced", "averaged", "switch", "device")
@@ -166,6 +168,73 @@ def choose(scene: Scene, rungs: list[Rung] | None = None, *, keep_preset: bool =
     )
 
 
+# The bench's scenes: what ladder.json measured, so where auto trusts it -------------
+BENCH_OUTPUTS = {"stroke": True, "stress": False, "plots": False, "waveforms": False}
+"""What bench scenes ask for: the three scored metrics, no stress (so every level can run
+them; stress needs device models whatever the bench says)."""
+
+
+def bench_variant(base: Scene, name: str, description: str, **changes: Any) -> Scene:
+    """``base`` with ``changes`` (dotted paths), its active channels only, asking for what
+    the bench scores (:data:`BENCH_OUTPUTS`)."""
+    data = scenepath.scene_table(base)
+    for path, value in changes.items():
+        scenepath.set_path(data, path, value)
+    data["channels"] = [c for c in data["channels"] if c["active"]]
+    data["name"], data["description"] = name, description
+    data["outputs"] = {**data["outputs"], **BENCH_OUTPUTS}
+    return scene_mod.from_dict(data)
+
+
+def bench_scenes(quick: bool) -> dict[str, Scene]:
+    """The scenes of the grid: the default scene and variants no level was tuned on."""
+    base = scene_mod.resolve("paper-demo")
+    if quick:
+        short = bench_variant(
+            base,
+            "short-250Hz",
+            "paper-demo at 250 Hz with a 0.5 nF DEA (quick bench)",
+            actuation_frequency_Hz=250.0,
+            **{"load.capacitance_F": 0.5e-9},
+        )
+        return {
+            "short-250Hz": short,
+            "short-250Hz-mcu-on-regulator": bench_variant(
+                short,
+                "short-250Hz-mcu-on-regulator",
+                "the quick scene with the MCU on a 3.3 V regulator (Q2 gate at 3.3 V)",
+                **{"mcu.supply": "regulator"},
+            ),
+        }
+    return {
+        "paper-demo": bench_variant(base, "paper-demo", base.description),
+        "dea-0.4nF": bench_variant(
+            base, "dea-0.4nF", "paper-demo with a 0.4 nF DEA", **{"load.capacitance_F": 0.4e-9}
+        ),
+        "dea-3nF": bench_variant(
+            base, "dea-3nF", "paper-demo with a 3 nF DEA", **{"load.capacitance_F": 3e-9}
+        ),
+        "cell-3.0V": bench_variant(
+            base, "cell-3.0V", "paper-demo, empty cell", **{"cell.open_circuit_voltage_V": 3.0}
+        ),
+        "cell-4.2V": bench_variant(
+            base, "cell-4.2V", "paper-demo, full cell", **{"cell.open_circuit_voltage_V": 4.2}
+        ),
+        "pwm-150kHz": bench_variant(
+            base,
+            "pwm-150kHz",
+            "paper-demo with a 150 kHz PWM",
+            **{"channels.0.charge.pwm_frequency_Hz": 150e3},
+        ),
+        "mcu-on-regulator": bench_variant(
+            base,
+            "mcu-on-regulator",
+            "paper-demo with the MCU on a 3.3 V regulator (paper-demo-regulated)",
+            **{"mcu.supply": "regulator"},
+        ),
+    }
+
+
 ENVELOPE_MARGIN = 1.5
 """How far past the span of the bench scenes, as a factor either way, ``auto`` still takes
 their measured errors for a scene's [1]. A judgement, not a measurement: over the bench
@@ -193,12 +262,9 @@ charge."""
 
 @functools.cache
 def bench_envelope() -> dict[str, tuple[float, float]]:
-    """The span of each checked input over the full bench's scenes (:func:`drive.studies.bench.
-    bench_scenes`, those ``data/ladder.json`` was measured on), widened where
+    """The span of each checked input over the full bench's scenes (:func:`bench_scenes`, those ``data/ladder.json`` was measured on), widened where
     :data:`ENVELOPE_MARGIN` says: name → (low, high)."""
-    from drive.studies import bench  # here: bench needs the circuit layer, the ladder does not
-
-    scenes = list(bench.bench_scenes(quick=False).values())
+    scenes = list(bench_scenes(quick=False).values())
     out: dict[str, tuple[float, float]] = {}
     for table, margin in ((_SCALED, ENVELOPE_MARGIN), (_EXACT, 1.0)):
         for name, get in table.items():

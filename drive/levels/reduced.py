@@ -61,6 +61,7 @@ import itertools
 import json
 import math
 import os
+import re
 import struct
 import threading
 import time
@@ -72,16 +73,17 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from drive import io, parts
+from drive import deckguard, io, parts
+from drive import io as dio
 from drive.analysis import metrics as analysis
 from drive.analysis import result as result_mod
 from drive.analysis import stroke
 from drive.analysis.metrics import CycleMetrics, Waveforms
 from drive.circuit import board
 from drive.circuit import deck as circuit
-from drive.circuit import guard as deckguard
 from drive.dea import dynamics
 from drive.engine import ngspice as engine
+from drive.scene import model as scene_mod
 from drive.scene.model import Channel, Scene
 
 Progress = Callable[[str], None]
@@ -512,8 +514,6 @@ def _dc_deck(scene: Scene) -> tuple[str, float]:
 def d1_junction() -> dict[str, float]:
     """D1's junction-capacitance parameters (CJO [F], VJ [V], M [1], FC [1]) as the
     ``cmsd2004s.lib`` card gives them."""
-    import re
-
     text = (parts.SPICE_DIR / circuit.LIBRARIES["d1"]).read_text()
     card = " ".join(
         ln.lstrip("+") for ln in text.splitlines() if ln.startswith((".model", "+"))
@@ -692,9 +692,6 @@ def cache_name(scene: Scene, channel: Channel) -> str:
 def ship_builtin(progress: Progress | None = None) -> list[Path]:
     """Characterise every channel of every built-in scene and write the tables into
     :data:`SHIPPED_DIR` (what ``python -m drive.levels.reduced`` does; the files are committed)."""
-    from drive import io as dio
-    from drive.scene import model as scene_mod
-
     written = []
     for name in scene_mod.builtin_names():
         sc = scene_mod.resolve(name)

@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from drive.golden import compare as check
+from drive.golden.case import signal_time_tolerance_s
 from drive.report.plots import _png
 
 if TYPE_CHECKING:
@@ -34,8 +35,6 @@ def _axes(count: int) -> tuple[plt.Figure, list[plt.Axes]]:
 
 def overlay_png(case: Case, gold: Gold, new: Sample, failed: set[str]) -> bytes:
     """Gold, new run and the envelope band of each signal against time."""
-    from drive.golden.case import signal_time_tolerance_s
-
     signals = [s for s in case.signals if s.name in gold.sample.signals and s.name in new.signals]
     fig, axes = _axes(max(1, len(signals)))
     t_ms = gold.sample.time_s * 1e3

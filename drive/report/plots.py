@@ -13,6 +13,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from drive.analysis.stroke import dea_parameters
+from drive.dea import dynamics
 from drive.dea.params import PAPER_MEASURED, PAPER_VOLTAGE_V
 
 if TYPE_CHECKING:
@@ -166,9 +168,6 @@ def switching_png(result: Result) -> bytes:
 
 def stroke_png(result: Result) -> bytes:
     """Displacement in periodic steady state against the reference drive."""
-    from drive.analysis.stroke import dea_parameters
-    from drive.dea import dynamics
-
     wave = result.waveforms
     assert wave is not None, "the result holds no waveforms"
     scene = result.scene

@@ -21,6 +21,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from drive import io as dio
+
 ROOT = Path(__file__).resolve().parents[2]
 """The repository (README.md and reports/ beside pyproject.toml)."""
 
@@ -131,7 +133,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if unknown:
         print(f"README.md: unknown block(s) {', '.join(unknown)}", file=sys.stderr)
         return 1
-    from drive import io as dio
 
     dio.write_text_atomic(readme, new)
     print("README.md: blocks rewritten from reports/")

@@ -4,14 +4,15 @@ atomic folder swap (an interrupted run leaves the previous report whole)."""
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from drive import deckguard
 from drive import io as dio
-from drive.circuit import guard as deckguard
 from drive.report import plots
 
 if TYPE_CHECKING:
@@ -223,8 +224,6 @@ def write_report(result: Result, folder: str | Path) -> Path:
         for name, data in pngs.items():
             dio.write_bytes_atomic(tmp / name, data)
         if scene.outputs.waveforms and result.waveforms is not None:
-            import io
-
             buffer = io.BytesIO()
             np.savez_compressed(buffer, **_resampled(result))  # type: ignore[arg-type]
             dio.write_bytes_atomic(tmp / "waveforms.npz", buffer.getvalue())

@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from drive import io as dio
-from drive import provenance
 from drive.analysis import validity
 from drive.studies.stress import (
     AGREEMENT_TOLERANCE,
@@ -191,12 +190,6 @@ def _same(a: Any, b: Any) -> bool:
     if a is None or b is None:
         return a is None and b is None
     return math.isclose(float(a), float(b), rel_tol=1e-9)
-
-
-def machine() -> dict[str, str]:
-    """What the study ran on (uncommitted changes count in drive/ and spice/ only)."""
-
-    return provenance.machine("drive", "spice")
 
 
 def write(out: Path, study: Study) -> None:

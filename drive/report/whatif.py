@@ -17,7 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from drive.dea import geometry as geo
-from drive.studies.whatif import CHECK_ERRORS
+from drive.studies.whatif import CHECK_ERRORS, benchmarked_error
 
 if TYPE_CHECKING:
     from drive.studies.whatif import Policy, Study
@@ -355,8 +355,6 @@ def _answer(study: Study) -> list[str]:
 
 
 def _fidelity_lines(study: Study) -> list[str]:
-    from drive.studies.whatif import benchmarked_error
-
     spec = study.spec
     err = benchmarked_error(spec.fidelity, spec.preset)
     level = _level(study)

@@ -20,9 +20,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
-from drive.circuit.guard import check_slug, slug_of
+from drive.dea import geometry as geo
 from drive.dea.geometry import Geometry
+from drive.deckguard import check_slug, slug_of
 from drive.errors import DriveError, InputError, unknown_name_error
+from drive.io import read_input_text
 
 ChargeMode = Literal["regulate", "burst"]
 McuSupply = Literal["regulator", "cell"]
@@ -254,12 +256,12 @@ class Scene:
     """A whole scene."""
 
     name: str = "scene"
-    """A safe name (:data:`drive.circuit.guard.SLUG`: letters, digits, ``._-``, at most 64): it
+    """A safe name (:data:`drive.deckguard.SLUG`: letters, digits, ``._-``, at most 64): it
     names the report folder ``reports/<name>``. Absent: the scene file's stem, with every
     other character made a ``-``."""
     description: str = ""
     """Text for people, at most :data:`DESCRIPTION_MAX` characters; a deck carries it as one
-    comment line of printable ASCII (:func:`drive.circuit.guard.comment_line`)."""
+    comment line of printable ASCII (:func:`drive.deckguard.comment_line`)."""
     actuation_frequency_Hz: float = _f(86.0, low=0.1, high=10e3)
     target_voltage_V: float = _f(220.0, low=0.0, high=600.0, low_open=True)
     channels: tuple[Channel, ...] = (Channel(),)
@@ -484,7 +486,7 @@ def from_dict(data: dict[str, Any], name: str | None = None) -> Scene:
     """Build and validate a scene from a parsed TOML table.
 
     ``name`` (a file's stem) names the scene when the table does not; it is made a safe
-    name first (:func:`drive.circuit.guard.slug_of`). A ``name`` in the table must already be
+    name first (:func:`drive.deckguard.slug_of`). A ``name`` in the table must already be
     one, or it is refused."""
     scene = _build(Scene, data, "")
     if "name" in data:
@@ -515,8 +517,6 @@ def with_geometry(scene: Scene, geometry: Geometry | None) -> Scene:
         the layers, or they lock at the Gent limit), or gives an R or C outside the load's
         ranges.
     """
-    from drive.dea import geometry as geo
-
     if geometry is None:
         return replace(scene, geometry=None, load=replace(scene.load, **_LOAD_DEFAULTS))
     try:
@@ -549,8 +549,6 @@ _LOAD_DEFAULTS = {"resistance_ohm": Load().resistance_ohm, "capacitance_F": Load
 
 def load(path: str | Path) -> Scene:
     """Load and validate a scene file (TOML)."""
-    from drive.io import read_input_text
-
     path = Path(path)
     if not path.exists() and not path.is_symlink():
         raise InputError(

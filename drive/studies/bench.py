@@ -36,9 +36,11 @@ from drive import io as dio
 from drive import provenance
 from drive.circuit import deck as circuit
 from drive.errors import DriveError
+from drive.levels import ladder, reduced
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
+from drive.simulation import Simulation
 from drive.studies import pool as workers
 
 Progress = Callable[[str], None]
@@ -143,70 +145,6 @@ COLUMNS = [
     "error",
 ]
 
-BENCH_OUTPUTS = {"stroke": True, "stress": False, "plots": False, "waveforms": False}
-"""What bench scenes ask for: the three scored metrics, no stress (so every level can run
-them; stress needs device models whatever the bench says)."""
-
-
-# Scenes ------------------------------------------------------------------------------
-def _variant(base: Scene, name: str, description: str, **changes: Any) -> Scene:
-    data = scenepath.scene_table(base)
-    for path, value in changes.items():
-        scenepath.set_path(data, path, value)
-    data["channels"] = [c for c in data["channels"] if c["active"]]
-    data["name"], data["description"] = name, description
-    data["outputs"] = {**data["outputs"], **BENCH_OUTPUTS}
-    return scene_mod.from_dict(data)
-
-
-def bench_scenes(quick: bool) -> dict[str, Scene]:
-    """The scenes of the grid: the default scene and variants no level was tuned on."""
-    base = scene_mod.resolve("paper-demo")
-    if quick:
-        short = _variant(
-            base,
-            "short-250Hz",
-            "paper-demo at 250 Hz with a 0.5 nF DEA (quick bench)",
-            actuation_frequency_Hz=250.0,
-            **{"load.capacitance_F": 0.5e-9},
-        )
-        return {
-            "short-250Hz": short,
-            "short-250Hz-mcu-on-regulator": _variant(
-                short,
-                "short-250Hz-mcu-on-regulator",
-                "the quick scene with the MCU on a 3.3 V regulator (Q2 gate at 3.3 V)",
-                **{"mcu.supply": "regulator"},
-            ),
-        }
-    return {
-        "paper-demo": _variant(base, "paper-demo", base.description),
-        "dea-0.4nF": _variant(
-            base, "dea-0.4nF", "paper-demo with a 0.4 nF DEA", **{"load.capacitance_F": 0.4e-9}
-        ),
-        "dea-3nF": _variant(
-            base, "dea-3nF", "paper-demo with a 3 nF DEA", **{"load.capacitance_F": 3e-9}
-        ),
-        "cell-3.0V": _variant(
-            base, "cell-3.0V", "paper-demo, empty cell", **{"cell.open_circuit_voltage_V": 3.0}
-        ),
-        "cell-4.2V": _variant(
-            base, "cell-4.2V", "paper-demo, full cell", **{"cell.open_circuit_voltage_V": 4.2}
-        ),
-        "pwm-150kHz": _variant(
-            base,
-            "pwm-150kHz",
-            "paper-demo with a 150 kHz PWM",
-            **{"channels.0.charge.pwm_frequency_Hz": 150e3},
-        ),
-        "mcu-on-regulator": _variant(
-            base,
-            "mcu-on-regulator",
-            "paper-demo with the MCU on a 3.3 V regulator (paper-demo-regulated)",
-            **{"mcu.supply": "regulator"},
-        ),
-    }
-
 
 # Cases -------------------------------------------------------------------------------
 @dataclass(frozen=True)
@@ -262,8 +200,6 @@ TWIN_GROUP = "convergence"
 
 def _reduced_peak(scene: Scene) -> float:
     """V_C peak of the reduced model's periodic cycle of a scene [V]."""
-    from drive.levels import reduced
-
     quiet = dataclasses.replace(
         scene,
         fidelity="reduced",
@@ -397,7 +333,9 @@ def scaling_cases(base: Scene, quick: bool) -> list[Case]:
     for n in (1, 2, 3):
         chans = tuple(dataclasses.replace(c, active=c.id <= n) for c in three.channels)
         sc = dataclasses.replace(
-            three, channels=chans, outputs=dataclasses.replace(three.outputs, **BENCH_OUTPUTS)
+            three,
+            channels=chans,
+            outputs=dataclasses.replace(three.outputs, **ladder.BENCH_OUTPUTS),
         )
         cases.append(
             Case(
@@ -421,7 +359,7 @@ def scaling_cases(base: Scene, quick: bool) -> list[Case]:
 
 def plan(quick: bool) -> tuple[dict[str, Scene], list[Case]]:
     """The bench's scenes and cases."""
-    scenes = bench_scenes(quick)
+    scenes = ladder.bench_scenes(quick)
     base = next(iter(scenes.values()))
     cases = grid_cases(scenes, quick=quick) + skip_cases(base, quick) + scaling_cases(base, quick)
     return scenes, cases
@@ -430,8 +368,6 @@ def plan(quick: bool) -> tuple[dict[str, Scene], list[Case]]:
 # Running -----------------------------------------------------------------------------
 def run_case(case: Case) -> dict[str, Any]:
     """Run one case (in a worker process) and return its row (errors not yet filled)."""
-    from drive.simulation import Simulation
-
     row: dict[str, Any] = {
         "group": case.group,
         "scene": case.scene_label,
@@ -501,8 +437,6 @@ def run_case(case: Case) -> dict[str, Any]:
 def _characterise(sc: Scene) -> tuple[float, bool]:
     """The reduced model's tables of a scene (worker process): their ngspice cost [s] and
     whether they came from the cache."""
-    from drive.levels import reduced
-
     costs = [reduced.characterise(sc, ch) for ch in sc.active_channels]
     return sum(c.cost_s for c in costs), all(c.cached for c in costs)
 

@@ -21,17 +21,26 @@ Files: ``summary.md`` (the tables and what they say), ``sensitivity.csv`` (every
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import itertools
 import math
+import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from drive import provenance
+import numpy as np
+
+from drive import io as dio
+from drive import parts, provenance
 from drive.analysis.verdict import Q2_VTO_OFFSET_V
+from drive.errors import DriveError, InputError
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
+from drive.studies import row as row_mod
+from drive.studies import study
 
 THRESHOLDS_V = (3.0, 3.25, 3.5, 3.75, 4.0, 4.5)
 """Q2 thresholds of the grid [V]: the datasheet's 3.0-4.5 V, finer near the gate voltages."""
@@ -65,7 +74,7 @@ Progress = Callable[[str], None]
 @dataclasses.dataclass
 class Findings:
     """The points of the findings, each a dict: ``supply``, ``q2_vth_V``, ``cell_V``,
-    ``q2_ksub_V``, ``fidelity``, and the row's figures (:data:`drive.studies.study.ROW_COLUMNS`)."""
+    ``q2_ksub_V``, ``fidelity``, and the row's figures (:data:`drive.studies.row_mod.ROW_COLUMNS`)."""
 
     grid: list[dict[str, Any]]
     subthreshold: list[dict[str, Any]]
@@ -105,10 +114,6 @@ def run(
     spot_checks: bool = True,
 ) -> Findings:
     """Run the grid, the subthreshold points and the spot checks (see the module)."""
-    import time
-
-    from drive.studies import study
-
     start = time.perf_counter()
     thresholds = QUICK_THRESHOLDS_V if quick else THRESHOLDS_V
     cells = QUICK_CELLS_V if quick else CELLS_V
@@ -120,8 +125,6 @@ def run(
                 labels.append({"part": "grid", "supply": supply, "q2_vth_V": vth, "cell_V": cell})
                 scenes.append(_scene(supply, vth, cell))
     if not quick:
-        from drive import parts
-
         model_vth = parts.subckt_defaults("bss127s.lib", "bss127s")["vto"] - Q2_VTO_OFFSET_V
         for supply in SUPPLIES:
             for ksub in SUBTHRESHOLD_V:
@@ -306,10 +309,7 @@ def summary_md(f: Findings) -> str:
 
 def sensitivity_csv(f: Findings) -> str:
     """Every point of the findings as CSV."""
-    from drive import io as dio
-    from drive.studies import study
-
-    cols = ["part", "supply", "q2_vth_V", "cell_V", "q2_ksub_V", *study.ROW_COLUMNS]
+    cols = ["part", "supply", "q2_vth_V", "cell_V", "q2_ksub_V", *row_mod.ROW_COLUMNS]
     return dio.csv_text([*f.grid, *f.subthreshold, *f.spots], cols, exact=True)
 
 
@@ -320,7 +320,6 @@ def stroke_map(f: Findings, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True, layout="constrained")
     for ax, supply in zip(axes, SUPPLIES, strict=True):
@@ -358,8 +357,6 @@ def stroke_map(f: Findings, path: Path) -> None:
 
 def write(f: Findings, folder: Path) -> Path:
     """Write the findings into ``folder``, replaced whole."""
-    from drive import io as dio
-
     with dio.atomic_directory(folder) as tmp:
         dio.write_text_atomic(tmp / "summary.md", summary_md(f))
         dio.write_text_atomic(tmp / "sensitivity.csv", sensitivity_csv(f))
@@ -369,11 +366,6 @@ def write(f: Findings, folder: Path) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> None:
     """``python -m drive.studies.findings [--quick] [--jobs N] [--out FOLDER]``."""
-    import argparse
-    import sys
-
-    from drive import io as dio
-
     ap = argparse.ArgumentParser(
         prog="python -m drive.studies.findings", description=__doc__.split("\n")[0]
     )
@@ -381,7 +373,6 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--jobs", type=int, default=None, help="worker processes [default: cores]")
     ap.add_argument("--out", default=None, help="folder [default: reports/findings]")
     args = ap.parse_args(argv)
-    from drive.errors import DriveError, InputError
 
     out = Path(args.out) if args.out else Path("reports") / "findings"
     try:

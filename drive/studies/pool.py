@@ -17,10 +17,13 @@ import os
 import shutil
 import signal
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
+
+from drive.engine import ngspice as engine
 
 STOP_GRACE_S = 3.0
 """How long stopped workers get to end their ngspice runs and exit [s]."""
@@ -30,8 +33,6 @@ WORKER_TERM_EXIT = 143
 
 
 def _on_term(signum: int, frame: Any) -> None:
-    from drive.engine import ngspice as engine
-
     engine.abort_all()
     os._exit(WORKER_TERM_EXIT)
 
@@ -39,8 +40,6 @@ def _on_term(signum: int, frame: Any) -> None:
 def warm() -> None:
     """Import what a run needs once per worker process (about half a second), so no point
     pays it and the bench's times leave it out."""
-    from drive.engine import ngspice as engine
-
     engine.ngspice_version()
 
 
@@ -131,6 +130,4 @@ def stop(pool: cf.ProcessPoolExecutor, grace_s: float | None = None) -> None:
 
 
 def _in_main_thread() -> bool:
-    import threading
-
     return threading.current_thread() is threading.main_thread()

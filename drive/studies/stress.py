@@ -40,15 +40,20 @@ import time
 from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from drive import provenance
 from drive.analysis import validity
 from drive.circuit import deck as circuit
+from drive.engine import ngspice as engine
 from drive.errors import DriveError, InputError
+from drive.levels import reduced
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
+from drive.simulation import Simulation
 from drive.studies import pool as workers
 
 Progress = Callable[[str], None]
@@ -511,8 +516,6 @@ def skipped_pulses(result: Any) -> str:
     pulse every period then; a time step longer than the carrier's period passes over them,
     so V_C sags where the driver would hold it (device and switch levels, whose decks have
     the carrier)."""
-    import numpy as np
-
     sc = result.scene
     wave = result.waveforms
     if sc.fidelity not in ("device", "switch") or wave is None:
@@ -716,9 +719,6 @@ def inputs_of(point: Point) -> dict[str, Any]:
 
 def run_point(point: Point) -> dict[str, Any]:
     """Run one point (in a worker process) and return its row with its verdict."""
-    from drive.engine import ngspice as engine
-    from drive.simulation import Simulation
-
     start = time.perf_counter()
     row: dict[str, Any] = {
         "point": point.label,
@@ -810,8 +810,6 @@ def _first_line(text: str) -> str:
 
 def _fill_figures(row: dict[str, Any], result: Any) -> None:
     """The figures of a finished run into its row."""
-    import numpy as np
-
     sc = result.scene
     ch = result.channels[0]
     f = ch.final
@@ -934,8 +932,6 @@ def _target_V() -> float:
 # Tables and workers ---------------------------------------------------------------------------
 def _characterise(point: Point) -> tuple[float, bool]:
     """The reduced model's tables of a point's scene (worker process): cost [s], cached."""
-    from drive.levels import reduced
-
     sc = scene_for(point)
     made = [reduced.characterise(sc, ch) for ch in sc.active_channels]
     return sum(c.cost_s for c in made), all(c.cached for c in made)
@@ -946,8 +942,6 @@ def build_tables(points: list[Point], jobs: int, progress: Progress) -> dict[str
     the points run (two workers building the same tables at once would both pay for them).
     Returns the count built, read from the cache, failed, and the ngspice time of those
     built [s]."""
-    from drive.levels import reduced
-
     wanted: dict[str, Point] = {}
     for p in points:
         if p.fidelity not in ("averaged", "reduced"):
@@ -1070,12 +1064,9 @@ class Study:
         return {v: c.get(v, 0) for v in VERDICTS}
 
 
-def run_study(out: Path, *, quick: bool, jobs: int, progress: Progress) -> Study:
-    """The whole study: plan, tables, points, comparison, and ``out`` written atomically
-    (results.csv, one heat map per map, sweeps.png, README.md)."""
-    from drive.engine import ngspice as engine
-    from drive.report import stress as stress_report
-
+def run_study(*, quick: bool, jobs: int, progress: Progress) -> Study:
+    """The whole study: plan, tables, points and comparison (its report:
+    :func:`drive.report.stress.write`)."""
     engine.ngspice_version()  # a missing ngspice fails here, not at every point
     points = plan(quick)
     progress(f"stress: {len(points)} points, {jobs} at once{' (quick grid)' if quick else ''}")
@@ -1083,7 +1074,5 @@ def run_study(out: Path, *, quick: bool, jobs: int, progress: Progress) -> Study
     tables = build_tables(points, jobs, progress)
     rows = execute(points, jobs, progress)
     resolve_corners(rows)
-    info = stress_report.machine()
-    study = Study(rows, quick, jobs, time.perf_counter() - start, tables, info)
-    stress_report.write(out, study)
-    return study
+    info = provenance.machine("drive", "spice")  # uncommitted changes count there only
+    return Study(rows, quick, jobs, time.perf_counter() - start, tables, info)

@@ -26,10 +26,21 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from drive import io as dio
 from drive import provenance
-from drive.errors import DriveError, InputError
+from drive.dea import dynamics
+from drive.engine import ngspice as engine
+from drive.errors import DriveError, InputError, unknown_name_error
+from drive.levels import ladder, reduced
+from drive.scene import paths as scenepath
 from drive.scene.model import Scene
+from drive.simulation import Simulation
 from drive.studies import pool as workers
+from drive.studies import sweep as sweepspec
+from drive.studies import tolerances as tol_mod
+from drive.studies.row import CHANNEL_METRICS, ROW_COLUMNS
 
 Progress = Callable[[str], None]
 Runner = Callable[[Scene, float, float], dict[str, Any]]
@@ -45,45 +56,6 @@ DASK_CONNECT_TIMEOUT_S = 30.0
 
 PROGRESS_INTERVAL_S = 1.0
 """Least time between two progress lines [s] (the last point always gets one)."""
-
-CHANNEL_METRICS = (
-    "v_c_peak_V",
-    "charge_deficit_pp",
-    "discharge_residual_pp",
-    "t95_s",
-    "stroke_um",
-    "reference_stroke_um",
-    "stroke_ratio",
-    "energy_per_cycle_J",
-    "efficiency",
-)
-"""Figures of one channel in a row (the first active channel's under these names, the
-others' as ``ch<id>_<name>``): V_C peak [V]; charge deficit 1 − V_C peak/target and
-discharge residual min V_C/target of the last cycle, in percentage points of the target
-[pp]; t95 [s]; stroke and the reference drive's stroke [µm]; their ratio [1]; the
-flyback's input from the rail per cycle [J]; energy into the DEA over that [1]."""
-
-METRICS = (
-    "channel",
-    *CHANNEL_METRICS,
-    "cell_energy_per_cycle_J",
-    "fidelity",
-    "preset",
-    "cycles",
-    "steady_state",
-    "recovered",
-    "flags",
-    "error",
-)
-"""The columns of a row that depend only on the scene (deterministic): the figures, the
-cell's energy per cycle [J], the fidelity level and preset that ran (``--fidelity auto``
-resolved), the cycles simulated, whether the last cycle was periodic, whether ngspice's
-recovery ladder was needed, the guards' flags (check names, ``;``-separated) and the error
-of a point that failed ("" otherwise; its figures are then None)."""
-
-ROW_COLUMNS = (*METRICS, "wall_s", "cached")
-"""Every column of a row: :data:`METRICS`, then the point's wall time when it was computed
-[s] and whether this row came from the cache."""
 
 
 # Cache keys ----------------------------------------------------------------------------
@@ -104,8 +76,6 @@ DEFAULT_CACHE: Any = object()
 def resolve(scene: Scene, *, keep_preset: bool = False) -> Scene:
     """The scene with ``fidelity = "auto"`` resolved to the level and preset that will run
     (:func:`drive.levels.ladder.choose`); other scenes as they are."""
-    from drive.levels import ladder
-
     choice = ladder.choose(scene, keep_preset=keep_preset)
     return dataclasses.replace(
         scene,
@@ -190,8 +160,6 @@ class Cache:
 
     def put(self, key: str, row: dict[str, Any]) -> None:
         """Store a successful point's row (a row with an error is not stored)."""
-        from drive import io as dio
-
         if row.get("error"):
             return
         stored = {k: v for k, v in row.items() if k != "cached"}
@@ -272,9 +240,6 @@ def run_point(
     dict
         The row: :data:`METRICS`, ``wall_s`` [s] and ``cached`` (False).
     """
-    from drive.engine import ngspice as engine
-    from drive.simulation import Simulation
-
     start = time.perf_counter()
     try:
         with engine.time_budget(timeout_s):  # its tables and warm start included
@@ -386,8 +351,6 @@ def _uses_tables(scene: Scene) -> bool:
 def shared_tables(scenes: Sequence[Scene]) -> list[tuple[Scene, Any]]:
     """The reduced-model tables (one per set of parts, drive, cell and load) that more than
     one of ``scenes`` needs and that are not on disk yet: (a scene, its channel) per set."""
-    from drive.levels import reduced
-
     users: dict[str, list[tuple[Scene, Any]]] = {}
     for sc in scenes:
         if not _uses_tables(sc):
@@ -409,8 +372,6 @@ def shared_tables(scenes: Sequence[Scene]) -> list[tuple[Scene, Any]]:
 
 def _characterise(scene: Scene, channel: Any) -> float:
     """Build one set of tables (in a worker process); its ngspice time [s]."""
-    from drive.levels import reduced
-
     return reduced.characterise(scene, channel).cost_s
 
 
@@ -568,8 +529,6 @@ def run_scenes(
     DriveError
         The Dask scheduler cannot be reached or Dask is not installed.
     """
-    from drive.dea import dynamics
-
     q = dynamics.QUALITY_FACTOR if quality_factor is None else float(quality_factor)
     dynamics.check_quality_factor(q, "quality_factor")
     if jobs is None:
@@ -656,8 +615,6 @@ def numeric_metrics(scene: Scene) -> list[str]:
 def statistics(values: Sequence[float]) -> dict[str, float | int | None]:
     """Count, mean, standard deviation (n − 1), min, the :data:`PERCENTILES` and max of
     ``values`` (None for the figures of an empty list)."""
-    import numpy as np
-
     data = np.asarray([float(v) for v in values], dtype=float)
     out: dict[str, float | int | None] = {"n": int(data.size)}
     if data.size == 0:
@@ -766,8 +723,6 @@ class Study:
     def results_csv(self) -> str:
         """``results.csv``: inputs and row of every point; numbers as Python writes them
         (shortest text that reads back to the same float), empty cells for none."""
-        from drive import io as dio
-
         return dio.csv_text(self.table(), self.columns(), exact=True)
 
     def summary_md(self) -> str:
@@ -779,8 +734,6 @@ class Study:
     def write(self, folder: str | Path) -> Path:
         """Write ``results.csv`` and ``summary.md`` into ``folder``, replaced whole
         (:func:`drive.io.atomic_directory`)."""
-        from drive import io as dio
-
         target = Path(folder)
         csv_text, md = self.results_csv(), self.summary_md()
         with dio.atomic_directory(target) as tmp:
@@ -791,8 +744,6 @@ class Study:
 
 def with_level(scene: Scene, fidelity: str | None, preset: str | None) -> Scene:
     """The scene with its fidelity and preset replaced where given (validated)."""
-    from drive.scene import paths as scenepath
-
     changes = {}
     if fidelity is not None:
         changes["fidelity"] = fidelity
@@ -802,15 +753,11 @@ def with_level(scene: Scene, fidelity: str | None, preset: str | None) -> Scene:
 
 
 def _requirements(base: Scene, require: Sequence[Any]) -> list[Any]:
-    from drive.studies import sweep as sweepspec
-
     metrics = numeric_metrics(base)
     out = []
     for req in require:
         if isinstance(req, sweepspec.Requirement):
             if req.metric not in metrics:
-                from drive.errors import unknown_name_error
-
                 raise unknown_name_error("--require metric", req.metric, metrics)
             out.append(req)
         else:
@@ -874,8 +821,6 @@ def sweep(
         or malformed range, a value a scene refuses (the field, the value, the allowed range
         and the point), a bad requirement.
     """
-    from drive.studies import sweep as sweepspec
-
     start = time.perf_counter()
     if scheduler is not None:
         check_scheduler(scheduler)
@@ -993,9 +938,6 @@ def montecarlo(
     Study
         Inputs (the drawn values) and rows per sample.
     """
-    from drive.studies import sweep as sweepspec
-    from drive.studies import tolerances as tol_mod
-
     start = time.perf_counter()
     if scheduler is not None:
         check_scheduler(scheduler)

@@ -27,7 +27,7 @@ On the command line: ``--param PATH=VALUES`` (repeatable) and ``--zip``; or a TO
 Requirements
 ------------
 ``METRIC OP VALUE`` with OP one of ``<= < >= >``, e.g. ``charge_deficit_pp<=5`` or
-``stroke_um>=50``; METRIC is a numeric column of the rows (:data:`drive.studies.study.METRICS`).
+``stroke_um>=50``; METRIC is a numeric column of the rows (:data:`drive.studies.row_mod.METRICS`).
 """
 
 from __future__ import annotations
@@ -45,8 +45,10 @@ from typing import Any
 import numpy as np
 
 from drive.errors import InputError, unknown_name_error
+from drive.io import read_input_text
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
+from drive.studies.row import ROW_COLUMNS
 
 MAX_POINTS = 100_000
 """Most points a sweep may have [1] (a typo in a grid should not queue a year of runs)."""
@@ -248,8 +250,6 @@ def build_spec(
         raise InputError(
             "--param", "none", "at least one parameter, e.g. --param load.capacitance_F=0.5n:2n:5"
         )
-    from drive.studies.study import ROW_COLUMNS
-
     seen: set[str] = set()
     out = []
     for path, values in items:
@@ -296,8 +296,6 @@ SPEC_KEYS = ("combine", "params")
 
 def load_spec_file(base: Scene, path: Path) -> SweepSpec:
     """A sweep spec from a TOML file (see the module's docstring)."""
-    from drive.io import read_input_text
-
     try:
         data = tomllib.loads(read_input_text(path, "--spec"))
     except tomllib.TOMLDecodeError as err:

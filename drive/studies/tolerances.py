@@ -26,9 +26,11 @@ from typing import Any, Literal
 
 import numpy as np
 
+from drive import parts
 from drive.errors import InputError, unknown_name_error
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
+from drive.studies import sweep as sweepspec
 
 Distribution = Literal["truncnormal", "uniform"]
 DISTRIBUTIONS: tuple[str, ...] = ("truncnormal", "uniform")
@@ -173,8 +175,6 @@ def base_value(tol: Tolerance, scene: Scene) -> float:
     (``spice/channel.lib``) where the scene leaves a part field absent [SI]."""
     value = scenepath.get_path(scenepath.scene_table(scene), tol.path)
     if value is None:
-        from drive import parts
-
         value = parts.subckt_defaults("channel.lib", "flyback_channel")[tol.model_parameter]
     return float(value)
 
@@ -279,8 +279,6 @@ def parse_vary(scene: Scene, text: str) -> Tolerance:
     ``PATH=LOW:CENTRE:HIGH``, in the field's SI unit with optional SI prefixes; drawn as
     ``--distribution`` says. Raises :class:`InputError` for an unknown or non-numeric field
     or limits out of order."""
-    from drive.studies import sweep as sweepspec
-
     path, sep, limits = text.partition("=")
     if not sep or not path.strip():
         raise InputError("--vary", text, "PATH=LOW:HIGH or PATH=LOW:CENTRE:HIGH")

@@ -41,26 +41,32 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import json
 import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
+from drive import io as dio
 from drive import provenance
+from drive.dea import dynamics
 from drive.dea import geometry as geo
 from drive.dea.dynamics import QUALITY_FACTOR
 from drive.dea.geometry import Geometry, ScaleBy, TensionerScaling
 from drive.errors import DriveError, InputError
+from drive.levels import ladder
 from drive.scene import model as scene_mod
+from drive.scene import paths as scenepath
 from drive.scene.model import Scene
 from drive.studies import study
 
 Progress = Callable[[str], None]
 PointRunner = Callable[[Sequence[Scene], str], list[dict[str, Any]]]
 """Runs scenes and returns one row per scene with the columns of
-:data:`drive.studies.study.ROW_COLUMNS`; the second argument labels its progress lines."""
+:data:`drive.studies.row_mod.ROW_COLUMNS`; the second argument labels its progress lines."""
 
 Policy = Literal["fixed", "resonance"]
 POLICIES: tuple[Policy, ...] = ("fixed", "resonance")
@@ -283,8 +289,6 @@ def make_spec(
         Naming the option, the value and what is allowed: an unknown parameter, an empty
         or out-of-range sweep, a geometry without a free state at any of its areas.
     """
-    from drive.dea import dynamics
-
     if by not in geo.SCALE_BY:
         raise InputError("--by", by, f"one of {', '.join(geo.SCALE_BY)}")
     if tensioner not in geo.TENSIONER_SCALING:
@@ -361,7 +365,6 @@ def _point_scene(spec: Spec, policy: Policy, fraction: float, geometry: Geometry
             preset=spec.preset,  # type: ignore[arg-type]
         )
     )
-    from drive.scene import paths as scenepath
 
     return scene_mod.from_dict(scenepath.strip_none(data))  # timing checked at the frequency
 
@@ -672,11 +675,6 @@ def benchmarked_error(fidelity: str, preset: str) -> dict[str, Any] | None:
     """The worst error of a level and preset over the bench scenes (``ladder.json``), with
     the bench's machine: charge deficit [pp], V_C peak [1] and stroke [1] (floored), or None
     when the level was not benchmarked."""
-    import json
-    from importlib import resources
-
-    from drive.levels import ladder
-
     wanted = "-" if fidelity == "reduced" else preset
     for rung in ladder.load_rungs():
         if rung.fidelity == fidelity and rung.preset == wanted:
@@ -698,7 +696,6 @@ def write(out: Path, study: Study) -> Path:
     The folder is replaced whole once everything is written; on any error the previous one
     stays as it was.
     """
-    from drive import io as dio
     from drive.report import whatif as rep
 
     out = Path(out)

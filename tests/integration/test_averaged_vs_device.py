@@ -22,7 +22,7 @@ import pytest
 from drive.analysis.metrics import integrate
 from drive.analysis.result import Result
 from drive.engine import ngspice as engine
-from drive.levels import averaged, reduced
+from drive.levels import averaged, ladder, reduced
 from drive.scene.model import Scene
 from drive.simulation import Simulation
 from drive.studies import bench
@@ -34,7 +34,7 @@ REPORTS = Path(__file__).resolve().parents[2] / "reports"
 
 @pytest.fixture(scope="module")
 def short() -> Scene:
-    return bench._steady(bench.bench_scenes(True)["short-250Hz"])
+    return bench._steady(ladder.bench_scenes(True)["short-250Hz"])
 
 
 @pytest.fixture(scope="module")

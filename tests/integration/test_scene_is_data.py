@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from drive.circuit import guard as deckguard
+from drive import deckguard
 from drive.engine import ngspice as engine
 
 pytestmark = pytest.mark.ngspice

@@ -17,6 +17,7 @@ from click.testing import CliRunner
 from drive.cli import main
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
+from drive.studies import row as row_mod
 from drive.studies import study
 
 distributed = pytest.importorskip("distributed")  # in the test extra; skipped without it
@@ -45,7 +46,7 @@ def points() -> list[Any]:
 
 
 def metrics(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    return [{k: r.get(k) for k in study.METRICS} for r in rows]
+    return [{k: r.get(k) for k in row_mod.METRICS} for r in rows]
 
 
 def test_dask_gives_the_local_pools_rows_bit_for_bit(scheduler: str) -> None:

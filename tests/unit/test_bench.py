@@ -10,6 +10,7 @@ import math
 
 import pytest
 
+from drive.levels import ladder
 from drive.studies import bench
 
 
@@ -197,7 +198,7 @@ def test_ladder_json_round_trips_into_rungs_for_auto() -> None:
 
 
 def test_bench_scenes_are_valid_variants_of_the_default_scene() -> None:
-    scenes = bench.bench_scenes(quick=False)
+    scenes = ladder.bench_scenes(quick=False)
     assert len(scenes) >= 5 and "paper-demo" in scenes
     assert scenes["dea-0.4nF"].load.capacitance_F == pytest.approx(0.4e-9)
     assert scenes["cell-3.0V"].cell.open_circuit_voltage_V == pytest.approx(3.0)
@@ -221,7 +222,7 @@ def test_the_open_loop_twin_delivers_the_regulated_charge_in_one_burst() -> None
     # the reduced model on the shipped tables of the paper's scene: no ngspice run
     from drive.levels import reduced
 
-    sc = bench.bench_scenes(False)["paper-demo"]
+    sc = ladder.bench_scenes(False)["paper-demo"]
     n = bench.twin_pulses(sc)
     twin = bench.burst_twin(sc, n)
     ch = twin.active_channels[0]
@@ -239,7 +240,7 @@ def test_the_open_loop_twin_delivers_the_regulated_charge_in_one_burst() -> None
 
 @pytest.mark.ngspice  # cell-3.0V's reduced tables are not shipped: a fresh cache makes them
 def test_twins_are_skipped_where_the_regulation_cuts_no_pulse_and_in_quick() -> None:
-    scenes = bench.bench_scenes(False)
+    scenes = ladder.bench_scenes(False)
     flat = {"cell-3.0V": scenes["cell-3.0V"]}  # V_C stalls near 125 V: every pulse fires
     said: list[str] = []
     assert bench.twin_cases(flat, said.append) == []

@@ -24,8 +24,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from drive import deckguard
 from drive.circuit import deck as circuit
-from drive.circuit import guard as deckguard
 from drive.errors import InputError
 from drive.golden import case as golden
 from drive.levels import averaged, reduced

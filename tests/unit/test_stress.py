@@ -14,7 +14,6 @@ import pytest
 from click.testing import CliRunner
 
 from drive import parts
-from drive import simulation as pipeline
 from drive.analysis import guards, validity
 from drive.analysis import metrics as analysis
 from drive.analysis import result as result_mod
@@ -314,7 +313,7 @@ class FakeSimulation:
 def play(
     monkeypatch: pytest.MonkeyPatch, script: dict[str, Any], point: stress.Point
 ) -> dict[str, Any]:
-    monkeypatch.setattr(pipeline, "Simulation", FakeSimulation)
+    monkeypatch.setattr(stress, "Simulation", FakeSimulation)
     FakeSimulation.script, FakeSimulation.runs = script, []
     return stress.run_point(point)
 

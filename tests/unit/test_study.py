@@ -19,6 +19,7 @@ from drive.analysis import result as result_mod
 from drive.cli import main
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
+from drive.studies import row as row_mod
 from drive.studies import study
 from drive.studies import sweep as sweepspec
 from drive.studies import tolerances as tol_mod
@@ -75,7 +76,7 @@ def scenes(*freqs: float) -> list[Any]:
 
 
 def metrics(row: dict[str, Any]) -> dict[str, Any]:
-    return {k: row[k] for k in study.METRICS}
+    return {k: row[k] for k in row_mod.METRICS}
 
 
 @pytest.fixture(autouse=True)
@@ -484,10 +485,9 @@ class _FakeSimulation:
 
 
 def test_a_points_row_in_pp_and_um_with_every_channel(monkeypatch: pytest.MonkeyPatch) -> None:
-    from drive import simulation as pipeline
     from drive.errors import DriveError
 
-    monkeypatch.setattr(pipeline, "Simulation", _FakeSimulation)
+    monkeypatch.setattr(study, "Simulation", _FakeSimulation)
     row = study.run_point(BASE, 5.0)
     assert row["channel"] == 1
     assert row["v_c_peak_V"] == 209.0
