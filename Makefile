@@ -47,7 +47,7 @@ reports: setup
 	$(BIN)/drive-sim run paper-demo
 	$(BIN)/drive-sim run paper-demo-regulated
 	$(BIN)/drive-sim run three-channel
-	$(BIN)/python -m drive.studies.findings
+	$(BIN)/python -m drive.report.findings
 	$(BIN)/python -m drive.report.readme
 
 test: setup

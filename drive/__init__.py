@@ -45,7 +45,7 @@ SUBPACKAGES = frozenset(
 def __getattr__(name: str) -> object:
     """``drive.Simulation``, ``drive.__version__`` and the subpackages, imported on first use
     (``drive-sim --help`` and ``drive-sim dea`` need none of ngspice's layers)."""
-    import importlib  # the facade's own lazy loading: nothing is imported until asked
+    import importlib  # lazy: the facade loads nothing until asked
 
     if name == "Simulation":
         return importlib.import_module("drive.simulation").Simulation

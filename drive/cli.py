@@ -21,11 +21,9 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import click
-import numpy as np
 
 from drive import io as dio
 from drive.errors import DriveError, InputError, Terminated
-from drive.provenance import __version__
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -177,7 +175,7 @@ def _parse_overrides(pairs: tuple[str, ...]) -> dict[str, float]:
 
 
 @click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, prog_name="drive-sim")
+@click.version_option(package_name="drive-sim", prog_name="drive-sim")
 def main() -> None:
     """drive-sim: can a 2-gram flyback charge a DEA at resonance?
 
@@ -297,6 +295,7 @@ def dea(
     out: Path | None,
 ) -> None:
     """The TS-DEA model (paper eq. 1-11) beside the paper's measurements."""
+    # heavy: numpy, scipy and PySpice load with these; --help needs none of them
     from drive.dea import dynamics
     from drive.dea.compare import compare_with_paper, voltage_sweep
     from drive.dea.params import PAPER, PAPER_VOLTAGE_V, with_overrides
@@ -308,6 +307,9 @@ def dea(
             data = compare_with_paper(params, voltage, quality_factor=q)
         written: list[Path] = []
         if sweep_voltage:
+            # heavy: numpy, scipy and PySpice load with these; --help needs none of them
+            import numpy as np
+
             from drive.report import plots
 
             volts = np.linspace(0.0, PAPER_VOLTAGE_V, 45)
@@ -413,8 +415,10 @@ def run(
     SCENE is a built-in scene name (paper-demo, paper-demo-regulated,
     three-channel) or a path to a scene TOML file.
     """
+    # heavy: numpy, scipy and PySpice load with these; --help needs none of them
     import dataclasses
 
+    # heavy: numpy, scipy and PySpice load with these; --help needs none of them
     from drive.dea import dynamics
     from drive.report.run import channel_lines, header_lines
     from drive.scene import model as scene_mod
@@ -448,6 +452,7 @@ def run(
         )
         folder = None
         target = out if out is not None else dio.default_report_folder(sc.name)
+        # heavy: numpy, scipy and PySpice load with these; --help needs none of them
         from drive.engine import ngspice as engine
         from drive.report import run as run_report
 
@@ -501,6 +506,8 @@ def run(
 )
 def bench(quick: bool, out: Path | None, jobs: int, strict: bool) -> None:
     """Run time against error for every fidelity level and preset (reports/bench/)."""
+    # heavy: numpy, scipy and PySpice load with these; --help needs none of them
+    from drive.report import bench as bench_report
     from drive.studies import bench as bench_mod
 
     if out is None:  # a refused default is an input error: the command group says it
@@ -512,10 +519,12 @@ def bench(quick: bool, out: Path | None, jobs: int, strict: bool) -> None:
         click.echo(message, err=True)
 
     try:
-        rows, target_rows = bench_mod.run_bench(out, quick=quick, jobs=jobs, progress=progress)
+        done = bench_mod.run_bench(quick=quick, jobs=jobs, progress=progress)
+        bench_report.write(out, done)
     except DriveError as err:
         _fail(err)
         return
+    rows, target_rows = done.rows, done.targets
     for t in target_rows:
         missed = [c for c, ok in t["errors_ok"].items() if not ok]
         if not t["speed_ok"]:
@@ -565,6 +574,7 @@ def stress(quick: bool, out: Path | None, jobs: int) -> None:
     explained in the README); 1 when the study cannot run (no ngspice, the folder cannot
     be written); 2 on bad options; 130 on Ctrl-C (the previous folder is left whole).
     """
+    # heavy: numpy, scipy and PySpice load with these; --help needs none of them
     from drive.report import stress as stress_report
     from drive.studies import stress as stress_mod
 
@@ -697,12 +707,15 @@ def _study_run_options(
 
 
 def _run_study(kind: str, out: Path | None, make: Callable[[Any], Any], cache: Any) -> None:
+    # heavy: numpy, scipy and PySpice load with these; --help needs none of them
+    from drive.report import study as study_report
+
     target: Path | None = None
     try:
         try:
             result = make(cache)
             target = out if out is not None else dio.default_report_folder(kind, result.base.name)
-            folder = result.write(target)
+            folder = study_report.write(result, target)
         except KeyboardInterrupt:
             where = (
                 "nothing is cached (--no-cache)"
@@ -740,6 +753,7 @@ def _run_study(kind: str, out: Path | None, make: Callable[[Any], Any], cache: A
 
 
 def _cache_choice(cache_dir: Path | None, no_cache: bool) -> Any:
+    # heavy: numpy, scipy and PySpice load with these; --help needs none of them
     from drive.studies import study as study_mod
 
     if no_cache and cache_dir is not None:
@@ -790,6 +804,7 @@ def sweep(
     with code 2 and writes nothing. Finished points are cached, so a rerun after Ctrl-C
     (exit 130) resumes.
     """
+    # heavy: numpy, scipy and PySpice load with these; --help needs none of them
     from drive.scene import model as scene_mod
     from drive.studies import study as study_mod
     from drive.studies import sweep as sweepspec
@@ -873,6 +888,7 @@ def montecarlo(
     against --require; percentiles of every figure. Bad input exits with code 2 before
     any runs.
     """
+    # heavy: numpy, scipy and PySpice load with these; --help needs none of them
     from drive.scene import model as scene_mod
     from drive.studies import study as study_mod
     from drive.studies import tolerances as tol_mod
@@ -940,15 +956,16 @@ def check(cases: tuple[str, ...], update: bool, junit: Path | None, out: Path) -
     .check.toml files or folders of them. Exit 0 when every check passes, 1 when one fails
     (or a case cannot run or has no gold), 2 on a bad case file.
     """
+    # heavy: numpy, scipy and PySpice load with these; --help needs none of them
     from drive.golden import run as checkrun
+    from drive.report import check as check_report
 
     def progress(message: str) -> None:
         click.echo(message, err=True)
 
     try:
-        done = checkrun.run_checks(
-            cases, update=update, out=out, junit=junit, echo=click.echo, progress=progress
-        )
+        done = checkrun.run_checks(cases, update=update, echo=click.echo, progress=progress)
+        check_report.write(done, out=out, junit=junit)
     except DriveError as err:
         _fail(err)
         return
@@ -1088,6 +1105,8 @@ def whatif_capacitance(
     and of the most stroke x frequency, and the blocking force lost there. Bad options
     exit 2 before anything runs.
     """
+    # heavy: numpy, scipy and PySpice load with these; --help needs none of them
+    from drive.report import whatif as whatif_report
     from drive.studies import whatif as whatif_mod
 
     try:
@@ -1109,7 +1128,7 @@ def whatif_capacitance(
                 )
             cache = _cache_choice(cache_dir, no_cache)
             study = whatif_mod.run(spec, progress=_study_progress, jobs=jobs, cache_dir=cache)
-            folder = whatif_mod.write(out, study)
+            folder = whatif_report.write(out, study)
         except KeyboardInterrupt:
             if dio.swapped_in(out):
                 _interrupted(f"after the study was written: {out} is complete")
@@ -1123,7 +1142,7 @@ def whatif_capacitance(
     except OSError as err:
         _fail(DriveError(f"cannot write {out}: {err}"))
         return
-    click.echo("\n".join(whatif_mod.headline(study)))
+    click.echo("\n".join(whatif_report.headline(study)))
     click.echo(f"wrote {folder}/summary.md, results.csv and the plots")
 
 

@@ -18,7 +18,8 @@ from typing import Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import cumulative_trapezoid, trapezoid
+
+from drive.numeric import cumulative_trapezoid, trapezoid
 
 SPICE_DIR = (Path(__file__).parent / "spice").resolve()
 """The folder of the device models [path]: ``spice/`` at the top of the repository, linked
@@ -235,7 +236,7 @@ class SaturationFit:
         """
         i = np.arange(0.0, i_max_A + step_A / 2, step_A)
         fine = np.linspace(0.0, i_max_A, 20001)
-        lam_fine = cumulative_trapezoid(self.inductance(fine), fine, initial=0.0)
+        lam_fine = cumulative_trapezoid(self.inductance(fine), fine)
         lam = np.interp(i, fine, lam_fine)
         # beyond the table the floor slope continues to far_A
         i = np.append(i, far_A)

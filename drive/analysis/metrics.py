@@ -24,9 +24,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import trapezoid
 
 from drive import parts
+from drive.numeric import trapezoid
 from drive.scene.model import Scene
 
 if TYPE_CHECKING:

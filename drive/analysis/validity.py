@@ -25,7 +25,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.integrate import trapezoid
 
 from drive import parts
 from drive.analysis.metrics import StressCheck
@@ -33,6 +32,7 @@ from drive.circuit import deck as circuit
 from drive.dea import statics
 from drive.dea.params import PAPER
 from drive.errors import DriveError
+from drive.numeric import trapezoid
 
 if TYPE_CHECKING:
     from drive.analysis.result import Result

@@ -71,7 +71,7 @@ Q2_HEADROOM_V = 0.07
 paper's DEA in the 5.8 ms discharge half [V], an estimate: the discharge needs about
 C·ΔV/t = 1.79 nF × 209 V / 5.8 ms ≈ 65 µA on average, and on the model's subthreshold slope
 (about 120 mV/decade) a gate 70 mV below the threshold still passes 250 µA / 10^(70/120)
-≈ 65 µA. The findings' grid (``python -m drive.studies.findings``, 0.25 V steps) brackets it."""
+≈ 65 µA. The findings' grid (``python -m drive.report.findings``, 0.25 V steps) brackets it."""
 
 CELL_RANGE_V = (3.0, 4.2)
 """The LiPo cell's state of charge, empty to full [V] (generic LiPo chemistry, estimate)."""

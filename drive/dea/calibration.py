@@ -19,8 +19,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from scipy.optimize import brentq
-
 from drive.dea import statics
 from drive.dea.params import (
     PAPER_MEASURED,
@@ -28,6 +26,7 @@ from drive.dea.params import (
     Calibration,
     TSDEAParameters,
 )
+from drive.numeric import brentq
 
 
 def fit_calibration(

@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import cont2discrete, lfilter
 
 from drive.dea import statics
 from drive.dea.params import (
@@ -132,6 +131,8 @@ class Oscillator:
         u = self.static_displacement(np.interp(grid, t, v))
         wn = 2.0 * math.pi * self.natural_frequency_Hz
         num, den = [wn**2], [1.0, wn / self.quality_factor, wn**2]
+        from scipy.signal import cont2discrete, lfilter  # heavy: ~1 s to load, only needed here
+
         bd, ad, _ = cont2discrete((num, den), step, method="foh")
         x = lfilter(np.ravel(bd), ad, u)
         return grid, np.asarray(x, dtype=float)

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.integrate import trapezoid
 
 from drive.errors import InputError
+from drive.numeric import trapezoid
 
 
 @dataclass(frozen=True)

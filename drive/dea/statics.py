@@ -43,10 +43,9 @@ import functools
 import math
 from dataclasses import dataclass
 
-from scipy.optimize import brentq
-
 from drive.dea.params import MODES, PAPER_CALIBRATION, Calibration, Mode, TSDEAParameters
 from drive.errors import DriveError, InputError
+from drive.numeric import brentq
 
 EQ5_IMPLICIT_LENGTH_M = 1.0
 """The length [m] that turns eq. 5's [Pa] into [N/m]: its SI number is read as N/m."""

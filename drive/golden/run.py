@@ -1,12 +1,12 @@
-"""``drive-sim check``: run golden cases, print one line per check, write what failed.
+"""``drive-sim check``: run golden cases, print one line per check.
 
-:func:`run_checks` is the command's one library call. For each case it runs the case's
-scene (:func:`drive.golden.case.run_case`), compares it with the gold (:func:`drive.golden.case.compare`)
-and prints every check's line. The output folder (``reports/check`` by default) is replaced
-whole at the end: ``summary.txt`` (every line) and, for each case with a failed check,
-``<case>/overlay.png`` (gold, new, envelope), ``<case>/difference.png`` and
-``<case>/new.npz`` (the new run's signals on the grid). ``update=True`` regenerates the
-gold instead, deriving every tolerance again, and prints what changed.
+:func:`run_checks` runs each case's scene (:func:`drive.golden.case.run_case`), compares it
+with the gold (:func:`drive.golden.case.compare`) and prints every check's line;
+``update=True`` regenerates the gold instead, deriving every tolerance again, and prints
+what changed. What failed is written by :func:`drive.report.check.write`: the output folder
+(``reports/check`` by default), replaced whole, with ``summary.txt`` (every line) and, for
+each case with a failed check, ``<case>/overlay.png`` (gold, new, envelope),
+``<case>/difference.png`` and ``<case>/new.npz`` (the new run's signals on the grid).
 
 Exit status (:attr:`CheckRun.exit_code`): 0 when every check passed (or every update was
 written), 1 when any failed, a case could not run, or has no gold.
@@ -14,15 +14,11 @@ written), 1 when any failed, a case could not run, or has no gold.
 
 from __future__ import annotations
 
-import io
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
-from drive import io as dio
 from drive.errors import DriveError, InputError
 from drive.golden import case as golden
 from drive.golden import compare as check
@@ -40,6 +36,11 @@ class CheckRun:
     written: list[Path] = field(default_factory=list)
     updated: list[str] = field(default_factory=list)
     wall_s: float = 0.0
+    failures: dict[str, tuple[golden.Case, golden.Gold, golden.Sample, set[str]]] = field(
+        default_factory=dict
+    )
+    """Each case with a failed check: its case, gold, new sample and failed checks' names
+    (what :func:`drive.report.check.write` plots)."""
 
     @property
     def failed(self) -> list[check.Outcome]:
@@ -60,8 +61,6 @@ def run_checks(
     specs: Sequence[str],
     *,
     update: bool = False,
-    out: Path | None = Path("reports/check"),
-    junit: Path | None = None,
     echo: Echo = _quiet,
     progress: Echo = _quiet,
 ) -> CheckRun:
@@ -73,11 +72,6 @@ def run_checks(
         Case names of the project, ``.check.toml`` files or folders; empty: the project's.
     update : bool
         Regenerate each case's gold and tolerances instead of checking.
-    out : Path or None
-        Folder replaced whole with ``summary.txt`` and the failed cases' plots; None:
-        write nothing.
-    junit : Path or None
-        Where to write JUnit XML of the checks.
     echo : callable
         Receives each result line (the CLI prints them on stdout).
     progress : callable
@@ -98,7 +92,7 @@ def run_checks(
         run.lines.append(line)
         echo(line)
 
-    failures: dict[str, tuple[golden.Case, golden.Gold, golden.Sample, set[str]]] = {}
+    failures = run.failures
     for case in cases:
         start = time.perf_counter()
         if update:
@@ -120,11 +114,6 @@ def run_checks(
             f"{len(run.outcomes)} checks in {len(cases)} case(s): {passed} passed, "
             f"{len(run.outcomes) - passed} failed ({run.wall_s:.1f} s)"
         )
-    if out is not None:
-        run.written += _write_out(out, run, failures)
-    if junit is not None:
-        dio.write_text_atomic(junit, check.junit_xml(run.outcomes, run.times_s))
-        run.written.append(junit)
     return run
 
 
@@ -198,33 +187,3 @@ def _update_one(case: golden.Case, run: CheckRun, say: Echo, progress: Echo) -> 
         f"wrote {case.gold_json} ({json_bytes / 1e3:.1f} kB) and {case.gold_npz.name} "
         f"({npz_bytes / 1e3:.1f} kB)"
     )
-
-
-def _write_out(
-    out: Path,
-    run: CheckRun,
-    failures: dict[str, tuple[golden.Case, golden.Gold, golden.Sample, set[str]]],
-) -> list[Path]:
-    from drive.report import check as check_plots
-
-    written = [out / "summary.txt"]
-    with dio.atomic_directory(out) as tmp:
-        dio.write_text_atomic(tmp / "summary.txt", "\n".join(run.lines) + "\n")
-        for name, (case, gold, sample, failed) in failures.items():
-            folder = tmp / name
-            if case.signals:
-                dio.write_bytes_atomic(
-                    folder / "overlay.png", check_plots.overlay_png(case, gold, sample, failed)
-                )
-                dio.write_bytes_atomic(
-                    folder / "difference.png",
-                    check_plots.difference_png(case, gold, sample, failed),
-                )
-                buffer = io.BytesIO()
-                np.savez_compressed(buffer, time_s=sample.time_s, **sample.signals)  # type: ignore[arg-type]
-                dio.write_bytes_atomic(folder / "new.npz", buffer.getvalue())
-                written += [out / name / f for f in ("overlay.png", "difference.png", "new.npz")]
-            lines = [o.line() for o in run.outcomes if o.case == name]
-            dio.write_text_atomic(folder / "checks.txt", "\n".join(lines) + "\n")
-            written.append(out / name / "checks.txt")
-    return written

@@ -10,11 +10,17 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+import io
+from pathlib import Path
+
 import matplotlib.pyplot as plt
 import numpy as np
 
+from drive import io as dio
+from drive.golden import compare
 from drive.golden import compare as check
 from drive.golden.case import signal_time_tolerance_s
+from drive.golden.run import CheckRun
 from drive.report.plots import _png
 
 if TYPE_CHECKING:
@@ -98,3 +104,40 @@ def difference_png(case: Case, gold: Gold, new: Sample, failed: set[str]) -> byt
     axes[-1].set_xlabel("time from the window's start [ms]")
     fig.suptitle(f"drive-sim check {case.name}: difference from the gold", fontsize=10)
     return _png(fig)
+
+
+def write(run: CheckRun, out: Path | None, junit: Path | None = None) -> None:
+    """Write what a check run found: ``out`` replaced whole with ``summary.txt`` and, for
+    each case with a failed check, ``overlay.png``, ``difference.png``, ``new.npz`` and
+    ``checks.txt``; and JUnit XML of the checks at ``junit``. None writes nothing there.
+    The paths written are added to ``run.written``."""
+    if out is not None:
+        run.written += _write_folder(out, run)
+    if junit is not None:
+        dio.write_text_atomic(junit, compare.junit_xml(run.outcomes, run.times_s))
+        run.written.append(junit)
+
+
+def _write_folder(out: Path, run: CheckRun) -> list[Path]:
+
+    written = [out / "summary.txt"]
+    with dio.atomic_directory(out) as tmp:
+        dio.write_text_atomic(tmp / "summary.txt", "\n".join(run.lines) + "\n")
+        for name, (case, gold, sample, failed) in run.failures.items():
+            folder = tmp / name
+            if case.signals:
+                dio.write_bytes_atomic(
+                    folder / "overlay.png", overlay_png(case, gold, sample, failed)
+                )
+                dio.write_bytes_atomic(
+                    folder / "difference.png",
+                    difference_png(case, gold, sample, failed),
+                )
+                buffer = io.BytesIO()
+                np.savez_compressed(buffer, time_s=sample.time_s, **sample.signals)  # type: ignore[arg-type]
+                dio.write_bytes_atomic(folder / "new.npz", buffer.getvalue())
+                written += [out / name / f for f in ("overlay.png", "difference.png", "new.npz")]
+            lines = [o.line() for o in run.outcomes if o.case == name]
+            dio.write_text_atomic(folder / "checks.txt", "\n".join(lines) + "\n")
+            written.append(out / name / "checks.txt")
+    return written

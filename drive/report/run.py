@@ -13,7 +13,6 @@ import numpy as np
 
 from drive import deckguard
 from drive import io as dio
-from drive.report import plots
 
 if TYPE_CHECKING:
     from drive.analysis.result import Result
@@ -205,6 +204,8 @@ def _resampled(result: Result) -> dict[str, np.ndarray]:
 def write_report(result: Result, folder: str | Path) -> Path:
     """Write the whole report folder atomically (``summary.md``, plots, ``result.json``, the
     deck); returns the folder."""
+    from drive.report import plots  # heavy: matplotlib, loaded only when a report is written
+
     folder = Path(folder)
     scene = result.scene
     pngs: dict[str, bytes] = {}

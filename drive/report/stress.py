@@ -17,6 +17,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+from matplotlib.colors import ListedColormap
+from matplotlib.patches import Patch
+
 from drive import io as dio
 from drive.analysis import validity
 from drive.studies.stress import (
@@ -102,11 +110,6 @@ def _axis_text(axis: Axis, value: Any) -> str:
 
 def heat_map_png(rows: list[dict[str, Any]], x: str, y: str) -> bytes:
     """The verdict of each point of a map as a coloured cell, V_C peak written in it."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.colors import ListedColormap
 
     ax_x, ax_y = AXES[x], AXES[y]
     group = f"map:{x}×{y}"
@@ -139,10 +142,6 @@ def heat_map_png(rows: list[dict[str, Any]], x: str, y: str) -> bytes:
 
 def sweeps_png(rows: list[dict[str, Any]]) -> bytes:
     """The one-at-a-time sweeps: one row of coloured cells per axis."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     axes = [a for a in AXES.values() if any(f"sweep:{a.key}" in _groups(r) for r in rows)]
     width = max((len(a.sweep) for a in axes), default=1)
@@ -171,8 +170,6 @@ def sweeps_png(rows: list[dict[str, Any]]) -> bytes:
 
 def _with_legend_png(fig: Any, ax: Any) -> bytes:
     """The figure as PNG bytes, with the verdicts' colour legend beside ``ax`` (closed)."""
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Patch
 
     ax.legend(
         handles=[Patch(color=COLOURS[v], label=v) for v in VERDICTS],

@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 from collections import Counter
+from pathlib import Path
 from typing import Any
+
+from drive import io as dio
+from drive.studies.study import Study
 
 POINTS_SHOWN = 60
 """Most points listed one by one in the summary (all are in results.csv)."""
@@ -34,7 +38,7 @@ def _value(value: Any) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
-def _what_ran(study: Any) -> list[str]:
+def _what_ran(study: Study) -> list[str]:
     s = study.settings
     lines = [
         f"- scene: `{study.base.name}`"
@@ -93,7 +97,7 @@ def _what_ran(study: Any) -> list[str]:
     return lines
 
 
-def summary_md(study: Any) -> str:
+def summary_md(study: Study) -> str:
     """The summary of a study as Markdown."""
     info = study.info
     command = "drive-sim sweep" if study.kind == "sweep" else "drive-sim montecarlo"
@@ -189,3 +193,14 @@ def summary_md(study: Any) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def write(study: Study, folder: str | Path) -> Path:
+    """Write a sweep's or a Monte Carlo's ``results.csv`` and ``summary.md`` into ``folder``,
+    replaced whole (:func:`drive.io.atomic_directory`)."""
+    target = Path(folder)
+    csv_text, md = study.results_csv(), summary_md(study)
+    with dio.atomic_directory(target) as tmp:
+        dio.write_text_atomic(tmp / "results.csv", csv_text)
+        dio.write_text_atomic(tmp / "summary.md", md)
+    return target

@@ -1,13 +1,15 @@
 """The report of ``drive-sim whatif capacitance``: summary.md and the plots (PNG bytes).
 
-Pure functions of a finished :class:`drive.studies.whatif.Study`; :func:`drive.studies.whatif.write` writes
+Pure functions of a finished :class:`drive.studies.whatif.Study`; :func:`write` writes
 what they return, atomically.
 """
 
 from __future__ import annotations
 
+import csv
 import io
 import math
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import matplotlib
@@ -16,6 +18,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 
+from drive import io as dio
 from drive.dea import geometry as geo
 from drive.studies.whatif import CHECK_ERRORS, benchmarked_error
 
@@ -561,3 +564,64 @@ def summary_text(study: Study) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def write(out: Path, study: Study) -> Path:
+    """Write ``out`` atomically: summary.md, results.csv, spot-check.csv and the plots.
+
+    The folder is replaced whole once everything is written; on any error the previous one
+    stays as it was.
+    """
+    out = Path(out)
+    with dio.atomic_directory(out) as tmp:
+        dio.write_text_atomic(tmp / "results.csv", results_csv(study.rows))
+        if study.checks:
+            dio.write_text_atomic(tmp / "spot-check.csv", results_csv(study.checks))
+        for name, png in plots(study).items():
+            dio.write_bytes_atomic(tmp / name, png)
+        dio.write_text_atomic(tmp / "summary.md", summary_text(study))
+    return out
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:.9g}"
+    return str(value)
+
+
+def results_csv(rows: list[dict[str, Any]]) -> str:
+    """Rows as CSV, the columns of the first row in its order."""
+    if not rows:
+        return ""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    keys = list(rows[0])
+    writer.writerow(keys)
+    for r in rows:
+        writer.writerow([_cell(r.get(k)) for k in keys])
+    return buffer.getvalue()
+
+
+def headline(study: Study) -> list[str]:
+    """A few lines for the terminal: per policy the optima and the blocking force lost."""
+    lines = [f"whatif capacitance: {len(study.rows)} points in {study.wall_s:.0f} s"]
+    for policy in study.spec.policies:
+        optima = study.optima(policy)
+        if optima is None:
+            lines.append(f"  {policy}: no point ran")
+            continue
+        paper, best, speed, lost = optima.paper, optima.stroke, optima.speed, optima.force_lost
+        lines.append(
+            f"  {policy:9s} most stroke at {best['area_fraction']:g} of the area: "
+            f"{best['stroke_pp_m'] * 1e6:.1f} um (paper's design {paper['stroke_pp_m'] * 1e6:.1f} "
+            f"um), blocking force {best['blocking_force_N'] * 1e3:.2f} mN ({lost * 100:.0f} % "
+            f"lost); most stroke x frequency at {speed['area_fraction']:g}"
+        )
+    failed = [r for r in study.rows if r["error"]]
+    if failed:
+        lines.append(f"  {len(failed)} point(s) failed: see summary.md")
+    return lines

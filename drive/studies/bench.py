@@ -24,15 +24,12 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
-import json
 import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-from drive import io as dio
 from drive import provenance
 from drive.circuit import deck as circuit
 from drive.errors import DriveError
@@ -540,7 +537,7 @@ def _cost_guess(case: Case) -> float:
     return cost * len(case.scene.active_channels)
 
 
-def _find(rows: list[dict[str, Any]], **match: str) -> dict[str, Any] | None:
+def find_row(rows: list[dict[str, Any]], **match: str) -> dict[str, Any] | None:
     for row in rows:
         if all(row.get(k) == v for k, v in match.items()) and not row.get("error"):
             return row
@@ -552,7 +549,9 @@ REFERENCE_METRICS = ("charge_deficit_pp", "v_c_peak_V", "stroke_um", "reference_
 
 def _members(rows: list[dict[str, Any]], scene: str) -> list[dict[str, Any]]:
     """The reference runs of a scene that succeeded."""
-    found = (_find(rows, group="grid", scene=scene, fidelity="device", preset=p) for p in ENSEMBLE)
+    found = (
+        find_row(rows, group="grid", scene=scene, fidelity="device", preset=p) for p in ENSEMBLE
+    )
     return [r for r in found if r is not None]
 
 
@@ -612,8 +611,8 @@ def fill_errors(rows: list[dict[str, Any]]) -> None:
             continue
         match = {"group": "grid", "scene": row["scene"], "fidelity": "device"}
         ref = refs.get(row["scene"])
-        acc = _find(rows, **match, preset="accurate")
-        naive = _find(rows, **match, preset="naive")
+        acc = find_row(rows, **match, preset="accurate")
+        naive = find_row(rows, **match, preset="naive")
         if ref is not None and "v_c_peak_V" in ref:
             row.update(_errors(row, ref))
         if acc is not None and row.get("wall_s"):
@@ -718,7 +717,7 @@ def convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for row in rows:
         if row["group"] != "grid" or row["preset"] != "reference/2" or row.get("error"):
             continue
-        same = _find(rows, group="grid", scene=row["scene"], preset="reference")
+        same = find_row(rows, group="grid", scene=row["scene"], preset="reference")
         if same is None:
             continue
         tenth = {c: BUDGETS["accurate"][c] / 10 for c in ERROR_COLUMNS}
@@ -780,64 +779,28 @@ def twin_convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 # Outputs -----------------------------------------------------------------------------
-def results_csv(rows: list[dict[str, Any]]) -> str:
-    """``results.csv``: one row per run, SI units except where the name says."""
-    return dio.csv_text(rows, COLUMNS)
 
 
-def _first_runs(rows: list[dict[str, Any]]) -> str:
-    """The sentence on the reduced model's first runs (``first_run_s``) against accurate."""
-    pairs = []
-    for r in rows:
-        if r["group"] != "grid" or r["fidelity"] != "reduced" or not r.get("first_run_s"):
-            continue
-        acc = _find(rows, group="grid", scene=r["scene"], fidelity="device", preset="accurate")
-        if acc is not None and acc.get("wall_s"):
-            pairs.append((acc["wall_s"] / r["first_run_s"], r["scene"], r["first_run_s"]))
-    if not pairs:
-        return "The reduced model's runs were timed alone (no first run recorded)."
-    worst = min(pairs)
-    middle = sorted(pairs)[len(pairs) // 2]
-    return (
-        "The reduced model's times are each scene's second run in its worker process: the "
-        "first also loads the scene's tables, builds its matrices and the DEA's static "
-        "table, which a sweep or a what-if study pays once per scene and process (as every "
-        "run here leaves out the imports). That first run (`first_run_s`) is "
-        f"{worst[0]:.0f}x faster than `accurate` at worst ({worst[1]}, "
-        f"{worst[2] * 1e3:.1f} ms), median {middle[0]:.0f}x."
-    )
+@dataclass
+class BenchRun:
+    """A finished bench: every run's row and what is scored from them."""
+
+    rows: list[dict[str, Any]]
+    rungs: list[dict[str, Any]]
+    """Each (level, preset)'s worst error and speed (:func:`rungs`)."""
+    targets: list[dict[str, Any]]
+    """The targets table (:func:`targets`)."""
+    convergence: list[dict[str, Any]]
+    twin_convergence: list[dict[str, Any]]
+    info: dict[str, str]
+    """Where and when it ran (:func:`drive.provenance.machine`), and its wall time."""
+    quick: bool
+    jobs: int
 
 
-def ladder_json(rung_list: list[dict[str, Any]], info: dict[str, str], quick: bool) -> str:
-    """``ladder.json``: what ``--fidelity auto`` weighs."""
-    return (
-        json.dumps(
-            {
-                "source": "drive-sim bench" + (" --quick" if quick else ""),
-                "machine": info,
-                "rungs": [
-                    {**r, "errors": {k: _json_float(v) for k, v in r["errors"].items()}}
-                    for r in rung_list
-                ],
-            },
-            indent=2,
-        )
-        + "\n"
-    )
-
-
-def _json_float(v: float) -> float | str:
-    return "inf" if math.isinf(v) else v
-
-
-def run_bench(
-    out: Path, *, quick: bool, jobs: int, progress: Progress
-) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """The whole bench: plan, characterise, run, score and write ``out`` atomically.
-
-    Returns the rows and the targets table."""
-    from drive.report import plots
-
+def run_bench(*, quick: bool, jobs: int, progress: Progress) -> BenchRun:
+    """The whole bench: plan, characterise, run and score (its report:
+    :func:`drive.report.bench.write`)."""
     scenes, cases = plan(quick)
     progress(f"bench: {len(cases)} runs on {len(scenes)} scenes, {jobs} at once")
     start = time.perf_counter()
@@ -857,302 +820,6 @@ def run_bench(
     rung_list = rungs(rows)
     target_rows = targets(rows, rung_list)
     info["bench_wall_s"] = f"{time.perf_counter() - start:.0f}"
-    readme = readme_text(
-        rows, rung_list, target_rows, convergence(rows), info, quick, jobs, twin_convergence(rows)
+    return BenchRun(
+        rows, rung_list, target_rows, convergence(rows), twin_convergence(rows), info, quick, jobs
     )
-    with dio.atomic_directory(out) as tmp:
-        dio.write_text_atomic(tmp / "results.csv", results_csv(rows))
-        dio.write_bytes_atomic(tmp / "pareto.png", plots.pareto_png(rows))
-        dio.write_text_atomic(tmp / "README.md", readme)
-        dio.write_text_atomic(tmp / "ladder.json", ladder_json(rung_list, info, quick))
-    return rows, target_rows
-
-
-def _pct(v: float | None, scale: float = 100.0, fmt: str = ".3f") -> str:
-    if v is None or (isinstance(v, float) and math.isinf(v)):
-        return "n/a"
-    return f"{v * scale:{fmt}}"
-
-
-def _change_cells(values: dict[str, Any], limits: dict[str, float]) -> str:
-    """The deficit, V_C peak and stroke cells of a convergence table: each change beside its
-    limit (a tenth of the accurate budget), joined by the table's separators."""
-    return " | ".join(
-        f"{_pct(values[c], scale, '.4f')} (≤ {limits[c] * scale:g})"
-        for c, scale in zip(ERROR_COLUMNS, (1.0, 100.0, 100.0), strict=True)
-    )
-
-
-def readme_text(
-    rows: list[dict[str, Any]],
-    rung_list: list[dict[str, Any]],
-    target_rows: list[dict[str, Any]],
-    conv: list[dict[str, Any]],
-    info: dict[str, str],
-    quick: bool,
-    jobs: int,
-    twins: list[dict[str, Any]] | None = None,
-) -> str:
-    """``README.md`` of the bench folder: what ran, where, and what the figures mean."""
-    twins = twins or []
-    scenes = sorted({r["scene"] for r in rows if r["group"] == "grid"})
-    lines = [
-        "# drive-sim bench: run time against error",
-        "",
-        (
-            f"Written by `drive-sim bench{' --quick' if quick else ''}` at commit {info['commit']} "
-            f"(drive-sim {info['tool_version']}), {info['date']}."
-        ),
-        (
-            f"Machine: {info['cpu']}, {info['cores']} cores, {info['os']}, Python {info['python']}, "
-            f"ngspice {info['ngspice']}. {jobs} runs at once, each in its own process; the whole "
-            f"bench took {info.get('bench_wall_s', '?')} s. Times are wall-clock seconds of one run "
-            "of `drive-sim run` as a user would start it (warm start, steady-state loop and analysis "
-            "included, plot writing excluded); ratios are taken within this one bench run."
-        ),
-        "",
-        (
-            "Errors are against each scene's reference: the mean of three runs of the device "
-            "models at preset `reference` (the warm start's V_C as it is and "
-            f"±{NUDGE_V * 1e3:g} mV: regulation by pulse skipping makes one run a sample of a "
-            "spread, shown below as the dither). Charge deficit absolute in percentage points "
-            "of the target, V_C peak relative; stroke relative to the reference stroke or "
-            f"{STROKE_FULL_SCALE_FRACTION:.0%} of the full scale (the stroke of the reference "
-            "drive, an ideal 220 V square wave), whichever is larger (`err_stroke_floored`; "
-            "the strictly "
-            "relative `err_stroke_rel` and the absolute `err_stroke_um` are in results.csv: "
-            "they differ only on a stalled actuator). The reduced model's one-time "
-            "characterisation (ngspice runs of the device models, cached on disk) is in "
-            "`calibration_s`, not in its `wall_s`."
-        ),
-        "",
-        f"Scenes: {', '.join(scenes)}.",
-        "",
-        "## Targets (issue 4)",
-        "",
-        (
-            "| target | rung | charge deficit [pp] | V_C peak [%] | stroke [%] | speed (worst scene) "
-            "| verdict |"
-        ),
-        "|---|---|---|---|---|---|---|",
-    ]
-    for t in target_rows:
-        e, b = t["errors"], t["budget"]
-        cells = [
-            f"{_pct(e['err_charge_deficit_pp'], 1.0)} (≤ {b['err_charge_deficit_pp']:g})",
-            f"{_pct(e['err_v_c_peak_rel'])} (≤ {b['err_v_c_peak_rel'] * 100:g})",
-            f"{_pct(e['err_stroke_floored'])} (≤ {b['err_stroke_floored'] * 100:g})",
-            (
-                f"{t['speed_worst']:.1f}x vs {t['speed_versus']} (≥ {t['speed_least']:g}x; "
-                f"median {t['speed_median']:.1f}x)"
-            ),
-        ]
-        missed = [c for c, ok in t["errors_ok"].items() if not ok]
-        if not t["speed_ok"]:
-            missed.append("speed")
-        verdict = "met" if not missed else "MISSED: " + ", ".join(missed)
-        lines.append(f"| {t['target']} | {t['rung']} | " + " | ".join(cells) + f" | {verdict} |")
-    lines += ["", _first_runs(rows)]
-    lines += [
-        "",
-        "## Every rung (worst error over the scenes, median speed-up against device/accurate)",
-        "",
-        (
-            "| fidelity | preset | charge deficit [pp] | V_C peak [%] | stroke [%] | speed-up | "
-            "scenes | failed |"
-        ),
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for r in sorted(rung_list, key=lambda r: -r["speedup_vs_accurate"]):
-        e = r["errors"]
-        lines.append(
-            f"| {r['fidelity']} | {r['preset']} | {_pct(e['err_charge_deficit_pp'], 1.0)} | "
-            f"{_pct(e['err_v_c_peak_rel'])} | {_pct(e['err_stroke_floored'])} | "
-            f"{r['speedup_vs_accurate']:.1f}x | {r['scenes']} | {r['failed']} |"
-        )
-    ref_preset = circuit.PRESETS["reference"]
-    lines += [
-        "",
-        "## Has the reference converged?",
-        "",
-        (
-            f"The reference is the device models at preset `reference` ({ref_preset.method}"
-            f"{'' if ref_preset.xmu is None else f' xmu {ref_preset.xmu:g}'}, reltol "
-            f"{ref_preset.reltol:g}, a step cap of 1/{1 / (ref_preset.max_step_per_pwm or 1):g} "
-            "of the PWM period). The criterion: halving its step cap and tolerances moves the "
-            "charge deficit, V_C peak and stroke by less than a tenth of the `accurate` budgets. "
-            "On a regulated scene no run can show that: whether a pulse fires near the "
-            "threshold turns on microvolts, so a 1 mV change of the start moves the metrics "
-            "by the dither below, as halving does. The check is therefore made on each "
-            "scene's **open-loop twin**: the same parts, load, drive and PWM, but each cycle's "
-            "charge a burst of N pulses back to back (N the fewest whose burst brings V_C to "
-            "the regulated scene's V_C peak in the reduced model, so the twin delivers the "
-            "regulation's charge by the reduced model's count; the device models' bursts "
-            "deliver less, so the twins peak lower, as the table shows), no comparator; "
-            f"{TWIN_CYCLES} cycle from the twin's periodic state (reduced model), the "
-            "reference and the halved reference from the same state. A scene whose "
-            "regulation cuts no pulse is its own twin: its regulated runs are the check."
-        ),
-        "",
-        (
-            "| scene | twin | V_C peak [V] | charge deficit [pp] | V_C peak [%] | stroke [%] "
-            "| wall_s (reference, halved) | converged |"
-        ),
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for t in twins:
-        v, lim = t["values"], t["limits"]
-        ref_row, half = t["reference"], t["halved"] or {}
-        verdict = "failed" if t["ok"] is None else "yes" if t["ok"] else "NO"
-        walls = ", ".join(
-            f"{r['wall_s']:.0f}" if r.get("wall_s") is not None else "-" for r in (ref_row, half)
-        )
-        peak = ref_row.get("v_c_peak_V")
-        lines.append(
-            f"| {t['scene']} | {t['variant']} | {'' if peak is None else f'{peak:.2f}'} | "
-            f"{_change_cells(v, lim)} | {walls} | {verdict} |"
-        )
-    twinned = {t["scene"] for t in twins}
-    own = [c for c in conv if c["scene"] not in twinned]
-    why = (
-        "none in `--quick` (its regulated runs below)"
-        if quick
-        else "none: the regulation cuts no pulse (its regulated runs below)"
-    )
-    for c in own:
-        lines.append(f"| {c['scene']} | {why} | | | | | | {'yes' if c['ok'] else 'NO'} |")
-    strict = [bool(t["ok"]) for t in twins] + [bool(c["ok"]) for c in own]
-    scenes_run = {r["scene"] for r in rows if r["group"] == "grid"}
-    unchecked = sorted(scenes_run - twinned - {c["scene"] for c in own})
-    lines += [
-        "",
-        (
-            f"Converged on every scene: **{'yes' if strict and all(strict) and not unchecked else 'NO'}** "
-            f"({sum(strict)} of {len(scenes_run)} scenes"
-            + (
-                f"; not checked, a reference run failed: {', '.join(unchecked)}"
-                if unchecked
-                else ""
-            )
-            + ")."
-        ),
-        "",
-        "The regulated scenes themselves:",
-        "",
-        (
-            "How far the reference moves when its step cap and tolerances are halved "
-            "(`reference/2` against `reference`, the same warm start), against a tenth of the "
-            "`accurate` budgets; beside it, the reference's dither: half the range of its three "
-            f"runs whose warm starts differ by ±{NUDGE_V * 1e3:g} mV in V_C, the spread "
-            "that pulse-skipping regulation (a pulse fires or it does not) puts on any one "
-            "run, which no step or tolerance can go below. `within dither`: halving moved "
-            "the result no more than the full range of those three runs (twice the dither)."
-        ),
-        "",
-        (
-            "| scene | charge deficit [pp] | V_C peak [%] | stroke [%] | converged | "
-            "dither of deficit / V_C peak / stroke |"
-        ),
-        "|---|---|---|---|---|---|",
-    ]
-    for c in conv:
-        v, lim, fl = c["values"], c["limits"], c["floor"]
-        lines.append(
-            f"| {c['scene']} | {_change_cells(v, lim)} | {c['verdict']} | "
-            f"{_pct(fl['err_charge_deficit_pp'], 1.0, '.4f')} pp / "
-            f"{_pct(fl['err_v_c_peak_rel'], 100, '.4f')} % / "
-            f"{_pct(fl['err_stroke_floored'], 100, '.4f')} % |"
-        )
-    lines += ["", "## Grid, per scene", ""]
-    lines += _row_table(
-        [r for r in rows if r["group"] == "grid"],
-        [
-            "scene",
-            "fidelity",
-            "preset",
-            "wall_s",
-            "cycles",
-            "accepted_points",
-            "raw_bytes",
-            "v_c_peak_V",
-            "charge_deficit_pp",
-            "stroke_um",
-            *ERROR_COLUMNS,
-            "err_stroke_rel",
-            "speedup_vs_accurate",
-        ],
-    )
-    lines += [
-        "",
-        "## Skips: each one undone, on the first scene, device models at `accurate`",
-        "",
-    ]
-    lines += _row_table(
-        [r for r in rows if r["group"] == "skip"],
-        ["variant", "wall_s", "cycles", "accepted_points", "raw_bytes", "v_c_peak_V"],
-    )
-    lines += [
-        "",
-        (
-            "Parallel runs are separate processes (ngspice in batch mode, one subprocess per "
-            f"run, never threads in one ngspice): the bench runs its cases in {jobs} worker "
-            "processes, and the last two rows time the same runs one after another and two "
-            "at once."
-        ),
-        "",
-        "## Scaling (device models at `accurate`, warm start, a fixed count of cycles)",
-        "",
-    ]
-    lines += _row_table(
-        [r for r in rows if r["group"] == "scaling"],
-        ["scene", "variant", "wall_s", "cycles", "accepted_points", "raw_bytes"],
-    )
-    failed = [r for r in rows if r.get("error")]
-    if failed:
-        lines += ["", "## Runs that failed", ""]
-        for r in failed:
-            lines.append(
-                f"- {r['group']} {r['scene']} {r['fidelity']}/{r['preset']} "
-                f"{r.get('variant', '')}: {r['error']}"
-            )
-    lines += [
-        "",
-        "## Files",
-        "",
-        (
-            "- `results.csv`: one row per run (columns as in the tables; `group` is grid, skip, "
-            "scaling or convergence (the open-loop twins); empty cells are figures that do not apply)."
-        ),
-        "- `pareto.png`: wall time against each error, one mark per grid run.",
-        (
-            "- `ladder.json`: the worst error and median speed-up of each rung, what "
-            "`--fidelity auto` weighs (copied to `drive/data/ladder.json` from a full run)."
-        ),
-        "",
-        (
-            "Rerun: `drive-sim bench` (full, about "
-            f"{info.get('bench_wall_s', '?')} s here) or `drive-sim bench --quick`."
-        ),
-        "",
-    ]
-    return "\n".join(lines)
-
-
-def _row_table(rows: list[dict[str, Any]], cols: list[str]) -> list[str]:
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for r in rows:
-        cells = []
-        for c in cols:
-            v = r.get(c)
-            if r.get("error") and c == "wall_s":
-                cells.append("failed")
-            elif c == "raw_bytes" and v is not None:
-                cells.append(f"{v / 1e6:.1f} MB")
-            elif isinstance(v, float):
-                cells.append("inf" if math.isinf(v) else f"{v:.4g}")
-            elif v is None:
-                cells.append("")
-            else:
-                cells.append(str(v))
-        lines.append("| " + " | ".join(cells) + " |")
-    return lines

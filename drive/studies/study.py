@@ -430,6 +430,7 @@ def _dask(
     todo: list[tuple[int, Scene]], scheduler: str, runner: Runner, q: float, timeout_s: float
 ) -> Iterator[tuple[int, dict[str, Any]]]:
     try:
+        # heavy: optional, the dask extra
         from distributed import Client, as_completed
     except ImportError:
         raise DriveError(
@@ -660,7 +661,8 @@ class Yield:
 
 @dataclasses.dataclass
 class Study:
-    """The inputs and rows of a sweep or a Monte Carlo, with its summary and files."""
+    """The inputs and rows of a sweep or a Monte Carlo, with its summary (its files:
+    :func:`drive.report.study.write`)."""
 
     kind: str
     """``sweep`` or ``montecarlo``."""
@@ -724,22 +726,6 @@ class Study:
         """``results.csv``: inputs and row of every point; numbers as Python writes them
         (shortest text that reads back to the same float), empty cells for none."""
         return dio.csv_text(self.table(), self.columns(), exact=True)
-
-    def summary_md(self) -> str:
-        """``summary.md``: what ran, where, the percentiles, the yield and the failures."""
-        from drive.report import study as study_report
-
-        return study_report.summary_md(self)
-
-    def write(self, folder: str | Path) -> Path:
-        """Write ``results.csv`` and ``summary.md`` into ``folder``, replaced whole
-        (:func:`drive.io.atomic_directory`)."""
-        target = Path(folder)
-        csv_text, md = self.results_csv(), self.summary_md()
-        with dio.atomic_directory(target) as tmp:
-            dio.write_text_atomic(tmp / "results.csv", csv_text)
-            dio.write_text_atomic(tmp / "summary.md", md)
-        return target
 
 
 def with_level(scene: Scene, fidelity: str | None, preset: str | None) -> Scene:

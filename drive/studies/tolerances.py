@@ -209,6 +209,7 @@ def _draw(u: np.ndarray, low: float, centre: float, high: float, distribution: s
     centre."""
     if distribution == "uniform":
         return low + u * (high - low)
+    # heavy: scipy.stats takes most of a second to load
     from scipy import stats
 
     sigma_low = (centre - low) / SIGMAS_TO_LIMIT

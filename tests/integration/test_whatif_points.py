@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from drive.dea import geometry as geo
+from drive.report import whatif as whatif_report
 from drive.studies import whatif
 
 pytestmark = [pytest.mark.ngspice, pytest.mark.slow]
@@ -75,7 +76,7 @@ def test_spot_check_agrees_with_the_device_models(study: whatif.Study) -> None:
 
 
 def test_the_report_is_written(study: whatif.Study, tmp_path: Path) -> None:
-    out = whatif.write(tmp_path / "whatif", study)
+    out = whatif_report.write(tmp_path / "whatif", study)
     text = (out / "summary.md").read_text()
     assert "## The answer" in text
     assert (out / "results.csv").read_text().count("\n") == 3

@@ -11,6 +11,7 @@ import math
 import pytest
 
 from drive.levels import ladder
+from drive.report import bench as bench_report
 from drive.studies import bench
 
 
@@ -168,7 +169,7 @@ def test_a_stalled_stroke_is_scored_against_one_percent_of_full_scale() -> None:
 def test_results_csv_has_the_required_columns_and_one_row_per_run() -> None:
     rows = grid()
     bench.fill_errors(rows)
-    parsed = list(csv.DictReader(io.StringIO(bench.results_csv(rows))))
+    parsed = list(csv.DictReader(io.StringIO(bench_report.results_csv(rows))))
     assert len(parsed) == len(rows)
     for column in (
         "scene",
@@ -191,7 +192,7 @@ def test_ladder_json_round_trips_into_rungs_for_auto() -> None:
 
     rows = grid()
     bench.fill_errors(rows)
-    text = bench.ladder_json(bench.rungs(rows), {"commit": "x"}, quick=False)
+    text = bench_report.ladder_json(bench.rungs(rows), {"commit": "x"}, quick=False)
     rungs = ladder.load_rungs(json.loads(text))
     assert [r.fidelity for r in rungs] == ["reduced", "switch", "device"]  # fastest first
     assert rungs[0].errors["err_charge_deficit_pp"] == pytest.approx(1.36)
@@ -281,10 +282,10 @@ def test_the_reduced_models_first_runs_are_reported_against_accurate() -> None:
     for r in rows:
         if r["fidelity"] == "reduced":
             r["first_run_s"] = 0.04 if r["scene"] == "a" else 0.025
-    text = bench._first_runs(rows)
+    text = bench_report._first_runs(rows)
     # a: 10 s / 40 ms = 250x (the worst), b: 10 s / 25 ms = 400x
     assert "250x faster than `accurate` at worst (a, 40.0 ms)" in text
     assert "median 400x" in text
     for r in rows:
         r.pop("first_run_s", None)
-    assert "no first run recorded" in bench._first_runs(rows)
+    assert "no first run recorded" in bench_report._first_runs(rows)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from drive.report import findings as findings_report
 from drive.studies import findings
 
 
@@ -34,11 +35,11 @@ def made() -> findings.Findings:
 
 
 def test_grid_table_rows_are_thresholds_and_columns_cells() -> None:
-    lines = findings.grid_table(made(), "regulator", "stroke_ratio", 100.0)
+    lines = findings_report.grid_table(made(), "regulator", "stroke_ratio", 100.0)
     assert lines[0] == "| Q2 Vth \\ cell | 3.4 V | 3.7 V |"
     assert lines[2] == "| 3 V | 100 | 100 |" and lines[3] == "| 3.5 V | 20 | 20 |"
     # the residual is already in percentage points: shown as it is
-    res = findings.grid_table(made(), "regulator", "discharge_residual_pp", 1.0)
+    res = findings_report.grid_table(made(), "regulator", "discharge_residual_pp", 1.0)
     assert res[3] == "| 3.5 V | 80 | 80 |"
 
 
@@ -55,10 +56,10 @@ def test_the_knife_edge_interpolates_the_50_percent_crossing() -> None:
 
 def test_the_summary_and_the_files(tmp_path: Path) -> None:
     f = made()
-    md = findings.summary_md(f)
+    md = findings_report.summary_md(f)
     assert "MCU on the cell (paper-demo, the paper's text)" in md
     assert "MCU on a 3.3 V regulator (paper-demo-regulated, not in the paper)" in md
     assert "is **not** a measure" in md or "does not measure the driver's stroke" in md
-    out = findings.write(f, tmp_path / "findings")
+    out = findings_report.write(f, tmp_path / "findings")
     assert {p.name for p in out.iterdir()} >= {"summary.md", "sensitivity.csv", "stroke_map.png"}
     assert (out / "sensitivity.csv").read_text().startswith("part,supply,q2_vth_V,cell_V")

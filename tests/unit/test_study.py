@@ -17,6 +17,7 @@ from click.testing import CliRunner
 from drive import provenance
 from drive.analysis import result as result_mod
 from drive.cli import main
+from drive.report import study as study_report
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
 from drive.studies import row as row_mod
@@ -378,7 +379,7 @@ def test_montecarlo_is_reproducible_and_writes_its_files(
     assert second.cache_hits == 12
     caps = [p["load.capacitance_F"] for p in first.inputs]
     assert [r["cell_energy_per_cycle_J"] for r in first.rows] == [c * 1e5 for c in caps]
-    folder = first.write(tmp_path / "mc")
+    folder = study_report.write(first, tmp_path / "mc")
     csv_lines = (folder / "results.csv").read_text().splitlines()
     header = csv_lines[0].split(",")
     assert header[:3] == ["point", "load.capacitance_F", "cell.open_circuit_voltage_V"]

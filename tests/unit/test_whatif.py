@@ -208,7 +208,7 @@ def test_optimum_is_the_area_of_the_most_stroke_and_the_force_lost_there() -> No
     assert f"**{expected:g} of the paper's area**" in text
     assert f"**{lost * 100:.0f} % less**" in text
     assert "**Yes**" in text
-    assert any(f"most stroke at {expected:g}" in line for line in whatif.headline(study))
+    assert any(f"most stroke at {expected:g}" in line for line in whatif_report.headline(study))
     # the sweep, then the spot check: two calls of the runner
     assert [label for label, _ in fake.calls] == ["whatif", "check"]
 
@@ -278,7 +278,7 @@ def test_a_failed_point_is_reported_and_left_out_of_the_optimum() -> None:
     best = study.optimum("fixed", "stroke_pp_m")
     assert best is not None and best["area_fraction"] != 0.7
     assert "ngspice failed" in whatif_report.summary_text(study)
-    assert any("failed" in line for line in whatif.headline(study))
+    assert any("failed" in line for line in whatif_report.headline(study))
 
 
 def test_rows_are_si() -> None:
@@ -318,7 +318,7 @@ def _study() -> whatif.Study:
 def test_report_is_written_whole(tmp_path: Path) -> None:
     out = tmp_path / "whatif"
     study = _study()
-    whatif.write(out, study)
+    whatif_report.write(out, study)
     names = {p.name for p in out.iterdir()}
     assert {"summary.md", "results.csv", "spot-check.csv", "overview.png", "stroke.png"} <= names
     assert {p[3] for p in whatif_report.PLOTS} <= names
@@ -352,7 +352,7 @@ def test_failed_write_leaves_the_previous_report(
 
     monkeypatch.setattr(whatif_report, "plots", broken)
     with pytest.raises(RuntimeError):
-        whatif.write(out, study)
+        whatif_report.write(out, study)
     assert [p.name for p in out.iterdir()] == ["summary.md"]
     assert (out / "summary.md").read_text() == "the previous report\n"
     assert [p.name for p in tmp_path.iterdir()] == ["whatif"]  # no temporary folder left
