@@ -208,7 +208,7 @@ class Simulation:
         else:
             result = self._run_ngspice()
         result.fidelity_reason = choice.reason
-        result.flags = guards.check(result)
+        result.flags = guards.flags_of(result)
         for flag in result.flags:
             self.progress(f"WARNING ({flag.check}): {flag.message}")
         result.wall_s = time.perf_counter() - start

@@ -74,7 +74,7 @@ def longest_alternation(values: np.ndarray, min_step: float) -> int:
     return int((edges[1::2] - edges[::2]).max())
 
 
-def check(result: Result) -> list[Flag]:
+def flags_of(result: Result) -> list[Flag]:
     """The flags of a result (empty when every check passes)."""
     scene = result.scene
     target = scene.target_voltage_V

@@ -175,7 +175,7 @@ def _g(
     symbol: str = "",
     role: str = "input",
 ) -> Any:
-    """A geometry field; its metadata is read by :func:`check` and by :mod:`drive.scene.model`."""
+    """A geometry field; its metadata is read by :func:`check_geometry` and by :mod:`drive.scene.model`."""
     return cited_field(
         default,
         unit,
@@ -288,7 +288,7 @@ class Geometry:
     )
 
     def __post_init__(self) -> None:
-        check(self)
+        check_geometry(self)
 
     # bonded sizes ------------------------------------------------------------------------
     @property
@@ -341,7 +341,7 @@ def field_info(name: str) -> dict[str, Any]:
 _INT_FIELDS = ("layer_count",)
 
 
-def check(geometry: Geometry) -> None:
+def check_geometry(geometry: Geometry) -> None:
     """Raise :class:`InputError` naming the field unless every value is in its range.
 
     Only the ranges of the fields; whether the geometry has a force balance at all is

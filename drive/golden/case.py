@@ -233,7 +233,7 @@ class MetricSpec:
 
 
 @dataclass(frozen=True)
-class Case:
+class GoldenCase:
     """A golden case, as its ``.check.toml`` says."""
 
     name: str
@@ -402,7 +402,7 @@ def _entries(values: list, where: str, keys: dict[str, type]) -> list[dict[str, 
     return out
 
 
-def load_case(path: str | Path) -> Case:
+def load_case(path: str | Path) -> GoldenCase:
     """Read and validate a ``.check.toml`` file (an :class:`InputError` names the field)."""
     path = Path(path)
     if not path.name.endswith(CASE_SUFFIX):
@@ -420,7 +420,7 @@ def load_case(path: str | Path) -> Case:
         raise InputError("case", str(path), "numbers within range (one is too large)") from None
 
 
-def _case_of(path: Path, data: dict[str, Any]) -> Case:
+def _case_of(path: Path, data: dict[str, Any]) -> GoldenCase:
     """The body of :func:`load_case` once the file is parsed."""
     name = path.name[: -len(CASE_SUFFIX)]
     top = _table(data, "", _TOP_KEYS)
@@ -487,7 +487,7 @@ def _case_of(path: Path, data: dict[str, Any]) -> Case:
             found.append(Perturbation(**p))
         perturbations = tuple(found)
     changes = tuple((str(k), v) for k, v in top.get("changes", {}).items())
-    return Case(
+    return GoldenCase(
         name=name,
         path=path.resolve(),
         description=top.get("description", ""),
@@ -529,12 +529,12 @@ def builtin_dir() -> Path:
         return Path(folder)
 
 
-def find_cases(specs: Sequence[str]) -> list[Case]:
+def find_cases(specs: Sequence[str]) -> list[GoldenCase]:
     """The cases named: none, the project's own; each spec a case name of the project, a
     ``.check.toml`` file or a folder (every ``*.check.toml`` in it, sorted)."""
     if not specs:
         return [load_case(p) for p in sorted(builtin_dir().glob("*" + CASE_SUFFIX))]
-    cases: list[Case] = []
+    cases: list[GoldenCase] = []
     for spec in specs:
         path = Path(spec)
         if path.is_dir():
@@ -550,14 +550,14 @@ def find_cases(specs: Sequence[str]) -> list[Case]:
                 names = [p.name[: -len(CASE_SUFFIX)] for p in builtin_dir().glob("*" + CASE_SUFFIX)]
                 raise unknown_name_error("CASE", spec, names)
             cases.append(load_case(own))
-    seen: dict[Path, Case] = {}
+    seen: dict[Path, GoldenCase] = {}
     for c in cases:
         seen.setdefault(c.path, c)
     return list(seen.values())
 
 
 # The case's scene and its runs -----------------------------------------------------------------
-def case_scene(case: Case) -> Scene:
+def case_scene(case: GoldenCase) -> Scene:
     """The scene the case runs: its scene file or stress corner, its changes, its
     fidelity and preset."""
     if case.stress_corner is not None:
@@ -566,7 +566,7 @@ def case_scene(case: Case) -> Scene:
             raise unknown_name_error("stress_corner", case.stress_corner, corners)
         corner = corners[case.stress_corner]
         sc = stress.scene_for(
-            stress.Point(
+            stress.StressPoint(
                 corner.changes,
                 case.fidelity or "device",
                 case.preset or "accurate",
@@ -694,7 +694,7 @@ def running_mean(time_s: Array, values: Array, at_s: Array, width_s: float) -> A
 
 
 def event_time_s(
-    case: Case, scene: Scene, at: str, cycle: int, window: tuple[float, float]
+    case: GoldenCase, scene: Scene, at: str, cycle: int, window: tuple[float, float]
 ) -> float:
     """When a named instant falls, absolute [s]."""
     start, stop = window
@@ -731,7 +731,7 @@ def _active_ids(scene: Scene) -> str:
     return ", ".join(f"ch{c.id}" for c in scene.active_channels)
 
 
-def sample_of(case: Case, scene: Scene, result: Any) -> Sample:
+def sample_of(case: GoldenCase, scene: Scene, result: Any) -> Sample:
     """The case's signals, points and metrics from a finished run."""
     wave = result.waveforms
     if wave is None:
@@ -787,7 +787,7 @@ def _vector(wave: Any, name: str, where: str) -> Array:
 
 
 def run_case(
-    case: Case,
+    case: GoldenCase,
     perturbation: Perturbation | None = None,
     *,
     scene: Scene | None = None,
@@ -797,7 +797,7 @@ def run_case(
 
     Parameters
     ----------
-    case : Case
+    case : GoldenCase
     perturbation : Perturbation, optional
     scene : Scene, optional
         Run this scene instead of the case's own (a what-if against the case's gold).
@@ -827,7 +827,7 @@ def run_case(
 
 # Gold files -----------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class Tolerance:
+class CheckTolerance:
     """The tolerance of one check: ``abstol + reltol·|gold|`` (per sample for signals)."""
 
     reltol: float
@@ -852,12 +852,12 @@ class Gold:
     """A case's gold: the nominal run's sample and the tolerance of every check."""
 
     sample: Sample
-    tolerances: dict[str, Tolerance]
+    tolerances: dict[str, CheckTolerance]
     record: dict[str, Any]
     """What made it (versions, commit, date, the derivation's perturbations)."""
 
 
-def read_gold(case: Case) -> Gold | None:
+def read_gold(case: GoldenCase) -> Gold | None:
     """The case's gold, or None when it has none yet; a :class:`DriveError` when its
     files do not belong together or cannot be read (not JSON, a missing key, a broken
     npz), naming the file."""
@@ -884,7 +884,7 @@ def read_gold(case: Case) -> Gold | None:
         ) from None
 
 
-def _read_gold(case: Case) -> Gold:
+def _read_gold(case: GoldenCase) -> Gold:
     record = json.loads(case.gold_json.read_text(encoding="utf-8"))
     if not isinstance(record, dict):
         raise TypeError("the record is not a JSON object")
@@ -906,7 +906,7 @@ def _read_gold(case: Case) -> Gold:
             s.name: np.asarray(data[s.name], dtype=float) for s in case.signals if s.name in data
         }
     tolerances = {
-        key: Tolerance(
+        key: CheckTolerance(
             reltol=float(t["reltol"]),
             abstol=float(t["abstol"]),
             unit=t.get("unit", ""),
@@ -927,7 +927,7 @@ def _read_gold(case: Case) -> Gold:
     return Gold(sample, tolerances, record)
 
 
-def write_gold(case: Case, gold: Gold) -> tuple[int, int]:
+def write_gold(case: GoldenCase, gold: Gold) -> tuple[int, int]:
     """Write the gold's two files atomically; returns their sizes [bytes]."""
     arrays: dict[str, np.ndarray] = {"time_s": gold.sample.time_s.astype(np.float64)}
     dtypes = {}
@@ -971,7 +971,7 @@ def write_gold(case: Case, gold: Gold) -> tuple[int, int]:
     return len(text.encode()), len(blob)
 
 
-def case_spec(case: Case) -> dict[str, Any]:
+def case_spec(case: GoldenCase) -> dict[str, Any]:
     """What of a case file shapes its gold (the scene, window, grid, the signals' and
     points' definitions), as JSON; tolerances and perturbations aside."""
     spec = dataclasses.asdict(case)
@@ -986,7 +986,7 @@ def case_spec(case: Case) -> dict[str, Any]:
     return result
 
 
-def case_changes(case: Case, gold: Gold) -> list[str]:
+def case_changes(case: GoldenCase, gold: Gold) -> list[str]:
     """What of the case file changed since its gold was made (so the gold may no longer
     answer it: run ``--update``)."""
     old = gold.record.get("case_spec")
@@ -1019,7 +1019,7 @@ def _jsonable(value: Any) -> Any:
 
 
 # Comparison of a sample with the gold ------------------------------------------------------------
-def compare(case: Case, gold: Gold, new: Sample) -> list[check.Outcome]:
+def compare(case: GoldenCase, gold: Gold, new: Sample) -> list[check.Outcome]:
     """Every check of the case: the new sample against the gold, one outcome each."""
     out: list[check.Outcome] = []
     same_grid = gold.sample.time_s.size == new.time_s.size and abs(
@@ -1082,7 +1082,7 @@ def compare(case: Case, gold: Gold, new: Sample) -> list[check.Outcome]:
     return out
 
 
-def _tolerance(gold: Gold, key: str, reltol: float, fixed: float | None) -> Tolerance | None:
+def _tolerance(gold: Gold, key: str, reltol: float, fixed: float | None) -> CheckTolerance | None:
     """The tolerance of a check: the case's own where it fixes one (a change to it takes
     effect at once), else the gold's derived one."""
     tol = gold.tolerances.get(key)
@@ -1091,19 +1091,19 @@ def _tolerance(gold: Gold, key: str, reltol: float, fixed: float | None) -> Tole
     return dataclasses.replace(tol, reltol=reltol, abstol=fixed, how="fixed")
 
 
-def _tolerance_text(tol: Tolerance, unit: str) -> str:
+def _tolerance_text(tol: CheckTolerance, unit: str) -> str:
     parts = [check.format_value(tol.abstol, unit)]
     if tol.reltol:
         parts.append(f"{tol.reltol:.3g}·|gold|")
     return " + ".join(parts)
 
 
-def _missing(case: Case, kind: str, item: str, why: str) -> check.Outcome:
+def _missing(case: GoldenCase, kind: str, item: str, why: str) -> check.Outcome:
     return check.Outcome(case.name, kind, item, False, math.inf, 0.0, "", why)
 
 
 def _value_outcome(
-    case: Case,
+    case: GoldenCase,
     kind: str,
     spec: PointSpec | MetricSpec,
     gold: Gold,
@@ -1172,13 +1172,13 @@ def outside_budget(
 
 
 def derive(
-    case: Case, nominal: Sample, perturbed: Sequence[tuple[Perturbation, Sample]]
-) -> dict[str, Tolerance]:
+    case: GoldenCase, nominal: Sample, perturbed: Sequence[tuple[Perturbation, Sample]]
+) -> dict[str, CheckTolerance]:
     """The tolerance of every check of a case from the perturbed runs' spread about the
     nominal one (fixed ones as the case says). Perturbations outside the budget must have
     been left out by the caller (:func:`outside_budget`)."""
     f = case.factor
-    tols: dict[str, Tolerance] = {}
+    tols: dict[str, CheckTolerance] = {}
     for s in case.signals:
         g = nominal.signals[s.name]
         floor = s.floor if s.floor is not None else DEFAULT_FLOOR_REL * float(np.max(np.abs(g)))
@@ -1222,20 +1222,20 @@ def derive(
     return tols
 
 
-def _fixed(reltol: float, abstol: float, unit: str, per: dict[str, float]) -> Tolerance:
+def _fixed(reltol: float, abstol: float, unit: str, per: dict[str, float]) -> CheckTolerance:
     worst = max(per, key=lambda k: per[k]) if per else ""
-    return Tolerance(reltol, abstol, unit, "fixed", per.get(worst), worst, per)
+    return CheckTolerance(reltol, abstol, unit, "fixed", per.get(worst), worst, per)
 
 
 def _derived(
     reltol: float, abstol: float, floor: float, unit: str, per: dict[str, float]
-) -> Tolerance:
+) -> CheckTolerance:
     worst = max(per, key=lambda k: per[k]) if per else ""
     how = "floor" if abstol <= floor * (1 + 1e-12) else "derived"
-    return Tolerance(reltol, abstol, unit, how, per.get(worst), worst, per)
+    return CheckTolerance(reltol, abstol, unit, how, per.get(worst), worst, per)
 
 
-def update(case: Case, progress: Progress | None = None) -> tuple[Gold, list[str]]:
+def update(case: GoldenCase, progress: Progress | None = None) -> tuple[Gold, list[str]]:
     """Run the case and its perturbations, derive every tolerance and make the new gold
     (not written: :func:`write_gold`); returns it with the notes of the derivation (the
     perturbations left out and why)."""
@@ -1311,7 +1311,7 @@ def _moved(a: float | None, b: float | None, unit: str) -> str:
     return f"{check.format_value(a, unit)} -> {check.format_value(b, unit)}{delta}"
 
 
-def changes(case: Case, old: Gold | None, new: Gold) -> list[str]:
+def changes(case: GoldenCase, old: Gold | None, new: Gold) -> list[str]:
     """What an update changed, per item: the old and new gold value (a signal: how far it
     moved) and tolerance, each ``unchanged`` where it is."""
     if old is None:
@@ -1388,6 +1388,6 @@ def provenance_notes(gold: Gold, new: Sample) -> list[str]:
     return notes
 
 
-def total_size(cases: Iterable[Case]) -> int:
+def total_size(cases: Iterable[GoldenCase]) -> int:
     """Bytes of the cases' gold files."""
     return sum(p.stat().st_size for c in cases for p in (c.gold_json, c.gold_npz) if p.exists())

@@ -105,7 +105,7 @@ def excursion(new: Array, low: Array, high: Array) -> Array:
 
 
 @dataclass(frozen=True)
-class Envelope:
+class SignalEnvelope:
     """The envelope check of one signal.
 
     Attributes
@@ -141,7 +141,7 @@ def envelope(
     time_tolerance_s: float,
     reltol: float,
     abstol: float,
-) -> Envelope:
+) -> SignalEnvelope:
     """Check that ``new`` stays inside the gold's band.
 
     Parameters
@@ -159,7 +159,7 @@ def envelope(
 
     Returns
     -------
-    Envelope
+    SignalEnvelope
     """
     low, high = gold_range(gold, step_s, time_tolerance_s)
     tol = reltol * np.abs(gold) + abstol
@@ -168,7 +168,7 @@ def envelope(
     out = excursion(new, low, high)
     ratios = out / tol
     worst = int(np.argmax(ratios))
-    return Envelope(
+    return SignalEnvelope(
         ratio=float(ratios[worst]),
         worst_index=worst,
         excursion=float(out[worst]),

@@ -36,7 +36,7 @@ class CheckRun:
     written: list[Path] = field(default_factory=list)
     updated: list[str] = field(default_factory=list)
     wall_s: float = 0.0
-    failures: dict[str, tuple[golden.Case, golden.Gold, golden.Sample, set[str]]] = field(
+    failures: dict[str, tuple[golden.GoldenCase, golden.Gold, golden.Sample, set[str]]] = field(
         default_factory=dict
     )
     """Each case with a failed check: its case, gold, new sample and failed checks' names
@@ -118,8 +118,8 @@ def run_checks(
 
 
 def _check_one(
-    case: golden.Case, run: CheckRun, say: Echo, progress: Echo
-) -> tuple[golden.Case, golden.Gold, golden.Sample, set[str]] | None:
+    case: golden.GoldenCase, run: CheckRun, say: Echo, progress: Echo
+) -> tuple[golden.GoldenCase, golden.Gold, golden.Sample, set[str]] | None:
     try:
         gold = golden.read_gold(case)
     except DriveError as err:
@@ -157,13 +157,13 @@ def _check_one(
     return (case, gold, sample, failed) if failed else None
 
 
-def _run_failure(case: golden.Case, run: CheckRun, say: Echo, message: str) -> None:
+def _run_failure(case: golden.GoldenCase, run: CheckRun, say: Echo, message: str) -> None:
     o = check.Outcome(case.name, "run", "run", False, float("inf"), 0.0, "", message)
     run.outcomes.append(o)
     say(o.line())
 
 
-def _update_one(case: golden.Case, run: CheckRun, say: Echo, progress: Echo) -> None:
+def _update_one(case: golden.GoldenCase, run: CheckRun, say: Echo, progress: Echo) -> None:
     try:
         old = golden.read_gold(case)
     except DriveError as err:

@@ -40,7 +40,7 @@ METRICS = {
     "v_c_peak": ("err_v_c_peak_rel", "v_c_peak_rel", "%"),
     "stroke": ("err_stroke_floored", "stroke_rel", "%"),
 }
-"""metric → (column of the bench's error table, field of Tolerance, unit shown)."""
+"""metric → (column of the bench's error table, field of the scene's Tolerance, unit shown)."""
 
 
 def _shown(metric: str, value: float) -> str:

@@ -24,7 +24,7 @@ from drive.golden.run import CheckRun
 from drive.report.plots import _png
 
 if TYPE_CHECKING:
-    from drive.golden.case import Case, Gold, Sample
+    from drive.golden.case import Gold, GoldenCase, Sample
 
 
 def _axes(count: int) -> tuple[plt.Figure, list[plt.Axes]]:
@@ -39,7 +39,7 @@ def _axes(count: int) -> tuple[plt.Figure, list[plt.Axes]]:
     return fig, list(axes[:, 0])
 
 
-def overlay_png(case: Case, gold: Gold, new: Sample, failed: set[str]) -> bytes:
+def overlay_png(case: GoldenCase, gold: Gold, new: Sample, failed: set[str]) -> bytes:
     """Gold, new run and the envelope band of each signal against time."""
     signals = [s for s in case.signals if s.name in gold.sample.signals and s.name in new.signals]
     fig, axes = _axes(max(1, len(signals)))
@@ -76,7 +76,7 @@ def overlay_png(case: Case, gold: Gold, new: Sample, failed: set[str]) -> bytes:
     return _png(fig)
 
 
-def difference_png(case: Case, gold: Gold, new: Sample, failed: set[str]) -> bytes:
+def difference_png(case: GoldenCase, gold: Gold, new: Sample, failed: set[str]) -> bytes:
     """New run less gold of each signal, with the rms check's per-sample tolerance."""
     signals = [s for s in case.signals if s.name in gold.sample.signals and s.name in new.signals]
     fig, axes = _axes(max(1, len(signals)))

@@ -48,7 +48,7 @@ from drive.studies.stress import (
 )
 
 if TYPE_CHECKING:
-    from drive.studies.stress import Study
+    from drive.studies.stress import StressStudy
 
 
 # Outputs ----------------------------------------------------------------------------------------
@@ -189,7 +189,7 @@ def _same(a: Any, b: Any) -> bool:
     return math.isclose(float(a), float(b), rel_tol=1e-9)
 
 
-def write(out: Path, study: Study) -> None:
+def write(out: Path, study: StressStudy) -> None:
     """Write a study's folder atomically (the previous one stays whole on any error)."""
 
     rows = study.rows
@@ -205,7 +205,7 @@ def write(out: Path, study: Study) -> None:
 
 # README ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class Envelope:
+class TrustedEnvelope:
     """The trustworthy range of one sweep axis."""
 
     trusted: bool
@@ -218,9 +218,9 @@ class Envelope:
     """The values outside that run, with their verdicts."""
 
 
-def trusted_envelope(rows: list[dict[str, Any]]) -> dict[str, Envelope]:
-    """Per sweep axis, its :class:`Envelope` (axes without a sweep are left out)."""
-    out: dict[str, Envelope] = {}
+def trusted_envelope(rows: list[dict[str, Any]]) -> dict[str, TrustedEnvelope]:
+    """Per sweep axis, its :class:`TrustedEnvelope` (axes without a sweep are left out)."""
+    out: dict[str, TrustedEnvelope] = {}
     for axis in AXES.values():
         mine = [r for r in rows if f"sweep:{axis.key}" in _groups(r)]
         if not mine:
@@ -244,7 +244,7 @@ def trusted_envelope(rows: list[dict[str, Any]]) -> dict[str, Envelope]:
             if not lo <= i <= hi and verdicts[i] is not None
         ]
         trusted = verdicts[k] in TRUSTED
-        out[axis.key] = Envelope(trusted, values[lo], values[hi], outside)
+        out[axis.key] = TrustedEnvelope(trusted, values[lo], values[hi], outside)
     return out
 
 
@@ -322,7 +322,7 @@ def _fmt(value: Any, spec: str = ".4g", scale: float = 1.0) -> str:
     return format(float(value) * scale, spec)
 
 
-def readme_text(study: Study) -> str:
+def readme_text(study: StressStudy) -> str:
     """README.md of the study folder: counts, explanations, rungs, envelope, limits."""
     rows = study.rows
     info = study.info

@@ -1,4 +1,4 @@
-"""``summary.md`` of a sweep or a Monte Carlo (:class:`drive.studies.study.Study`)."""
+"""``summary.md`` of a sweep or a Monte Carlo (:class:`drive.studies.study.SweepStudy`)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from drive import io as dio
-from drive.studies.study import Study
+from drive.studies.study import SweepStudy
 
 POINTS_SHOWN = 60
 """Most points listed one by one in the summary (all are in results.csv)."""
@@ -38,7 +38,7 @@ def _value(value: Any) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
-def _what_ran(study: Study) -> list[str]:
+def _what_ran(study: SweepStudy) -> list[str]:
     s = study.settings
     lines = [
         f"- scene: `{study.base.name}`"
@@ -97,7 +97,7 @@ def _what_ran(study: Study) -> list[str]:
     return lines
 
 
-def summary_md(study: Study) -> str:
+def summary_md(study: SweepStudy) -> str:
     """The summary of a study as Markdown."""
     info = study.info
     command = "drive-sim sweep" if study.kind == "sweep" else "drive-sim montecarlo"
@@ -195,7 +195,7 @@ def summary_md(study: Study) -> str:
     return "\n".join(lines)
 
 
-def write(study: Study, folder: str | Path) -> Path:
+def write(study: SweepStudy, folder: str | Path) -> Path:
     """Write a sweep's or a Monte Carlo's ``results.csv`` and ``summary.md`` into ``folder``,
     replaced whole (:func:`drive.io.atomic_directory`)."""
     target = Path(folder)

@@ -1,6 +1,6 @@
 """The report of ``drive-sim whatif capacitance``: summary.md and the plots (PNG bytes).
 
-Pure functions of a finished :class:`drive.studies.whatif.Study`; :func:`write` writes
+Pure functions of a finished :class:`drive.studies.whatif.WhatifStudy`; :func:`write` writes
 what they return, atomically.
 """
 
@@ -23,7 +23,7 @@ from drive.dea import geometry as geo
 from drive.studies.whatif import CHECK_ERRORS, benchmarked_error
 
 if TYPE_CHECKING:
-    from drive.studies.whatif import Policy, Study
+    from drive.studies.whatif import Policy, WhatifStudy
 
 POLICY_TEXT = {"fixed": "fixed 86 Hz", "resonance": "tracking the resonance"}
 STYLE = {"fixed": ("tab:blue", "-", "o"), "resonance": ("tab:orange", "--", "s")}
@@ -62,7 +62,7 @@ NEAR_OPTIMUM = 0.10
 [1]: where a plateau starts, and the blocking force kept there."""
 
 
-def _level(study: Study) -> str:
+def _level(study: WhatifStudy) -> str:
     spec = study.spec
     return spec.fidelity if spec.fidelity == "reduced" else f"{spec.fidelity}/{spec.preset}"
 
@@ -83,7 +83,9 @@ def _area_mm2(row: dict[str, Any]) -> float:
     return float(row["total_area_m2"]) * 1e6
 
 
-def _panel(ax: Any, study: Study, key: str, label: str, scale: float, per_policy: bool) -> None:
+def _panel(
+    ax: Any, study: WhatifStudy, key: str, label: str, scale: float, per_policy: bool
+) -> None:
     spec = study.spec
     policies = spec.policies if per_policy else spec.policies[:1]
     for policy in policies:
@@ -127,7 +129,7 @@ def _panel(ax: Any, study: Study, key: str, label: str, scale: float, per_policy
     top.set_xlabel("fraction of the paper's area [1]")
 
 
-def plots(study: Study) -> dict[str, bytes]:
+def plots(study: WhatifStudy) -> dict[str, bytes]:
     """One PNG per metric of :data:`PLOTS` and ``overview.png`` with all of them."""
     out: dict[str, bytes] = {}
     for key, label, scale, name, per_policy in PLOTS:
@@ -164,7 +166,7 @@ def _um(value: Any, spec: str = ".1f") -> str:
     return _f(value, 1e6, spec)
 
 
-def _table(study: Study, policy: Policy) -> list[str]:
+def _table(study: WhatifStudy, policy: Policy) -> list[str]:
     head = (
         "| area fraction | area [mm²] | C [nF] | R [MΩ] | f_n [Hz] | drive [Hz] | V_C peak [V] "
         "| charge deficit [%] | discharge residual [%] | effective stroke [µm] "
@@ -204,7 +206,7 @@ def _table(study: Study, policy: Policy) -> list[str]:
     return lines
 
 
-def _answer(study: Study) -> list[str]:
+def _answer(study: WhatifStudy) -> list[str]:
     """The closing note: the three questions of the issue, answered from the rows."""
     spec = study.spec
     lines: list[str] = []
@@ -357,7 +359,7 @@ def _answer(study: Study) -> list[str]:
     return [head, "", *lines, "", *why]
 
 
-def _fidelity_lines(study: Study) -> list[str]:
+def _fidelity_lines(study: WhatifStudy) -> list[str]:
     spec = study.spec
     err = benchmarked_error(spec.fidelity, spec.preset)
     level = _level(study)
@@ -380,7 +382,7 @@ def _fidelity_lines(study: Study) -> list[str]:
     return lines
 
 
-def _check_lines(study: Study) -> list[str]:
+def _check_lines(study: WhatifStudy) -> list[str]:
     if not study.checks:
         return ["No spot check was run (`--no-check`)."]
     lines = [
@@ -433,7 +435,7 @@ def _check_lines(study: Study) -> list[str]:
     return lines
 
 
-def _geometry_lines(study: Study) -> list[str]:
+def _geometry_lines(study: WhatifStudy) -> list[str]:
     spec = study.spec
     g = spec.geometry
     d = geo.derive(g, spec.base.target_voltage_V)
@@ -483,7 +485,7 @@ def _geometry_lines(study: Study) -> list[str]:
     ]
 
 
-def summary_text(study: Study) -> str:
+def summary_text(study: WhatifStudy) -> str:
     """summary.md."""
     spec = study.spec
     info = study.info
@@ -566,7 +568,7 @@ def summary_text(study: Study) -> str:
     return "\n".join(lines)
 
 
-def write(out: Path, study: Study) -> Path:
+def write(out: Path, study: WhatifStudy) -> Path:
     """Write ``out`` atomically: summary.md, results.csv, spot-check.csv and the plots.
 
     The folder is replaced whole once everything is written; on any error the previous one
@@ -606,7 +608,7 @@ def results_csv(rows: list[dict[str, Any]]) -> str:
     return buffer.getvalue()
 
 
-def headline(study: Study) -> list[str]:
+def headline(study: WhatifStudy) -> list[str]:
     """A few lines for the terminal: per policy the optima and the blocking force lost."""
     lines = [f"whatif capacitance: {len(study.rows)} points in {study.wall_s:.0f} s"]
     for policy in study.spec.policies:

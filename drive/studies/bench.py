@@ -145,7 +145,7 @@ COLUMNS = [
 
 # Cases -------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class Case:
+class BenchCase:
     """One run of the bench."""
 
     group: str
@@ -253,7 +253,9 @@ reference and the halved reference start from the same state and run the same ti
 what differs is the numerics alone (no steady-state loop to stop at another cycle)."""
 
 
-def twin_cases(scenes: dict[str, Scene], progress: Progress, *, quick: bool = False) -> list[Case]:
+def twin_cases(
+    scenes: dict[str, Scene], progress: Progress, *, quick: bool = False
+) -> list[BenchCase]:
     """The reference and the halved reference of each scene's open-loop twin (the
     convergence check without pulse-skipping dither); none for a scene whose regulation
     never cuts a pulse (every pulse of the window fires: the scene is its own twin, and
@@ -261,7 +263,7 @@ def twin_cases(scenes: dict[str, Scene], progress: Progress, *, quick: bool = Fa
     under 3 minutes (the twins' code runs in tests/unit/test_bench.py on shipped tables, and
     tests/integration/test_ladder_ordering.py halves the reference on an open-loop burst).
     Needs the reduced model's tables."""
-    cases: list[Case] = []
+    cases: list[BenchCase] = []
     if quick:
         return cases
     for name, sc in scenes.items():
@@ -277,53 +279,59 @@ def twin_cases(scenes: dict[str, Scene], progress: Progress, *, quick: bool = Fa
         what = f"open loop, bursts of {n} pulses"
         progress(f"convergence twin of {name}: {what}")
         for preset in ("reference", "reference/2"):
-            cases.append(Case(TWIN_GROUP, twin, "device", preset, what, label=name))
+            cases.append(BenchCase(TWIN_GROUP, twin, "device", preset, what, label=name))
     return cases
 
 
-def grid_cases(scenes: dict[str, Scene], *, quick: bool = False) -> list[Case]:
+def grid_cases(scenes: dict[str, Scene], *, quick: bool = False) -> list[BenchCase]:
     """Every (fidelity, preset) on every scene, the naive baseline and the reference."""
     cases = []
     most = QUICK_REFERENCE_MAX_CYCLES if quick else REFERENCE_MAX_CYCLES
     for sc in scenes.values():
         s = _steady(sc)
         tight = _steady(sc, tolerance=REFERENCE_TOLERANCE, max_cycles=most)
-        cases.append(Case("grid", tight, "device", "reference"))
-        cases.append(Case("grid", tight, "device", "reference/2"))
+        cases.append(BenchCase("grid", tight, "device", "reference"))
+        cases.append(BenchCase("grid", tight, "device", "reference/2"))
         for label, nudge in ENSEMBLE.items():
             if nudge:
                 what = f"V_C of the warm start {nudge * 1e3:+g} mV"
-                cases.append(Case("grid", tight, "device", label, what))
-        cases.append(Case("grid", _naive(sc), "device", "naive", "defaults, save all, 5 periods"))
+                cases.append(BenchCase("grid", tight, "device", label, what))
+        cases.append(
+            BenchCase("grid", _naive(sc), "device", "naive", "defaults, save all, 5 periods")
+        )
         for preset in ("accurate", "fast"):
-            cases.append(Case("grid", s, "device", preset))
-            cases.append(Case("grid", s, "switch", preset))
-            cases.append(Case("grid", s, "averaged", preset))
-        cases.append(Case("grid", s, "reduced", "-"))
+            cases.append(BenchCase("grid", s, "device", preset))
+            cases.append(BenchCase("grid", s, "switch", preset))
+            cases.append(BenchCase("grid", s, "averaged", preset))
+        cases.append(BenchCase("grid", s, "reduced", "-"))
     return cases
 
 
-def skip_cases(base: Scene, quick: bool) -> list[Case]:
+def skip_cases(base: Scene, quick: bool) -> list[BenchCase]:
     """Each skip undone, one at a time, beside the normal run (device models, accurate)."""
     s = _steady(base)
     cases = [
-        Case("skip", s, "device", "accurate", "normal (every skip)"),
-        Case("skip", s, "device", "accurate", "idle channels in the deck", {"idle_channels": True}),
-        Case("skip", s, "device", "accurate", "save all vectors", {"save_all": True}),
-        Case("skip", _naive(base), "device", "accurate", "fixed 5 periods from rest"),
+        BenchCase("skip", s, "device", "accurate", "normal (every skip)"),
+        BenchCase(
+            "skip", s, "device", "accurate", "idle channels in the deck", {"idle_channels": True}
+        ),
+        BenchCase("skip", s, "device", "accurate", "save all vectors", {"save_all": True}),
+        BenchCase("skip", _naive(base), "device", "accurate", "fixed 5 periods from rest"),
     ]
     if not quick:
         cases.append(
-            Case("skip", s, "device", "accurate", "MCU 50 MHz clock simulated", {"mcu_clock": True})
+            BenchCase(
+                "skip", s, "device", "accurate", "MCU 50 MHz clock simulated", {"mcu_clock": True}
+            )
         )
     return cases
 
 
-def scaling_cases(base: Scene, quick: bool) -> list[Case]:
+def scaling_cases(base: Scene, quick: bool) -> list[BenchCase]:
     """Wall time against simulated periods, active channels and PWM frequency."""
     cases = []
     for n in (1, 2) if quick else (1, 2, 4):
-        cases.append(Case("scaling", _steady(base, n), "device", "accurate", f"periods={n}"))
+        cases.append(BenchCase("scaling", _steady(base, n), "device", "accurate", f"periods={n}"))
     if quick:
         return cases
     three = scene_mod.resolve("three-channel")
@@ -335,7 +343,7 @@ def scaling_cases(base: Scene, quick: bool) -> list[Case]:
             outputs=dataclasses.replace(three.outputs, **ladder.BENCH_OUTPUTS),
         )
         cases.append(
-            Case(
+            BenchCase(
                 "scaling",
                 _steady(sc, 1),
                 "device",
@@ -350,11 +358,13 @@ def scaling_cases(base: Scene, quick: bool) -> list[Case]:
             dataclasses.replace(ch, charge=dataclasses.replace(ch.charge, pwm_frequency_Hz=f)),
         )
         sc = dataclasses.replace(base, channels=chans)
-        cases.append(Case("scaling", _steady(sc, 1), "device", "accurate", f"pwm_kHz={f / 1e3:g}"))
+        cases.append(
+            BenchCase("scaling", _steady(sc, 1), "device", "accurate", f"pwm_kHz={f / 1e3:g}")
+        )
     return cases
 
 
-def plan(quick: bool) -> tuple[dict[str, Scene], list[Case]]:
+def plan(quick: bool) -> tuple[dict[str, Scene], list[BenchCase]]:
     """The bench's scenes and cases."""
     scenes = ladder.bench_scenes(quick)
     base = next(iter(scenes.values()))
@@ -363,7 +373,7 @@ def plan(quick: bool) -> tuple[dict[str, Scene], list[Case]]:
 
 
 # Running -----------------------------------------------------------------------------
-def run_case(case: Case) -> dict[str, Any]:
+def run_case(case: BenchCase) -> dict[str, Any]:
     """Run one case (in a worker process) and return its row (errors not yet filled)."""
     row: dict[str, Any] = {
         "group": case.group,
@@ -458,7 +468,7 @@ def calibrate(scenes: dict[str, Scene], jobs: int, progress: Progress) -> dict[s
     return times
 
 
-def execute(cases: list[Case], jobs: int, progress: Progress) -> list[dict[str, Any]]:
+def execute(cases: list[BenchCase], jobs: int, progress: Progress) -> list[dict[str, Any]]:
     """Run the cases, ``jobs`` processes at once, longest first; rows in case order."""
     order = sorted(range(len(cases)), key=lambda i: -_cost_guess(cases[i]))
     rows: list[dict[str, Any] | None] = [None] * len(cases)
@@ -498,7 +508,7 @@ def parallel_probe(base: Scene, progress: Progress) -> list[dict[str, Any]]:
     """The "parallel runs are separate processes" skip, measured: the same
     :data:`PARALLEL_PROBE_RUNS` runs (device models, ``fast``, one warm cycle of the first
     scene) one after another in one worker, then in two, each total timed [s]."""
-    case = Case("skip", _steady(base, 1), "device", "fast")
+    case = BenchCase("skip", _steady(base, 1), "device", "fast")
     out = []
     for jobs in (1, 2):
         start = time.perf_counter()
@@ -523,7 +533,7 @@ def parallel_probe(base: Scene, progress: Progress) -> list[dict[str, Any]]:
     return out
 
 
-def _cost_guess(case: Case) -> float:
+def _cost_guess(case: BenchCase) -> float:
     """A rough cost for scheduling the longest cases first [s]."""
     cost = {"reference/2": 300.0, **dict.fromkeys(ENSEMBLE, 120.0), "naive": 45.0}.get(
         case.preset, 5.0

@@ -284,7 +284,7 @@ some 50 M time points, so its budget is short: those runs show the time-budget p
 
 # Points ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class Point:
+class StressPoint:
     """One run of the grid."""
 
     changes: tuple[tuple[str, Any], ...]
@@ -364,7 +364,7 @@ def cycles_for(actuation_frequency_Hz: float) -> int:
     return max(1, math.ceil(MIN_SIMULATED_S * actuation_frequency_Hz - 1e-9))
 
 
-def scene_for(point: Point) -> Scene:
+def scene_for(point: StressPoint) -> Scene:
     """The validated scene of a point (raises :class:`InputError` naming the field)."""
     data = baseline_data()
     for path, value in point.changes:
@@ -378,9 +378,9 @@ def scene_for(point: Point) -> Scene:
     return scene_mod.from_dict(data)
 
 
-def _merge(points: Iterable[Point]) -> list[Point]:
+def _merge(points: Iterable[StressPoint]) -> list[StressPoint]:
     """One point per distinct run, with the groups of its duplicates."""
-    merged: dict[tuple[Any, ...], Point] = {}
+    merged: dict[tuple[Any, ...], StressPoint] = {}
     for p in points:
         known = merged.get(p.key)
         if known is None:
@@ -396,31 +396,31 @@ def _baseline_value(axis: Axis) -> Any:
     return scenepath.get_path(baseline_data(), axis.path)
 
 
-def full_plan() -> list[Point]:
+def full_plan() -> list[StressPoint]:
     """Sweeps, maps, the saturation group and the fidelity block."""
-    points: list[Point] = []
+    points: list[StressPoint] = []
     for axis in AXES.values():
         base = _baseline_value(axis)
         for value in axis.sweep:
             changes: tuple[tuple[str, Any], ...] = () if value == base else ((axis.path, value),)
-            points.append(Point(changes, groups=(f"sweep:{axis.key}",)))
+            points.append(StressPoint(changes, groups=(f"sweep:{axis.key}",)))
     for x, y in MAPS:
         ax, ay = AXES[x], AXES[y]
         bx, by = _baseline_value(ax), _baseline_value(ay)
         for vx in ax.coarse:
             for vy in ay.coarse:
                 changes = tuple((a.path, v) for a, v, b in ((ax, vx, bx), (ay, vy, by)) if v != b)
-                points.append(Point(changes, groups=(f"map:{x}×{y}",)))
+                points.append(StressPoint(changes, groups=(f"map:{x}×{y}",)))
     on_path = AXES["on_time_s"].path
     for on in SATURATION_ON_TIMES_S:
-        points.append(Point((*SATURATION_GATE, (on_path, on)), groups=("saturation",)))
+        points.append(StressPoint((*SATURATION_GATE, (on_path, on)), groups=("saturation",)))
         low = (*SATURATION_GATE, ("parts.q1_vto_V", Q1_LOW_THRESHOLD_VTO_V), (on_path, on))
-        points.append(Point(low, groups=("saturation",)))
+        points.append(StressPoint(low, groups=("saturation",)))
     for corner in CORNERS:
         for level in LEVELS:
             for preset in ("-",) if level == "reduced" else PRESETS:
                 points.append(
-                    Point(
+                    StressPoint(
                         corner.changes,
                         level,
                         preset,
@@ -437,34 +437,34 @@ QUICK_TIME_BUDGET_S = 1.0
 """Budget of the quick grid's time-budget probe [s]: a one-cycle baseline run takes ~8 s."""
 
 
-def quick_plan() -> list[Point]:
+def quick_plan() -> list[StressPoint]:
     """A small grid that takes every verdict path in about a minute, on parts whose reduced
     tables ship with the package (so a fresh machine builds none)."""
     kilohertz = (("actuation_frequency_Hz", 1000.0),)
     on_path = AXES["on_time_s"].path
     points = [
         # ok: a huge DEA that the flyback charges only part way in one 1 kHz cycle
-        Point((("load.capacitance_F", 20e-9), *kilohertz), cycles=1, groups=("quick:ok",)),
+        StressPoint((("load.capacitance_F", 20e-9), *kilohertz), cycles=1, groups=("quick:ok",)),
         # out-of-rating: a tiny DEA; D1 avalanches at the peaks of V(out)
-        Point((("load.capacitance_F", 0.1e-9),), groups=("quick:out-of-rating",)),
+        StressPoint((("load.capacitance_F", 0.1e-9),), groups=("quick:out-of-rating",)),
         # recovered: 0.1 us pulses; the energy books close only at preset reference
-        Point(((on_path, 0.1e-6), *kilohertz), cycles=1, groups=("quick:recovered",)),
+        StressPoint(((on_path, 0.1e-6), *kilohertz), cycles=1, groups=("quick:recovered",)),
         # refused by the scene: an on-time longer than the 1 MHz PWM period
-        Point(
+        StressPoint(
             (("channels.0.charge.pwm_frequency_Hz", 1e6), (on_path, 1.6e-6)),
             groups=("quick:refused (scene)",),
         ),
         # refused by a validity limit before the run: a pulse shorter than two edges
-        Point(((on_path, 15e-9),), groups=("quick:refused (before the run)",)),
+        StressPoint(((on_path, 15e-9),), groups=("quick:refused (before the run)",)),
         # refused after the run: hard saturation of the transformer
-        Point(
+        StressPoint(
             (*SATURATION_GATE, ("parts.q1_vto_V", Q1_LOW_THRESHOLD_VTO_V), (on_path, 3.2e-6)),
             groups=("quick:refused (after the run)",),
         ),
         # failed: the time budget
-        Point((), budget_s=QUICK_TIME_BUDGET_S, groups=("quick:failed (time budget)",)),
+        StressPoint((), budget_s=QUICK_TIME_BUDGET_S, groups=("quick:failed (time budget)",)),
         # failed: the charge books at preset fast, no retry allowed
-        Point(
+        StressPoint(
             (("load.capacitance_F", 0.1e-9),),
             preset="fast",
             retry_budget_s=0.0,
@@ -475,7 +475,7 @@ def quick_plan() -> list[Point]:
         for vx in (0.1e-9, 20e-9):
             for vy in (1e3, 1e7):
                 changes = ((AXES[x].path, vx), (AXES[y].path, vy), *kilohertz)
-                points.append(Point(changes, cycles=1, groups=(f"map:{x}×{y}",)))
+                points.append(StressPoint(changes, cycles=1, groups=(f"map:{x}×{y}",)))
     for level, preset in (
         ("device", "reference"),
         ("device", "accurate"),
@@ -483,11 +483,11 @@ def quick_plan() -> list[Point]:
         ("averaged", "accurate"),
         ("reduced", "-"),
     ):
-        points.append(Point(kilohertz, level, preset, 2, ("fidelity:1 kHz",)))
+        points.append(StressPoint(kilohertz, level, preset, 2, ("fidelity:1 kHz",)))
     return _merge(points)
 
 
-def plan(quick: bool) -> list[Point]:
+def plan(quick: bool) -> list[StressPoint]:
     """The points of the grid."""
     return quick_plan() if quick else full_plan()
 
@@ -705,7 +705,7 @@ come from; ``reason`` why the verdict; ``message`` ngspice's or the error's own 
 failed point that ran keeps its figures (for diagnosis: they are not an answer)."""
 
 
-def inputs_of(point: Point) -> dict[str, Any]:
+def inputs_of(point: StressPoint) -> dict[str, Any]:
     """The point's input columns (the baseline's value where the point leaves one alone)."""
     data = baseline_data()
     for path, value in point.changes:
@@ -717,7 +717,7 @@ def inputs_of(point: Point) -> dict[str, Any]:
     return row
 
 
-def run_point(point: Point) -> dict[str, Any]:
+def run_point(point: StressPoint) -> dict[str, Any]:
     """Run one point (in a worker process) and return its row with its verdict."""
     start = time.perf_counter()
     row: dict[str, Any] = {
@@ -860,7 +860,7 @@ FIGURES = (
 
 
 def resolve_corners(rows: list[dict[str, Any]]) -> None:
-    """In place, on the fidelity block: settle each deferred retry (:attr:`Point.defer_retry`)
+    """In place, on the fidelity block: settle each deferred retry (:attr:`StressPoint.defer_retry`)
     from its corner's device/reference row, then compare every row's V_C peak with the
     corner's most accurate trusted device-level row (``reference``, else ``accurate``, else
     ``fast``; columns ``vs_device_v_c_peak`` and ``compared_with``): a trusted row off by more
@@ -930,19 +930,19 @@ def _target_V() -> float:
 
 
 # Tables and workers ---------------------------------------------------------------------------
-def _characterise(point: Point) -> tuple[float, bool]:
+def _characterise(point: StressPoint) -> tuple[float, bool]:
     """The reduced model's tables of a point's scene (worker process): cost [s], cached."""
     sc = scene_for(point)
     made = [reduced.characterise(sc, ch) for ch in sc.active_channels]
     return sum(c.cost_s for c in made), all(c.cached for c in made)
 
 
-def build_tables(points: list[Point], jobs: int, progress: Progress) -> dict[str, Any]:
+def build_tables(points: list[StressPoint], jobs: int, progress: Progress) -> dict[str, Any]:
     """Build the reduced model's tables of every ``averaged`` and ``reduced`` point before
     the points run (two workers building the same tables at once would both pay for them).
     Returns the count built, read from the cache, failed, and the ngspice time of those
     built [s]."""
-    wanted: dict[str, Point] = {}
+    wanted: dict[str, StressPoint] = {}
     for p in points:
         if p.fidelity not in ("averaged", "reduced"):
             continue
@@ -975,7 +975,7 @@ def build_tables(points: list[Point], jobs: int, progress: Progress) -> dict[str
     return out
 
 
-def cost_guess_s(point: Point) -> float:
+def cost_guess_s(point: StressPoint) -> float:
     """A rough wall time of a point, to run the longest first and to tell the time left [s].
 
     Fitted by eye to device-level runs at ``accurate`` from rest (8-10 s for the baseline's
@@ -997,7 +997,7 @@ def cost_guess_s(point: Point) -> float:
     return min(base * factor * level, point.budget_s) + 0.3
 
 
-def execute(points: list[Point], jobs: int, progress: Progress) -> list[dict[str, Any]]:
+def execute(points: list[StressPoint], jobs: int, progress: Progress) -> list[dict[str, Any]]:
     """Run the points, ``jobs`` worker processes at once, the longest first; rows in plan
     order. A worker that dies takes its point down as ``failed`` with the reason."""
     guesses = [cost_guess_s(p) for p in points]
@@ -1047,7 +1047,7 @@ def execute(points: list[Point], jobs: int, progress: Progress) -> list[dict[str
 
 
 @dataclass
-class Study:
+class StressStudy:
     """A finished grid: its rows and how it ran."""
 
     rows: list[dict[str, Any]]
@@ -1064,7 +1064,7 @@ class Study:
         return {v: c.get(v, 0) for v in VERDICTS}
 
 
-def run_study(*, quick: bool, jobs: int, progress: Progress) -> Study:
+def run_study(*, quick: bool, jobs: int, progress: Progress) -> StressStudy:
     """The whole study: plan, tables, points and comparison (its report:
     :func:`drive.report.stress.write`)."""
     engine.ngspice_version()  # a missing ngspice fails here, not at every point
@@ -1075,4 +1075,4 @@ def run_study(*, quick: bool, jobs: int, progress: Progress) -> Study:
     rows = execute(points, jobs, progress)
     resolve_corners(rows)
     info = provenance.machine("drive", "spice")  # uncommitted changes count there only
-    return Study(rows, quick, jobs, time.perf_counter() - start, tables, info)
+    return StressStudy(rows, quick, jobs, time.perf_counter() - start, tables, info)

@@ -660,7 +660,7 @@ class Yield:
 
 
 @dataclasses.dataclass
-class Study:
+class SweepStudy:
     """The inputs and rows of a sweep or a Monte Carlo, with its summary (its files:
     :func:`drive.report.study.write`)."""
 
@@ -775,7 +775,7 @@ def sweep(
     progress: Progress | None = None,
     quality_factor: float | None = None,
     timeout_s: float = POINT_TIME_BUDGET_S,
-) -> Study:
+) -> SweepStudy:
     """Run ``scene`` at every point of a sweep.
 
     Parameters
@@ -797,7 +797,7 @@ def sweep(
 
     Returns
     -------
-    Study
+    SweepStudy
         Inputs and rows per point; ``.summary()``, ``.yields()``, ``.write(folder)``.
 
     Raises
@@ -856,8 +856,8 @@ def _run_study(
     quality_factor: float | None,
     timeout_s: float,
     keep_preset: bool,
-) -> Study:
-    """Run a sweep's or a Monte Carlo's scenes and make its :class:`Study`: the machine
+) -> SweepStudy:
+    """Run a sweep's or a Monte Carlo's scenes and make its :class:`SweepStudy`: the machine
     taken before the points run, the settings the kind's own (``own_settings``) then those
     every study records; ``start`` the study's :func:`time.perf_counter` at its start."""
 
@@ -880,7 +880,9 @@ def _run_study(
         "quality_factor": quality_factor,
         **_execution(jobs, scheduler, cache_dir),
     }
-    return Study(kind, base, paths, points, rows, reqs, settings, time.perf_counter() - start, info)
+    return SweepStudy(
+        kind, base, paths, points, rows, reqs, settings, time.perf_counter() - start, info
+    )
 
 
 def montecarlo(
@@ -899,7 +901,7 @@ def montecarlo(
     progress: Progress | None = None,
     quality_factor: float | None = None,
     timeout_s: float = POINT_TIME_BUDGET_S,
-) -> Study:
+) -> SweepStudy:
     """Run ``scene`` on ``samples`` boards drawn from the tolerances.
 
     Parameters
@@ -911,9 +913,9 @@ def montecarlo(
     seed : int
         Seed of the draws: the same seed gives the same inputs and, the runs being
         deterministic, the same rows.
-    tolerances : sequence of str or Tolerance, optional
+    tolerances : sequence of str or PartTolerance, optional
         Names of :data:`drive.studies.tolerances.TOLERANCES` (all by default) or
-        :class:`drive.studies.tolerances.Tolerance` objects.
+        :class:`drive.studies.tolerances.PartTolerance` objects.
     distribution : {"truncnormal", "uniform"}
         How datasheet limits are read (:mod:`drive.studies.tolerances`).
     fidelity, preset, require, jobs, scheduler, cache_dir, progress, quality_factor, timeout_s
@@ -921,7 +923,7 @@ def montecarlo(
 
     Returns
     -------
-    Study
+    SweepStudy
         Inputs (the drawn values) and rows per sample.
     """
     start = time.perf_counter()
@@ -929,7 +931,7 @@ def montecarlo(
         check_scheduler(scheduler)
     base = with_level(scene, fidelity, preset)
     chosen = [
-        t if isinstance(t, tol_mod.Tolerance) else tol_mod.named([str(t)])[0]
+        t if isinstance(t, tol_mod.PartTolerance) else tol_mod.named([str(t)])[0]
         for t in (tolerances or tol_mod.TOLERANCES)
     ]
     reqs = _requirements(base, require)

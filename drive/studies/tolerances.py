@@ -1,7 +1,7 @@
 """Named tolerances for ``drive-sim montecarlo``: what may vary from board to board, by how
 much, and where the figure comes from.
 
-Each :class:`Tolerance` spreads one scene field between two limits around a centre. Where a
+Each :class:`PartTolerance` spreads one scene field between two limits around a centre. Where a
 datasheet gives only limits (the usual case), the true distribution of a production lot is
 not known; :func:`sample` draws either a normal distribution peaked at the centre with
 each limit at 3 σ of its own side, truncated at the limits (``truncnormal``, the default:
@@ -41,7 +41,7 @@ datasheet's limits taken as ±3 σ of the lot (0.27 % of a normal lot outside, c
 
 
 @dataclass(frozen=True)
-class Tolerance:
+class PartTolerance:
     """The spread of one scene field.
 
     ``low``, ``centre`` and ``high`` are in the field's SI unit, or, when ``relative``,
@@ -72,10 +72,10 @@ class Tolerance:
         return self.low * base, self.centre * base, self.high * base
 
 
-TOLERANCES: dict[str, Tolerance] = {
+TOLERANCES: dict[str, PartTolerance] = {
     t.name: t
     for t in (
-        Tolerance(
+        PartTolerance(
             "t1_lp",
             "parts.t1_lp_H",
             0.8,
@@ -86,7 +86,7 @@ TOLERANCES: dict[str, Tolerance] = {
             "(datasheet); around the model's 7.03 uH",
             model_parameter="lp",
         ),
-        Tolerance(
+        PartTolerance(
             "t1_dcr_primary",
             "parts.t1_primary_dcr_ohm",
             0.25,
@@ -97,7 +97,7 @@ TOLERANCES: dict[str, Tolerance] = {
             "maximum); typical about 70 % of the maximum, 0.35 ohm, and at least half of it "
             "(estimate, parts notes §1b)",
         ),
-        Tolerance(
+        PartTolerance(
             "t1_dcr_secondary",
             "parts.t1_secondary_dcr_ohm",
             30.0,
@@ -107,7 +107,7 @@ TOLERANCES: dict[str, Tolerance] = {
             "TDK ATB3225 catalog: secondary DCR 60 ohm max (datasheet; the model uses the "
             "maximum); typical about 70 %, 42 ohm, and at least half (estimate)",
         ),
-        Tolerance(
+        PartTolerance(
             "q1_threshold",
             "parts.q1_vto_V",
             1.06,
@@ -118,7 +118,7 @@ TOLERANCES: dict[str, Tolerance] = {
             "Vto 0.06 V above it (the model's Vto 2.0 V gives VGS(th) 1.94 V), centred on "
             "the model",
         ),
-        Tolerance(
+        PartTolerance(
             "q2_threshold",
             "parts.q2_vto_V",
             3.04,
@@ -129,7 +129,7 @@ TOLERANCES: dict[str, Tolerance] = {
             "Vto 0.04 V above it (the model's Vto 3.52 V gives VGS(th) 3.48 V), centred on "
             "the model",
         ),
-        Tolerance(
+        PartTolerance(
             "q2_subthreshold",
             "parts.q2_subthreshold_V",
             0.08,
@@ -141,7 +141,7 @@ TOLERANCES: dict[str, Tolerance] = {
             "small power MOSFETs. Below the threshold it sets the discharge current at a "
             "3.3 V gate",
         ),
-        Tolerance(
+        PartTolerance(
             "dea_capacitance",
             "load.capacitance_F",
             0.8,
@@ -154,7 +154,7 @@ TOLERANCES: dict[str, Tolerance] = {
             "axis in a hand pre-stretch give about ±20 % between actuators (uncertain by a "
             "factor of two either way)",
         ),
-        Tolerance(
+        PartTolerance(
             "state_of_charge",
             "cell.open_circuit_voltage_V",
             3.0,
@@ -170,7 +170,7 @@ TOLERANCES: dict[str, Tolerance] = {
 """The named tolerances (``--tolerance NAME``; all of them by default)."""
 
 
-def base_value(tol: Tolerance, scene: Scene) -> float:
+def base_value(tol: PartTolerance, scene: Scene) -> float:
     """The value a relative tolerance scales: the scene's, or the device model's default
     (``spice/channel.lib``) where the scene leaves a part field absent [SI]."""
     value = scenepath.get_path(scenepath.scene_table(scene), tol.path)
@@ -179,7 +179,7 @@ def base_value(tol: Tolerance, scene: Scene) -> float:
     return float(value)
 
 
-def named(names: Sequence[str] | None) -> list[Tolerance]:
+def named(names: Sequence[str] | None) -> list[PartTolerance]:
     """The tolerances of these names (all when None or empty), or an :class:`InputError`
     naming the closest valid name."""
     if not names:
@@ -237,7 +237,7 @@ def check_seed(seed: Any) -> int:
 
 def sample(
     scene: Scene,
-    tolerances: Sequence[Tolerance],
+    tolerances: Sequence[PartTolerance],
     samples: int,
     seed: int,
     distribution: str = "truncnormal",
@@ -248,7 +248,7 @@ def sample(
     ----------
     scene : Scene
         The base scene (relative tolerances scale its values).
-    tolerances : sequence of Tolerance
+    tolerances : sequence of PartTolerance
         What varies.
     samples : int
         How many samples [1], 1 to 100000.
@@ -275,7 +275,7 @@ def sample(
     return [{path: float(col[k]) for path, col in columns.items()} for k in range(samples)]
 
 
-def parse_vary(scene: Scene, text: str) -> Tolerance:
+def parse_vary(scene: Scene, text: str) -> PartTolerance:
     """A user's own tolerance from ``PATH=LOW:HIGH`` (centred between them) or
     ``PATH=LOW:CENTRE:HIGH``, in the field's SI unit with optional SI prefixes; drawn as
     ``--distribution`` says. Raises :class:`InputError` for an unknown or non-numeric field
@@ -294,4 +294,6 @@ def parse_vary(scene: Scene, text: str) -> Tolerance:
     centre = values[1] if len(values) == 3 else (low + high) / 2
     if not low < high or not low <= centre <= high:
         raise InputError("--vary", text, "LOW < HIGH and LOW <= CENTRE <= HIGH")
-    return Tolerance(leaf.path, leaf.path, low, centre, high, False, "stated by the user (--vary)")
+    return PartTolerance(
+        leaf.path, leaf.path, low, centre, high, False, "stated by the user (--vary)"
+    )

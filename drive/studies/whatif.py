@@ -330,7 +330,7 @@ def make_spec(
 
 # Plan ----------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class Point:
+class WhatifPoint:
     """One (policy, area) of the study, with what its geometry gives."""
 
     policy: Policy
@@ -365,7 +365,7 @@ def _point_scene(spec: Spec, policy: Policy, fraction: float, geometry: Geometry
     return scene_mod.from_dict(scenepath.strip_none(data))  # timing checked at the frequency
 
 
-def plan(spec: Spec) -> list[Point]:
+def plan(spec: Spec) -> list[WhatifPoint]:
     """Every point of the study, ``fixed`` ones first, each area largest first.
 
     Raises
@@ -394,7 +394,7 @@ def plan(spec: Spec) -> list[Point]:
                 sc = _point_scene(spec, policy, fraction, g)
             except InputError as err:
                 raise InputError(option, fraction, f"an area whose scene is valid: {err}") from None
-            points.append(Point(policy, fraction, g, derived, sc))
+            points.append(WhatifPoint(policy, fraction, g, derived, sc))
     return points
 
 
@@ -426,7 +426,7 @@ def study_runner(
 
 
 @dataclass
-class Study:
+class WhatifStudy:
     """A finished study: its points' rows, the spot check and how it ran."""
 
     spec: Spec
@@ -463,7 +463,7 @@ class Study:
 
 @dataclass(frozen=True)
 class Optima:
-    """The rows that answer the study under one policy (:meth:`Study.optima`)."""
+    """The rows that answer the study under one policy (:meth:`WhatifStudy.optima`)."""
 
     paper: dict[str, Any]
     """The paper's design (fraction 1)."""
@@ -482,7 +482,7 @@ def _si(value: Any, scale: float) -> Any:
     return None if value is None else value * scale
 
 
-def row_of(point: Point, run: dict[str, Any]) -> dict[str, Any]:
+def row_of(point: WhatifPoint, run: dict[str, Any]) -> dict[str, Any]:
     """A point's row, SI units (the unit ends each name; ``charge_deficit``,
     ``discharge_residual`` and ``stroke_ratio`` are fractions): its geometry's figures and
     its run's (``run`` is a row of :func:`drive.studies.study.run_point`, in pp and µm)."""
@@ -536,7 +536,7 @@ CHECK_ERRORS = (
 """The spot check's error columns (:func:`check_row`)."""
 
 
-def check_row(point: Point, fast: dict[str, Any], device: dict[str, Any]) -> dict[str, Any]:
+def check_row(point: WhatifPoint, fast: dict[str, Any], device: dict[str, Any]) -> dict[str, Any]:
     """The spot check of one point: the sweep level's figures against the device models'.
 
     Errors: charge deficit and discharge residual absolute [fraction of the target]; V_C
@@ -587,7 +587,7 @@ def check_row(point: Point, fast: dict[str, Any], device: dict[str, Any]) -> dic
     return out
 
 
-def _checked_points(spec: Spec, points: list[Point], rows: list[dict[str, Any]]) -> list[int]:
+def _checked_points(spec: Spec, points: list[WhatifPoint], rows: list[dict[str, Any]]) -> list[int]:
     """Indices of the points the spot check runs: per policy the paper's design, the
     optimum of stroke and of stroke × frequency, and the smallest area."""
     wanted: list[int] = []
@@ -612,7 +612,7 @@ def run(
     progress: Progress | None = None,
     jobs: int | None = None,
     cache_dir: Any = study.DEFAULT_CACHE,
-) -> Study:
+) -> WhatifStudy:
     """Run the study: the sweep's points, then the spot check.
 
     Parameters
@@ -663,7 +663,7 @@ def run(
         device = run_scenes(scenes, "check")
         checks = [check_row(points[i], rows[i], d) for i, d in zip(chosen, device, strict=True)]
     info["run_s"] = f"{time.perf_counter() - start:.0f}"
-    return Study(spec, rows, checks, time.perf_counter() - start, info)
+    return WhatifStudy(spec, rows, checks, time.perf_counter() - start, info)
 
 
 # Benchmarked error ---------------------------------------------------------------------------

@@ -34,7 +34,7 @@ its channels charging from 0 V each cycle the run takes about 90 s (``drive-sim 
 ``make test`` runs the case itself)."""
 
 
-def _case(name: str) -> golden.Case:
+def _case(name: str) -> golden.GoldenCase:
     (case,) = golden.find_cases([name])
     return case
 
@@ -56,7 +56,7 @@ def test_a_case_passes_under_a_held_out_solver_perturbation(
     assert max(o.error / o.tolerance for o in outcomes if o.tolerance > 0) > 0.01
 
 
-def _fail_lines(case: golden.Case, changes: dict[str, float]) -> dict[str, str]:
+def _fail_lines(case: golden.GoldenCase, changes: dict[str, float]) -> dict[str, str]:
     gold = golden.read_gold(case)
     assert gold is not None
     scene = scenepath.with_changes(golden.case_scene(case), changes)

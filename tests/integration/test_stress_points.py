@@ -16,7 +16,7 @@ pytestmark = pytest.mark.ngspice
 
 
 def run(*changes: tuple[str, Any], cycles: int | None = None) -> dict[str, Any]:
-    return stress.run_point(stress.Point(tuple(changes), cycles=cycles))
+    return stress.run_point(stress.StressPoint(tuple(changes), cycles=cycles))
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +86,7 @@ def test_a_point_that_needs_the_reference_retry_is_recovered_by_it() -> None:
     # reference did not resolve these pulses either.)
     from drive.simulation import Simulation
 
-    point = stress.Point(
+    point = stress.StressPoint(
         (("channels.0.charge.on_time_s", 0.1e-6), ("actuation_frequency_Hz", 1000.0)), cycles=2
     )
     row = stress.run_point(point)

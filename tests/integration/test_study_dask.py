@@ -110,7 +110,7 @@ def test_the_cli_on_dask_writes_the_local_results(scheduler: str, tmp_path: Path
 def test_a_real_montecarlo_is_reproducible(tmp_path: Path) -> None:
     from drive.studies import tolerances
 
-    clock = tolerances.Tolerance(
+    clock = tolerances.PartTolerance(
         "mcu_clock", "actuation_frequency_Hz", 0.99, 1.0, 1.01, True, "test: ±1 % clock"
     )
     base = dataclasses.replace(scene_mod.resolve("paper-demo"), fidelity="reduced")

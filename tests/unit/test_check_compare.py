@@ -217,7 +217,7 @@ class FakeRuns:
 
     def __call__(
         self,
-        case: golden.Case,
+        case: golden.GoldenCase,
         perturbation: golden.Perturbation | None = None,
         *,
         scene: Any = None,
@@ -412,7 +412,7 @@ def test_no_gold_fails_and_a_bad_case_file_is_an_input_error(
 
 
 def test_case_files_are_validated() -> None:
-    def load(text: str, tmp: Path) -> golden.Case:
+    def load(text: str, tmp: Path) -> golden.GoldenCase:
         path = tmp / "x.check.toml"
         path.write_text(text)
         return golden.load_case(path)

@@ -42,14 +42,14 @@ def audit(
 
 
 def result(
-    point: stress.Point | None = None,
+    point: stress.StressPoint | None = None,
     *,
     audit_: analysis.Audit | None = None,
     checks: list[StressCheck] | None = None,
     wave: Waveforms | None = None,
     flags: list[guards.Flag] | None = None,
 ) -> result_mod.Result:
-    sc = stress.scene_for(point or stress.Point(()))
+    sc = stress.scene_for(point or stress.StressPoint(()))
     ch = result_mod.ChannelResult(1, [cycle()], 220.0, stress=checks or [], audit=audit_)
     return result_mod.Result(
         scene=sc,
@@ -126,7 +126,7 @@ def test_out_of_rating_names_each_part_over_its_rating() -> None:
     over = stress.over_rating(result(checks=checks))
     assert over == ["D1 reverse voltage 300.4 V (absolute maximum 300 V)"]
     # a level without device models reports no ratings
-    switch = result(stress.Point((), fidelity="switch"), checks=checks)
+    switch = result(stress.StressPoint((), fidelity="switch"), checks=checks)
     assert stress.over_rating(switch) == []
 
 
@@ -160,7 +160,7 @@ def hold_wave(pulse_every_s: float | None, sag_V: float = 5.0) -> Waveforms:
 
 
 def test_a_hold_with_no_pulse_below_the_threshold_is_skipped_pulses() -> None:
-    at_1_hz = stress.Point((("actuation_frequency_Hz", 1.0),))
+    at_1_hz = stress.StressPoint((("actuation_frequency_Hz", 1.0),))
     why = stress.skipped_pulses(result(at_1_hz, wave=hold_wave(None)))
     assert why.startswith("regulation: V(out) stayed below the comparator's lower threshold")
     # pulses keep firing while the output is low: the regulation works, however coarse
@@ -171,9 +171,9 @@ def test_a_hold_with_no_pulse_below_the_threshold_is_skipped_pulses() -> None:
 
 # Validity limits --------------------------------------------------------------------------------
 def test_a_pulse_shorter_than_two_edges_is_refused_before_the_run() -> None:
-    short = stress.scene_for(stress.Point((("channels.0.charge.on_time_s", 15e-9),)))
+    short = stress.scene_for(stress.StressPoint((("channels.0.charge.on_time_s", 15e-9),)))
     assert "two edge times" in validity.before_run(short)
-    exact = stress.scene_for(stress.Point((("channels.0.charge.on_time_s", 20e-9),)))
+    exact = stress.scene_for(stress.StressPoint((("channels.0.charge.on_time_s", 20e-9),)))
     assert validity.before_run(exact) == ""
 
 
@@ -181,9 +181,12 @@ def test_the_stroke_needs_a_force_balance_up_to_its_table() -> None:
     # the paper's TS-DEA has a static balance up to about 797 V (Gent layers against the
     # tensioner); the stroke tabulates 1.5 x the target, so targets above ~531 V are refused
     assert validity.force_balance_limit_V() == pytest.approx(797.0, abs=2.0)
-    high = stress.scene_for(stress.Point((("target_voltage_V", 560.0),)))
+    high = stress.scene_for(stress.StressPoint((("target_voltage_V", 560.0),)))
     assert "force balance" in validity.before_run(high)
-    assert validity.before_run(stress.scene_for(stress.Point((("target_voltage_V", 500.0),)))) == ""
+    assert (
+        validity.before_run(stress.scene_for(stress.StressPoint((("target_voltage_V", 500.0),))))
+        == ""
+    )
 
 
 def test_a_primary_current_past_the_digitised_curve_is_refused_after_the_run() -> None:
@@ -260,33 +263,33 @@ def test_the_quick_grid_needs_no_reduced_model_tables_but_the_shipped_ones() -> 
 
 def test_points_run_from_rest_for_at_least_the_baselines_period() -> None:
     assert [stress.cycles_for(f) for f in (1.0, 86.0, 300.0, 1000.0)] == [1, 1, 4, 12]
-    sc = stress.scene_for(stress.Point((("actuation_frequency_Hz", 1000.0),)))
+    sc = stress.scene_for(stress.StressPoint((("actuation_frequency_Hz", 1000.0),)))
     assert (sc.duration.mode, sc.duration.warm_start, sc.duration.cycles) == ("fixed", False, 12)
     assert sc.outputs.energy_audit and sc.outputs.stress
-    lower = stress.scene_for(stress.Point((), fidelity="averaged"))
+    lower = stress.scene_for(stress.StressPoint((), fidelity="averaged"))
     assert not lower.outputs.energy_audit and not lower.outputs.stress
 
 
 def test_a_scene_the_driver_cannot_produce_names_its_field() -> None:
-    bad = stress.Point(
+    bad = stress.StressPoint(
         (("channels.0.charge.pwm_frequency_Hz", 1e6), ("channels.0.charge.on_time_s", 1.6e-6))
     )
     with pytest.raises(InputError) as err:
         stress.scene_for(bad)
     assert err.value.field == "channels[0].charge.on_time_s"
-    no_leak = stress.scene_for(stress.Point((("load.leakage_ohm", None),)))
+    no_leak = stress.scene_for(stress.StressPoint((("load.leakage_ohm", None),)))
     assert no_leak.load.leakage_ohm is None
 
 
 def test_the_retry_estimate_follows_the_reference_step_cap() -> None:
-    base = stress.scene_for(stress.Point(()))
+    base = stress.scene_for(stress.StressPoint(()))
     cap = 4e-6 * circuit.PRESETS["reference"].max_step_per_pwm  # type: ignore[operator]
     # 6 x a 30 s first run beats the 2.3 M step caps of 5 ns in 11.6 ms (103 s at 45 k points/s)
     assert stress.retry_estimate_s(base, 30.0) == pytest.approx(180.0)
     # a 1 s first run: the caps' points
     steps = circuit.stop_time(base, base.duration.cycles) / cap
     assert stress.retry_estimate_s(base, 1.0) == pytest.approx(2 * steps / 45e3, rel=1e-3)
-    slow = stress.scene_for(stress.Point((("actuation_frequency_Hz", 1.0),)))
+    slow = stress.scene_for(stress.StressPoint((("actuation_frequency_Hz", 1.0),)))
     # one 1 s cycle: 200 M step caps of 5 ns, 2 points each at 45 k/s
     assert stress.retry_estimate_s(slow, 13.0) == pytest.approx(2 * 1.0 / cap / 45e3, rel=1e-3)
 
@@ -311,7 +314,7 @@ class FakeSimulation:
 
 
 def play(
-    monkeypatch: pytest.MonkeyPatch, script: dict[str, Any], point: stress.Point
+    monkeypatch: pytest.MonkeyPatch, script: dict[str, Any], point: stress.StressPoint
 ) -> dict[str, Any]:
     monkeypatch.setattr(stress, "Simulation", FakeSimulation)
     FakeSimulation.script, FakeSimulation.runs = script, []
@@ -328,7 +331,7 @@ def made(audit_: analysis.Audit, checks: list[StressCheck] | None = None) -> Any
 
 def test_a_failed_point_carries_ngspices_message(monkeypatch: pytest.MonkeyPatch) -> None:
     words = "doAnalyses: TRAN:  Timestep too small; time = 1.2e-05, timestep = 1.25e-19"
-    row = play(monkeypatch, {"accurate": engine.ConvergenceError(words)}, stress.Point(()))
+    row = play(monkeypatch, {"accurate": engine.ConvergenceError(words)}, stress.StressPoint(()))
     assert row["verdict"] == "failed"
     assert words in row["message"] and row["reason"].startswith("ConvergenceError")
 
@@ -337,7 +340,7 @@ def test_a_point_over_its_time_budget_fails_with_the_reason(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     late = engine.NgspiceTimeout("ngspice ran past its time budget of 1 s and was ended")
-    row = play(monkeypatch, {"accurate": late}, stress.Point(()))
+    row = play(monkeypatch, {"accurate": late}, stress.StressPoint(()))
     assert row["verdict"] == "failed" and row["reason"].startswith("time budget")
     assert stress_report.failure_kind(row["reason"]) == "time budget"
 
@@ -346,7 +349,7 @@ def test_physics_failing_at_accurate_is_retried_at_reference(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     script = {"accurate": made(audit(0.036)), "reference": made(audit(0.004))}
-    row = play(monkeypatch, script, stress.Point(()))
+    row = play(monkeypatch, script, stress.StressPoint(()))
     assert FakeSimulation.runs == ["accurate", "reference"]
     assert row["verdict"] == "recovered" and row["recovery_rungs"] == stress.RETRY_RUNG
     assert row["preset_used"] == "reference" and row["energy_error"] == pytest.approx(0.004)
@@ -355,32 +358,32 @@ def test_physics_failing_at_accurate_is_retried_at_reference(
 
 def test_a_retry_that_fails_too_leaves_the_point_failed(monkeypatch: pytest.MonkeyPatch) -> None:
     script = {"accurate": made(audit(0.036)), "reference": made(audit(0.03))}
-    row = play(monkeypatch, script, stress.Point(()))
+    row = play(monkeypatch, script, stress.StressPoint(()))
     assert row["verdict"] == "failed" and "at reference too" in row["reason"]
 
 
 def test_no_retry_when_it_would_not_fit_its_budget(monkeypatch: pytest.MonkeyPatch) -> None:
     script = {"fast": made(audit(0.0, -0.055))}
-    row = play(monkeypatch, script, stress.Point((), preset="fast", retry_budget_s=0.0))
+    row = play(monkeypatch, script, stress.StressPoint((), preset="fast", retry_budget_s=0.0))
     assert FakeSimulation.runs == ["fast"]
     assert row["verdict"] == "failed" and "no retry at reference" in row["reason"]
     assert row["retry"].startswith("not run")
 
 
 def test_refused_points_never_start_ngspice(monkeypatch: pytest.MonkeyPatch) -> None:
-    too_long = stress.Point(
+    too_long = stress.StressPoint(
         (("channels.0.charge.pwm_frequency_Hz", 1e6), ("channels.0.charge.on_time_s", 1.6e-6))
     )
     row = play(monkeypatch, {}, too_long)
     assert row["verdict"] == "refused" and "channels[0].charge.on_time_s" in row["reason"]
-    row = play(monkeypatch, {}, stress.Point((("channels.0.charge.on_time_s", 15e-9),)))
+    row = play(monkeypatch, {}, stress.StressPoint((("channels.0.charge.on_time_s", 15e-9),)))
     assert row["verdict"] == "refused" and "validity" in row["reason"]
     assert FakeSimulation.runs == []
 
 
 def test_out_of_rating_row_names_the_parts(monkeypatch: pytest.MonkeyPatch) -> None:
     checks = [check("D1 reverse voltage", 300.4, 300.0), check("Q1 Vds", 61.0, 60.0)]
-    row = play(monkeypatch, {"accurate": made(audit(0.01), checks)}, stress.Point(()))
+    row = play(monkeypatch, {"accurate": made(audit(0.01), checks)}, stress.StressPoint(()))
     assert row["verdict"] == "out-of-rating"
     assert (
         row["out_of_rating"]
@@ -477,7 +480,7 @@ def sample_rows() -> list[dict[str, Any]]:
         ),
         ("recovered", {"recovery_rungs": stress.RETRY_RUNG, "retry": "run after, at accurate: x"}),
     ):
-        p = stress.Point(
+        p = stress.StressPoint(
             (("load.capacitance_F", 1e-9),), groups=("map:capacitance_F×resistance_ohm",)
         )
         r = {
@@ -512,8 +515,8 @@ def test_results_csv_has_the_inputs_the_figures_and_the_verdict() -> None:
     assert back[0]["capacitance_F"] == pytest.approx(1e-9) and back[0]["leakage_ohm"] is None
 
 
-def study(rows: list[dict[str, Any]]) -> stress.Study:
-    return stress.Study(rows, quick=True, jobs=2, wall_s=60.0, info={"commit": "test"})
+def study(rows: list[dict[str, Any]]) -> stress.StressStudy:
+    return stress.StressStudy(rows, quick=True, jobs=2, wall_s=60.0, info={"commit": "test"})
 
 
 def test_the_readme_counts_every_verdict_and_explains_every_failed_point(tmp_path: Path) -> None:
@@ -572,7 +575,7 @@ def test_an_output_path_that_is_a_file_exits_2(tmp_path: Path) -> None:
 def test_a_fidelity_point_leaves_its_retry_to_the_corners_reference_run(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    deferred = stress.Point((), groups=("fidelity:c",), defer_retry=True)
+    deferred = stress.StressPoint((), groups=("fidelity:c",), defer_retry=True)
     row = play(monkeypatch, {"accurate": made(audit(0.036))}, deferred)
     assert FakeSimulation.runs == ["accurate"]  # no second run here
     assert row["retry"].startswith(stress.DEFERRED) and "energy balance" in row["_first"]

@@ -288,11 +288,11 @@ def test_wilson_interval() -> None:
     assert study.wilson_interval(0, 0) == (0.0, 1.0)
 
 
-def _study(rows: list[dict[str, Any]], require: list[str]) -> study.Study:
+def _study(rows: list[dict[str, Any]], require: list[str]) -> study.SweepStudy:
     metrics_ = study.numeric_metrics(BASE)
     reqs = [sweepspec.parse_requirement(r, metrics_) for r in require]
     inputs = [{"actuation_frequency_Hz": float(k)} for k in range(len(rows))]
-    return study.Study("sweep", BASE, ["actuation_frequency_Hz"], inputs, rows, reqs, {}, 1.0)
+    return study.SweepStudy("sweep", BASE, ["actuation_frequency_Hz"], inputs, rows, reqs, {}, 1.0)
 
 
 def test_yield_counts_failed_points_as_not_meeting() -> None:

@@ -311,7 +311,7 @@ def test_benchmarked_error_is_the_ladders() -> None:
 
 
 # The report ------------------------------------------------------------------------------------
-def _study() -> whatif.Study:
+def _study() -> whatif.WhatifStudy:
     return whatif.run(whatif.make_spec(min_fraction=0.4, points=4), runner=Fake(_peaked))
 
 
