@@ -187,7 +187,7 @@ class SaturationFit:
     """Incremental inductance against DC bias, ``L(I) = L0[1 − a(1 − e^(−I/Ic))] / (1 + (I/Is)^n)``.
 
     A fit (max error 0.045 µH) to the ATB322515 DC-bias curve digitised from the
-    TDK ATB3225 catalog's vector data (parts notes, section 1a).
+    TDK ATB3225 catalogue's DC-bias curve (e6813_atb3225, 2013; read from the PDF's vector data).
 
     Attributes
     ----------
@@ -255,7 +255,7 @@ class SaturationFit:
 
 
 ATB322515 = SaturationFit()
-"""The ATB322515-0110's saturation fit (parts notes, section 1a)."""
+"""The ATB322515-0110's saturation fit to the TDK ATB3225 catalogue's DC-bias curve."""
 
 
 def atb322515_pwl_table(fit: SaturationFit = ATB322515) -> str:
@@ -269,7 +269,7 @@ def atb322515_pwl_table(fit: SaturationFit = ATB322515) -> str:
 
 
 def magnetizing_energy_check(fit: SaturationFit = ATB322515) -> dict[str, float]:
-    """λ and stored energy at the parts notes' tabulated currents (for tests)."""
+    """λ and stored energy at the DC-bias curve's tabulated currents (for tests)."""
     out: dict[str, float] = {}
     lam, cur = fit.flux_table()
     for amps in (0.3, 0.5, 0.6, 0.8, 1.0):

@@ -63,7 +63,7 @@ one asked for (and the reduced model's tables are measured with the same pulse s
 
 T1_DATA_MAX_A = 1.0
 """Highest primary current the transformer model is built from [A]: the ATB322515's L(I)
-curve is digitised from TDK's DC-bias plot up to 1.0 A (parts notes, section 1a), where L
+curve is digitised from TDK's DC-bias plot up to 1.0 A (ATB3225 catalogue, e6813_atb3225), where L
 has fallen to 42 % of L0; the fit meets it within 0.045 µH there. Beyond, the fit's hard
 saturation term is an extrapolation, and past 1.8 A the incremental inductance is the
 0.1 µH air-core floor, an estimate (0.05-0.3 µH): a current that goes there is set by that
@@ -107,7 +107,7 @@ LIMITS: tuple[Limit, ...] = (
         "A",
         "device and switch levels (peak of i(v.x1.vip) over the run)",
         "after the run",
-        "ATB322515 L(I) digitised to 1.0 A from the TDK ATB3225 catalog (parts notes 1a)",
+        "ATB322515 L(I) digitised to 1.0 A from the TDK ATB3225 catalogue (e6813_atb3225)",
         "fit within 0.045 uH up to 1.0 A; beyond it an extrapolation, past 1.8 A the "
         "0.1 uH air-core floor (estimate 0.05-0.3 uH)",
     ),

@@ -95,7 +95,7 @@ TOLERANCES: dict[str, PartTolerance] = {
             False,
             "TDK ATB3225 catalog: primary DCR 0.5 ohm max (datasheet; the model uses the "
             "maximum); typical about 70 % of the maximum, 0.35 ohm, and at least half of it "
-            "(estimate, parts notes §1b)",
+            "(estimate from the TDK ATB3225 catalogue's values)",
         ),
         PartTolerance(
             "t1_dcr_secondary",

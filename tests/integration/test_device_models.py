@@ -1,7 +1,7 @@
 """Each device model of spice/ against its datasheet points, with real ngspice.
 
-Datasheet values are quoted in the header of each .lib file and in the
-project's parts notes. Tolerances: a datasheet limit is asserted as the limit;
+Datasheet values are quoted, with their documents, in the header of each
+.lib file. Tolerances: a datasheet limit is asserted as the limit;
 a typical value within the stated percentage (the model was fitted to it).
 """
 

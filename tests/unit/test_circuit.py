@@ -115,7 +115,7 @@ def test_channel_defaults_match_the_part_models() -> None:
 
 
 def test_saturation_fit_reproduces_the_parts_notes() -> None:
-    # parts notes, section 1a: lambda 1.94/3.11/3.67/4.71/5.50 V*us, E 0.28/0.75/1.06/1.78/2.49 uJ
+    # from the TDK ATB3225 catalogue's DC-bias curve: lambda 1.94/3.11/3.67/4.71/5.50 V*us, E 0.28/0.75/1.06/1.78/2.49 uJ
     check = parts.magnetizing_energy_check()
     for amps, lam, energy in [
         (0.3, 1.94, 0.28),
