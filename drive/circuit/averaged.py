@@ -236,7 +236,7 @@ def build_deck(
     """The complete, self-contained averaged deck of a scene (runs as it is in
     ``ngspice -b``).
 
-    ``initial_V`` as for :func:`drive.deck.deck.build_deck`; only the ``vck`` and ``outk``
+    ``initial_V`` as for :func:`drive.circuit.deck.build_deck`; only the ``vck`` and ``outk``
     entries apply (this level has no sense node). ``tables`` holds each active channel's
     tables by channel id (:func:`drive.levels.averaged.channel_tables`)."""
     preset = preset or deck.AVERAGED_PRESETS[scene.preset]

@@ -103,35 +103,30 @@ PRESETS: dict[str, AccuracyPreset] = {
     ),
     "fast": AccuracyPreset("fast", reltol=3e-3, max_step_per_pwm=None, method="gear"),
 }
-"""The settings of each preset. What each costs and errs is measured by ``drive-sim bench``
-(reports/bench/README.md): the figures quoted in the README come from there.
+"""The settings of each preset; what each costs and errs is measured by ``drive-sim bench``
+(``reports/bench/README.md``).
 
 Why the trapezoidal rule for ``reference`` (plain) and ``accurate`` (slightly damped,
-:data:`ACCURATE_XMU`), and Gear for ``fast``: the charge per pulse depends on where in the drain's ring (the magnetizing
-inductance with the secondary's capacitance reflected to the primary, about 2 MHz, Q ~ 75
-in these models) the next turn-on falls, which at 150 kHz is some 11 ring periods after the
-last. Gear damps that ring numerically and shifts its phase: at reltol 1e-3 it turned 150 kHz
-pulses on at the wrong phase of the ring (drain 4.7 V against the reference's 0.7 V), each
-pulse took 3.5 % less peak current and the stroke came out 0.57 % high. The damped
-trapezoidal rule keeps the ring's phase and takes fewer points (1.3-1.7x fewer on the
-bench scenes); undamped (xmu 0.5) it rings on the switching edges. Why no step cap tied to the PWM
-period below ``reference``: the PULSE sources put breakpoints on every edge and the
-truncation-error control resolves the switching; a cap of 1/40 of the PWM period cost 58,000
-points in the quiet discharge half of each cycle alone. ``reference`` has one, 1/800 of the
-PWM period (5 ns at 250 kHz), and reltol 5e-5: the cap, not reltol, set how far an open-loop
-burst's V_C moved when they were halved (reports/bench/README.md, "Has the reference
-converged?"). Gear at reltol 1e-4 under a 1/200 cap, the reference until then, moved an
-open-loop burst's V_C by 0.19 % when halved: its per-pulse charge had not converged, which
-regulated scenes hide by firing a pulse more or less."""
+:data:`ACCURATE_XMU`), and Gear for ``fast``: the charge a pulse delivers depends on where
+in the drain's ring (the magnetizing inductance with the secondary's capacitance reflected
+to the primary, about 2 MHz, lightly damped) the next turn-on falls, many ring periods
+after the last. Gear damps that ring numerically and shifts its phase, so at a loose
+reltol it turns pulses on at the wrong phase; the damped trapezoidal rule keeps the phase
+and takes fewer points, and undamped it rings on the switching edges.
+
+Why no step cap tied to the PWM period below ``reference``: the PULSE sources put
+breakpoints on every edge and the truncation-error control resolves the switching, while
+such a cap costs points in the quiet discharge half of every cycle. ``reference`` has one
+(1/800 of the PWM period) and a tight reltol: halving the cap, not reltol, is what moved an
+open-loop burst's V_C, whose per-pulse charge shows convergence that regulated scenes hide
+by firing a pulse more or less (the bench's "Has the reference converged?")."""
 
 ACCURATE_BOOKS = AccuracyPreset("accurate", reltol=1e-3, max_step_per_pwm=None, method="gear")
 """What ``accurate`` runs as when a scene asks for the energy audit (``outputs.energy_audit``,
 the charge and energy books; the stress study asks for it at every point): Gear at reltol
-1e-3, the preset's settings before the damped trapezoidal rule. The books were validated
-with these (the stress study's 200 points at 56769de, tests/integration/test_flyback_physics.py:
-energy within 2 %); with the damped trapezoidal rule the same test's books were off by 2.06 %
-(its damping takes energy the audit's sums do not see), and three stress points changed
-verdict. Until the books are validated for it, a scene that asks for them gets these."""
+1e-3. The books' sums are validated with these settings
+(``tests/integration/test_flyback_physics.py``: energy within 2 %); the damped trapezoidal
+rule's damping takes energy the sums do not see, so the books would not close with it."""
 
 
 def preset_of(scene: Scene) -> AccuracyPreset:

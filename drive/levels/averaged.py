@@ -1,83 +1,10 @@
-"""The ``averaged`` fidelity level: ngspice with a cycle-averaged flyback.
-
-What it is
-----------
-The classic averaged-switch model. Each active channel's PWM carrier, Q1, T1 and D1 are
-replaced by two behavioural current sources that carry what the PWM pulses carry *on
-average over a PWM period*: into the output node, the charge one pulse puts through D1
-times the PWM frequency; out of the rail (through the primary sense source ``Vip``), the
-charge one pulse draws times the PWM frequency. Both are gated by the charge window and by
-the regulation. Nothing else in the deck switches at the PWM rate, so ngspice takes about
-600 time points per actuation period at preset ``accurate`` (its step cap, a 500th of the
-period) where the device models take 100-900 thousand.
-
-The rest of the deck is as at the ngspice levels above: the cell, its 10 µF capacitor and
-the MCU supply (the same elements, :func:`drive.deck.deck.add_supply`), the charge and
-discharge windows of the scene's timing (:func:`drive.deck.deck.add_timing`), the output node
-with C1 and its parasitic capacitance, the DEA load of ``spice/dea.lib``, and Q2 with D1's
-reverse leakage as a current from the output, tabulated against the output voltage at the
-scene's discharge gate drive. Node and vector names are the analysis' (``v(vck)``,
-``v(outk)``, ``v(vbus)``, ``i(vcs)``, ``i(v.xk.vip)``), so the metrics code runs unchanged.
-
-Calibration
------------
-Only from the level above: the per-pulse tables that :func:`drive.levels.reduced.characterise`
-measures on device-level ngspice decks (isolated pulses at three rail voltages, pulses one
-PWM period after another, Q2 on and off and D1 reverse DC sweeps; cached, shipped for the
-built-in scenes). Nothing is fitted to a run of the scene under test.
-
-* **Continuous pulsing** (every slot fires, the output below the target): each pulse
-  follows a fired one, so the charge per slot is the paired-pulse ("follow") table, with
-  the rail correction of the isolated-pulse tables (their slope in the rail voltage).
-* **Mean output.** The node ``outk`` carries the mean of the output over a PWM period. The
-  real output is a sawtooth: it jumps by Δ = q/C_out when the pulse's charge arrives, a
-  time ``t_inject`` (the tables' charge centroid) after the pulse starts, and decays into
-  the DEA in between. With the decay close to linear (under continuous pulsing Δ is T/τ_out
-  of the voltage across the electrode resistance, τ_out = R·C_out·C_DEA/(C_out + C_DEA):
-  0.1-0.2 here) the output at the pulse's start, which indexes the
-  tables, sits Δ·(1/2 − t_inject/T) below the mean (:func:`mean_output_V`). The tables are
-  re-indexed by that mean.
-* **Regulation** (pulse skipping by a comparator with hysteresis on the sensed output,
-  ``channel.lib``) is averaged into a duty ``d``, the fraction of PWM slots that fire: the
-  product of the charge window and two smooth, steep steps (width
-  :data:`drive.circuit.averaged.REGULATION_BAND_V`), so there is no latch to toggle.
-
-  - *While the DEA charges*, the mean output is held at the charge level
-    (:func:`charge_level_V`): the comparator stops the pulses once the sensed output
-    exceeds the target and resumes them below target − hysteresis, so the output rides
-    that band, its mean at the band's middle. A band narrower than one pulse's jump
-    Δ = q_iso/C_out is overshot by every pulse: the sawtooth then spans Δ from about the
-    lower threshold and its mean sits (Δ − band)/2 higher, up to the target (the output
-    falls on below the lower threshold through the sense lag and the wait for the next
-    slot, which takes the rest back).
-  - *The hold*: between the sparse pulses near the end of the charge the output decays onto
-    V_C, so the comparator fires again only while V_C is below the lower threshold; each
-    pulse then raises the DEA by δ = q_iso/(C_out + C_DEA), and the last one fires just
-    below the threshold, so V_C ends between the threshold and δ above it. The charge ends
-    once V_C reaches the hold level, the threshold plus δ/2 (:func:`hold_level_V`),
-    uncertain by ±δ/2 (0.10 V at 1.69 nF, 0.35 V at 0.4 nF: the device level's
-    pulse-skipping dither).
-
-  Pulses of a duty below 1/2 are taken as isolated; above it a share (2d − 1)/d of them
-  follows a fired slot, as in the most regular pattern (:func:`slot_charge_C`).
-
-What is approximate
--------------------
-The sparse pulses of the regulated charge and of the hold are a duty-cycled average. The
-mean output while the DEA charges is one level where the device level's wanders by about
-±0.5 V around it (:data:`CHARGE_LEVEL_UNCERTAINTY_V`); the hold's end is a smooth cut at the hold level where the
-device level's pulses thin out over the last volt. The sense lag is not in the deck (its
-effect is in the two levels). In long trains of back-to-back pulses each pulse is taken as
-the second of a pair, while the transformer's residual ring builds up over more than one
-period (a long train's pulses carried about 8 % more charge than the pair's second one at
-170 V on a scene outside the bench): continuous pulsing charges that much slower. Partial
-pulses (the comparator flipping inside an on-time) are not distinguished; the charge
-window's first pulse is taken as following another; the Q1 gate's charge is left out of
-the MCU's draw (only the pin's DC current into the gate resistors, times the on-time
-fraction). No part-stress figures (no drain, no diode current) and no energy audit at
-this level; the flyback's energy per cycle is the tables' (3-6 % above the device level's
-at preset accurate on the regulated scenes checked, 22 % below it on the stalled cell at
-3.0 V, where pairs of pulses draw less than long trains).
+"""The ``averaged`` level's tables: what one PWM slot of each channel carries, on average,
+into the output and out of the rail, from the device-level characterisation of
+:func:`drive.levels.reduced.characterise` (nothing is fitted to a run of the scene), and
+the levels the regulation holds: the mean output while the DEA charges
+(:func:`charge_level_V`) and the V_C at which the charge ends (:func:`hold_level_V`).
+The deck written from them is :mod:`drive.circuit.averaged`'s. The model, its calibration
+and what it leaves out are described in ``docs/levels.md`` (the averaged level).
 """
 
 from __future__ import annotations
@@ -157,7 +84,7 @@ def charge_level_V(
     """The mean output held while a regulated DEA charges [V]: the middle of the comparator's
     band, raised by half the amount (Δ − band) by which one isolated pulse's jump at the
     lower threshold, Δ = q_iso/C_out at the idle rail, overshoots the band, and at most the
-    target (see the module notes; uncertainty :data:`CHARGE_LEVEL_UNCERTAINTY_V`)."""
+    target (docs/levels.md; uncertainty :data:`CHARGE_LEVEL_UNCERTAINTY_V`)."""
     band = channel.charge.hysteresis_V
     low = scene.target_voltage_V - band
     grid = np.arange(chz.points) * chz.v0_step_V
@@ -235,6 +162,6 @@ def build_deck(
     preset: deck.AccuracyPreset | None = None,
     initial_V: dict[str, float] | None = None,
 ) -> str:
-    """The averaged deck of a scene (:func:`drive.deck.averaged.build_deck`) with its
+    """The averaged deck of a scene (:func:`drive.circuit.averaged.build_deck`) with its
     channels' tables."""
     return deck_averaged.build_deck(scene, cycles, preset, initial_V, tables=channel_tables(scene))

@@ -38,18 +38,12 @@ their own draw (a multi-channel scene sees each channel's own sag, not the sum);
 primary current is a per-PWM-period average; no part-stress figures at this level.
 
 Where it does not hold: a scene that stalls below its target at the flyback's output
-ceiling (the secondary's ring no longer lifts D1 into conduction). There the pulse charge
-falls from tens of pC to nothing within a few volts of V_out and a few tens of mV of rail,
-and the tables interpolate linearly across that kink. With the cell at 3.0 V the reduced
-model settles at V_C 124.9 V, where the follow-on table's interpolant crosses zero (49 pC
-at 112.5 V, -0.4 pC at 125 V). Its V_C then climbs slowly through the charge window
-(+54 mV, time constant 1.5 ms). The device models instead give a burst of +75 mV from the
-first ~35 pulses, while the rail is still high, and nothing after that. So the stroke
-comes out 10-21 % low. The device models do not settle this corner either: run to their
-own periodic state, they give V_C 112.8 V and 0.095 um at ``accurate`` with Gear (the
-settings the tables come from, :data:`CHAR_PRESET`) and 123.5 V and 0.107 um at the Gear
-``reference`` of before 40de903. Above the ceiling the tabulated charge moves by 1-2 pC with the deck's companion instances or TMAX, while the
-stall is set by the leak of ~0.05 pC per PWM period.
+ceiling (the secondary's ring no longer lifts D1 into conduction, as with the cell at
+3.0 V). There the pulse charge falls from tens of pC to nothing within a few volts of
+V_out and a few tens of mV of rail, and the tables interpolate linearly across that kink,
+so V_C settles a few volts off and the stroke comes out low (the bench's ``cell-3.0V``
+scene measures by how much). The device models do not settle this corner well either:
+the stall is set by a leak far smaller than the tabulated charges' own numerical spread.
 """
 
 from __future__ import annotations
@@ -123,11 +117,10 @@ CHAR_PRESET = circuit.AccuracyPreset(
     "characterisation", reltol=1e-3, max_step_per_pwm=CHAR_MAX_STEP_PER_PWM, method="gear"
 )
 """ngspice settings of the characterisation decks, whatever the scene's preset: one table
-per set of parts and drive (a reference run's warm start reuses it; at reltol 1e-4 a
-prototype's pulses differed by up to 10 % from these, which the bench's reduced-model
-errors against the reference include). Gear at reltol 1e-3 under a step cap of a 100th of
-the PWM period; the ``accurate`` preset's settings until it moved to the damped trapezoidal
-rule, kept here so that the tables (and the levels calibrated from them) did not move."""
+per set of parts and drive (a reference run's warm start reuses it). Gear at reltol 1e-3
+under a step cap of a 100th of the PWM period: a tighter reltol moves single pulses by a
+few percent, which the bench's errors of the reduced model against the reference include;
+changing these settings moves every table and every level calibrated from them."""
 
 SHIPPED_DIR = Path(__file__).resolve().parents[1] / "data" / "reduced"
 """Characterisations shipped with the package for the built-in scenes (written by
@@ -1363,9 +1356,8 @@ def _floor_state(model: _Channel, target_V: float) -> _State:
     Q2 turns on (:meth:`_Channel._quasi_static`) and the regulated peak's overshoot of the
     target are left out. A guess only: the cycles run from it decide.
 
-    From rest a run spends its first cycles climbing to the periodic state (0.8-1.8 ms of
-    Python a cycle in the bench at 7b02442); from this guess the steady-state test held
-    after two or three cycles on every bench scene it stood for.
+    From rest a run spends its first cycles climbing to the periodic state; from this guess
+    the steady-state test holds after two or three cycles on the bench's scenes.
     Where the flyback cannot lift V_C back to the target (a 3.0 V cell: V_C stalls near
     125 V) the guess is far off: :func:`_run` sees it after one cycle and starts again from
     rest (:func:`_guess_failed`).
