@@ -66,7 +66,7 @@ test-lowest: ngspice $(LOWEST_STAMP)
 
 lint: setup
 	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test,dev]'
-	$(BIN)/ruff check drive tests && $(BIN)/ruff format --check drive tests && $(BIN)/mypy drive
+	$(BIN)/ruff check drive tests examples && $(BIN)/ruff format --check drive tests examples && $(BIN)/mypy drive
 
 clean:
 	rm -rf $(VENV) $(LOWEST) .pytest_cache .hypothesis *.egg-info build

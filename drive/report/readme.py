@@ -4,7 +4,8 @@ Every run figure the README quotes sits in a block between ``<!-- from: KEY -->`
 ``<!-- end: KEY -->``; :func:`blocks` makes each block's text from a committed report under
 ``reports/`` (what ``make reports`` regenerates), and
 
-* ``python -m drive.report.readme`` rewrites the blocks of ``README.md`` in place;
+* ``python -m drive.report.readme`` rewrites the blocks of ``README.md`` and
+  ``docs/findings.md`` in place;
 * ``python -m drive.report.readme --check`` exits 1 naming each block that differs
   (``tests/unit/test_readme.py`` runs the same check, so a report regenerated without the
   README, or a README edited by hand, fails the suite).
@@ -98,44 +99,56 @@ def render(text: str, made: dict[str, str]) -> tuple[str, list[str]]:
     return BLOCK.sub(one, text), unknown
 
 
+FILES = ("README.md", "docs/findings.md")
+"""The files with blocks, relative to the repository."""
+
+
 def stale(root: Path = ROOT) -> list[str]:
-    """What keeps README.md from being its blocks as the reports make them: each block whose
-    text differs (every copy of a key is compared), each made key with no block, each block
-    key nothing makes; empty when README.md is current."""
-    text = (root / "README.md").read_text(encoding="utf-8")
+    """What keeps the files of :data:`FILES` from being their blocks as the reports make
+    them: each block whose text differs (every copy of a key is compared, named with its
+    file), each made key with no block in any file, each block key nothing makes; empty
+    when every file is current."""
     made = blocks(root)
-    _, unknown = render(text, made)
-    found = [m.group("key") for m in BLOCK.finditer(text)]
-    differ = sorted(
-        {
-            m.group("key")
-            for m in BLOCK.finditer(text)
-            if m.group("key") in made and m.group("body") != made[m.group("key")]
-        }
-    )
-    missing = [f"{k} (no such block in README.md)" for k in made if k not in found]
-    return [*differ, *missing, *(f"{k} (unknown block)" for k in unknown)]
+    found: set[str] = set()
+    out: list[str] = []
+    for name in FILES:
+        text = (root / name).read_text(encoding="utf-8")
+        _, unknown = render(text, made)
+        found |= {m.group("key") for m in BLOCK.finditer(text)}
+        differ = sorted(
+            {
+                m.group("key")
+                for m in BLOCK.finditer(text)
+                if m.group("key") in made and m.group("body") != made[m.group("key")]
+            }
+        )
+        out += [f"{k} ({name})" for k in differ]
+        out += [f"{k} (unknown block in {name})" for k in unknown]
+    out += [f"{k} (no such block in {', '.join(FILES)})" for k in made if k not in found]
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Rewrite README.md's blocks, or with ``--check`` report the stale ones (exit 1)."""
+    """Rewrite the blocks of :data:`FILES`, or with ``--check`` report the stale ones
+    (exit 1)."""
     args = list(sys.argv[1:] if argv is None else argv)
-    readme = ROOT / "README.md"
     if args == ["--check"]:
         bad = stale()
         for key in bad:
-            print(f"README.md: block {key} differs from the committed report", file=sys.stderr)
+            print(f"block {key} differs from the committed report", file=sys.stderr)
         return 1 if bad else 0
     if args:
         print("usage: python -m drive.report.readme [--check]", file=sys.stderr)
         return 2
-    new, unknown = render(readme.read_text(encoding="utf-8"), blocks())
-    if unknown:
-        print(f"README.md: unknown block(s) {', '.join(unknown)}", file=sys.stderr)
-        return 1
-
-    dio.write_text_atomic(readme, new)
-    print("README.md: blocks rewritten from reports/")
+    made = blocks()
+    for name in FILES:
+        path = ROOT / name
+        new, unknown = render(path.read_text(encoding="utf-8"), made)
+        if unknown:
+            print(f"{name}: unknown block(s) {', '.join(unknown)}", file=sys.stderr)
+            return 1
+        dio.write_text_atomic(path, new)
+    print(f"{', '.join(FILES)}: blocks rewritten from reports/")
     return 0
 
 
