@@ -376,8 +376,34 @@ def write(out: Path, run: BenchRun) -> None:
         run.jobs,
         run.twin_convergence,
     )
+    readme += startup_section(run.startup)
     with dio.atomic_directory(out) as tmp:
         dio.write_text_atomic(tmp / "results.csv", results_csv(run.rows))
         dio.write_bytes_atomic(tmp / "pareto.png", plots.pareto_png(run.rows))
         dio.write_text_atomic(tmp / "README.md", readme)
         dio.write_text_atomic(tmp / "ladder.json", ladder_json(run.rungs, run.info, run.quick))
+
+
+def startup_section(rows: list[dict[str, Any]]) -> str:
+    """The README's section on whole-process start-up times ("" without measurements)."""
+    if not rows:
+        return ""
+    lines = [
+        "",
+        "## Start-up: whole processes",
+        "",
+        (
+            "Each command run as a user starts it, one at a time before the grid (nothing "
+            "else on the cores); the minimum wall time is the figure, against its target."
+        ),
+        "",
+        "| command | runs | wall min [s] | median [s] | max [s] | CPU min [s] | target [s] | |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| `{r['command']}` | {r['runs']} | {r['wall_min_s']:.3f} | {r['wall_median_s']:.3f} "
+            f"| {r['wall_max_s']:.3f} | {r['cpu_min_s']:.3f} | {r['target_s']:g} | "
+            f"{'met' if r['met'] else 'MISSED'} |"
+        )
+    return "\n".join(lines) + "\n"

@@ -25,6 +25,10 @@ from __future__ import annotations
 import concurrent.futures as cf
 import dataclasses
 import math
+import resource
+import statistics
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -791,6 +795,65 @@ def twin_convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 # Outputs -----------------------------------------------------------------------------
 
 
+STARTUP_COMMANDS: dict[str, tuple[str, ...]] = {
+    "drive-sim --help": ("--help",),
+    "drive-sim run --fidelity reduced --no-report": ("run", "--fidelity", "reduced", "--no-report"),
+}
+"""The commands whose whole-process time the bench measures (the default scene)."""
+
+STARTUP_TARGETS_S = {
+    "drive-sim --help": 0.3,
+    "drive-sim run --fidelity reduced --no-report": 1.0,
+}
+"""Targets of those commands on an idle machine, the minimum wall time over the runs [s]."""
+
+STARTUP_RUNS = 5
+"""Runs of each start-up command [1]; the minimum is the figure (the least disturbed)."""
+
+_CLI = "import sys; from drive.cli import main; sys.argv[0] = 'drive-sim'; main()"
+"""What the ``drive-sim`` console script runs."""
+
+
+def startup_times(
+    runs: int = STARTUP_RUNS, progress: Progress | None = None
+) -> list[dict[str, Any]]:
+    """Each of :data:`STARTUP_COMMANDS` run ``runs`` times as a whole process, one at a time:
+    its wall time and CPU time (user + system, of the process and its children) [s], with the
+    minimum, median and maximum, and whether the minimum meets :data:`STARTUP_TARGETS_S`."""
+    out = []
+    for label, args in STARTUP_COMMANDS.items():
+        walls, cpus = [], []
+        for _ in range(runs):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            start = time.perf_counter()
+            done = subprocess.run(
+                [sys.executable, "-c", _CLI, *args],
+                capture_output=True,
+                text=True,
+                timeout=RUN_TIMEOUT_S,
+                check=False,
+            )
+            walls.append(time.perf_counter() - start)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpus.append((after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
+            if done.returncode != 0:
+                raise DriveError(f"{label} exited {done.returncode}: {done.stderr.strip()[-300:]}")
+        row = {
+            "command": label,
+            "runs": runs,
+            "wall_min_s": min(walls),
+            "wall_median_s": statistics.median(walls),
+            "wall_max_s": max(walls),
+            "cpu_min_s": min(cpus),
+            "target_s": STARTUP_TARGETS_S[label],
+            "met": min(walls) <= STARTUP_TARGETS_S[label],
+        }
+        out.append(row)
+        if progress is not None:
+            progress(f"start-up: {label}: {row['wall_min_s']:.3f} s (min of {runs})")
+    return out
+
+
 @dataclass
 class BenchRun:
     """A finished bench: every run's row and what is scored from them."""
@@ -806,6 +869,8 @@ class BenchRun:
     """Where and when it ran (:func:`drive.provenance.machine`), and its wall time."""
     quick: bool
     jobs: int
+    startup: list[dict[str, Any]] = field(default_factory=list)
+    """Whole-process times of the start-up commands (:func:`startup_times`)."""
 
 
 def run_bench(*, quick: bool, jobs: int, progress: Progress) -> BenchRun:
@@ -815,6 +880,7 @@ def run_bench(*, quick: bool, jobs: int, progress: Progress) -> BenchRun:
     progress(f"bench: {len(cases)} runs on {len(scenes)} scenes, {jobs} at once")
     start = time.perf_counter()
     info = provenance.machine()  # the commit the runs are made of, taken before they start
+    startup = startup_times(progress=progress)  # first, alone: nothing else on the cores
     calibration = calibrate(scenes, jobs, progress)
     # the skip and scaling cases' scenes too (another PWM frequency is another table), so no
     # timed run builds tables in its warm start; their cost is not reported
@@ -831,5 +897,13 @@ def run_bench(*, quick: bool, jobs: int, progress: Progress) -> BenchRun:
     target_rows = targets(rows, rung_list)
     info["bench_wall_s"] = f"{time.perf_counter() - start:.0f}"
     return BenchRun(
-        rows, rung_list, target_rows, convergence(rows), twin_convergence(rows), info, quick, jobs
+        rows,
+        rung_list,
+        target_rows,
+        convergence(rows),
+        twin_convergence(rows),
+        info,
+        quick,
+        jobs,
+        startup,
     )

@@ -289,3 +289,43 @@ def test_the_reduced_models_first_runs_are_reported_against_accurate() -> None:
     for r in rows:
         r.pop("first_run_s", None)
     assert "no first run recorded" in bench_report._first_runs(rows)
+
+
+def test_startup_times_run_the_cli_as_whole_processes() -> None:
+    """One run of each start-up command: real processes of the CLI, times positive and
+    ordered, the target judged on the minimum (no timing is asserted: that is the bench's)."""
+    rows = bench.startup_times(runs=1)
+    assert [r["command"] for r in rows] == list(bench.STARTUP_COMMANDS)
+    for r in rows:
+        assert 0 < r["wall_min_s"] <= r["wall_median_s"] <= r["wall_max_s"]
+        assert r["cpu_min_s"] > 0
+        assert r["met"] == (r["wall_min_s"] <= r["target_s"])
+
+
+def test_startup_section_shows_each_command_against_its_target() -> None:
+    rows = [
+        {
+            "command": "drive-sim --help",
+            "runs": 5,
+            "wall_min_s": 0.21,
+            "wall_median_s": 0.22,
+            "wall_max_s": 0.3,
+            "cpu_min_s": 0.1,
+            "target_s": 0.3,
+            "met": True,
+        },
+        {
+            "command": "x",
+            "runs": 5,
+            "wall_min_s": 1.5,
+            "wall_median_s": 1.6,
+            "wall_max_s": 1.7,
+            "cpu_min_s": 1.2,
+            "target_s": 1.0,
+            "met": False,
+        },
+    ]
+    text = bench_report.startup_section(rows)
+    assert "| `drive-sim --help` | 5 | 0.210 |" in text and "| met |" in text
+    assert "| MISSED |" in text
+    assert bench_report.startup_section([]) == ""
