@@ -20,6 +20,7 @@ import signal
 import stat
 import tempfile
 import threading
+import tomllib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -426,3 +427,15 @@ def read_input_text(path: Path, what: str) -> str:
         raise InputError(
             what, str(path), f"a UTF-8 text file (byte {err.start} is not UTF-8)"
         ) from None
+
+
+def read_input_toml(path: Path, what: str) -> dict[str, Any]:
+    """The TOML table of an input file (:func:`read_input_text`'s checks, then the parse),
+    or an :class:`~drive.errors.InputError` naming ``what`` and the file."""
+    text = read_input_text(path, what)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(what, str(path), f"valid TOML ({err})") from None
+    except RecursionError:
+        raise InputError(what, str(path), "TOML nested less deeply") from None

@@ -54,7 +54,6 @@ import json
 import math
 import re
 import time
-import tomllib
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -70,7 +69,7 @@ from drive.circuit import deck as circuit
 from drive.deckguard import check_label
 from drive.errors import DriveError, InputError, unknown_name_error
 from drive.golden import compare as check
-from drive.io import read_input_text
+from drive.io import read_input_toml
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
@@ -408,12 +407,7 @@ def load_case(path: str | Path) -> GoldenCase:
     if not path.name.endswith(CASE_SUFFIX):
         raise InputError("case", str(path), f"a file named <name>{CASE_SUFFIX}")
 
-    try:
-        data = tomllib.loads(read_input_text(path, "case"))
-    except tomllib.TOMLDecodeError as err:
-        raise InputError("case", str(path), f"valid TOML ({err})") from None
-    except RecursionError:
-        raise InputError("case", str(path), "TOML nested less deeply") from None
+    data = read_input_toml(path, "case")
     try:
         return _case_of(path, data)
     except OverflowError:

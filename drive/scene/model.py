@@ -14,7 +14,6 @@ Units are SI and are part of every key name (``_Hz``, ``_s``, ``_V``, ``_F``,
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from importlib import resources
 from pathlib import Path
@@ -24,7 +23,7 @@ from drive.dea import geometry as geo
 from drive.dea.geometry import Geometry
 from drive.deckguard import check_slug, slug_of
 from drive.errors import DriveError, InputError, unknown_name_error
-from drive.io import read_input_text
+from drive.io import read_input_toml
 
 ChargeMode = Literal["regulate", "burst"]
 McuSupply = Literal["regulator", "cell"]
@@ -554,14 +553,7 @@ def load(path: str | Path) -> Scene:
         raise InputError(
             "scene", str(path), f"no such file; built-in scenes: {', '.join(builtin_names())}"
         )
-    text = read_input_text(path, "scene")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise InputError("scene", str(path), f"valid TOML ({err})") from None
-    except RecursionError:
-        raise InputError("scene", str(path), "TOML nested less deeply") from None
-    return from_dict(data, name=path.stem)
+    return from_dict(read_input_toml(path, "scene"), name=path.stem)
 
 
 def builtin_names() -> list[str]:

@@ -474,32 +474,27 @@ def calibrate(scenes: dict[str, Scene], jobs: int, progress: Progress) -> dict[s
 
 def execute(cases: list[BenchCase], jobs: int, progress: Progress) -> list[dict[str, Any]]:
     """Run the cases, ``jobs`` processes at once, longest first; rows in case order."""
-    order = sorted(range(len(cases)), key=lambda i: -_cost_guess(cases[i]))
     rows: list[dict[str, Any] | None] = [None] * len(cases)
     start = time.perf_counter()
-    with workers.process_pool(jobs) as pool:
-        futures = {pool.submit(run_case, cases[i]): i for i in order}
-        for n, fut in enumerate(cf.as_completed(futures), 1):
-            i = futures[fut]
-            c = cases[i]
-            try:
-                row = fut.result()
-            except Exception as err:  # noqa: BLE001 (a crashed worker takes one case down)
-                row = {
-                    "group": c.group,
-                    "scene": c.scene_label,
-                    "fidelity": c.fidelity,
-                    "preset": c.preset,
-                    "variant": c.variant,
-                    "error": f"{type(err).__name__}: {err}",
-                }
-            rows[i] = row
-            shown = f"{row['wall_s']:.2f} s" if row.get("wall_s") is not None else "failed"
-            tail = f"  ERROR {row['error']}" if row.get("error") else ""
-            progress(
-                f"[{n}/{len(cases)}, {time.perf_counter() - start:.0f} s] {c.group} "
-                f"{c.scene_label} {c.fidelity}/{c.preset} {c.variant}: {shown}{tail}"
-            )
+    costs = [_cost_guess(c) for c in cases]
+    for n, (i, row, err) in enumerate(workers.longest_first(run_case, cases, jobs, costs), 1):
+        c = cases[i]
+        if row is None:  # a crashed worker takes one case down
+            row = {
+                "group": c.group,
+                "scene": c.scene_label,
+                "fidelity": c.fidelity,
+                "preset": c.preset,
+                "variant": c.variant,
+                "error": f"{type(err).__name__}: {err}",
+            }
+        rows[i] = row
+        shown = f"{row['wall_s']:.2f} s" if row.get("wall_s") is not None else "failed"
+        tail = f"  ERROR {row['error']}" if row.get("error") else ""
+        progress(
+            f"[{n}/{len(cases)}, {time.perf_counter() - start:.0f} s] {c.group} "
+            f"{c.scene_label} {c.fidelity}/{c.preset} {c.variant}: {shown}{tail}"
+        )
     return [r for r in rows if r is not None]
 
 

@@ -19,11 +19,14 @@ import signal
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from drive.engine import ngspice as engine
+
+T = TypeVar("T")
+R = TypeVar("R")
 
 STOP_GRACE_S = 3.0
 """How long stopped workers get to end their ngspice runs and exit [s]."""
@@ -77,6 +80,26 @@ def process_pool(
     finally:
         _end_runs_under(Path(root))
         shutil.rmtree(root, ignore_errors=True)
+
+
+def longest_first(
+    fn: Callable[[T], R], items: Sequence[T], jobs: int, costs: Sequence[float]
+) -> Iterator[tuple[int, R | None, Exception | None]]:
+    """Run ``fn`` on every item in a :func:`process_pool` of ``jobs`` workers, the costliest
+    (by ``costs``) first, and yield ``(index, result, None)`` as each finishes, or
+    ``(index, None, error)`` when its worker raised or died: a crashed worker takes its item
+    down, never the study."""
+    order = sorted(range(len(items)), key=lambda i: -costs[i])
+    with process_pool(jobs) as pool:
+        futures = {pool.submit(fn, items[i]): i for i in order}
+        for fut in cf.as_completed(futures):
+            i = futures[fut]
+            try:
+                result = fut.result()
+            except Exception as err:  # noqa: BLE001 (reported to the caller, per item)
+                yield i, None, err
+            else:
+                yield i, result, None
 
 
 def _end_runs_under(root: Path) -> None:

@@ -36,7 +36,6 @@ import itertools
 import math
 import operator
 import re
-import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from drive.errors import InputError, unknown_name_error
-from drive.io import read_input_text
+from drive.io import read_input_toml
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
 from drive.studies.row import ROW_COLUMNS
@@ -296,12 +295,7 @@ SPEC_KEYS = ("combine", "params")
 
 def load_spec_file(base: Scene, path: Path) -> SweepSpec:
     """A sweep spec from a TOML file (see the module's docstring)."""
-    try:
-        data = tomllib.loads(read_input_text(path, "--spec"))
-    except tomllib.TOMLDecodeError as err:
-        raise InputError("--spec", str(path), f"valid TOML ({err})") from None
-    except RecursionError:
-        raise InputError("--spec", str(path), "TOML nested less deeply") from None
+    data = read_input_toml(path, "--spec")
     for key in data:
         if key not in SPEC_KEYS:
             raise unknown_name_error("--spec key", key, SPEC_KEYS)
