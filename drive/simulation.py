@@ -30,7 +30,7 @@ from drive.dea import dynamics
 from drive.engine import ngspice as engine
 from drive.engine import recovery
 from drive.errors import InputError
-from drive.levels import averaged, ladder, reduced
+from drive.levels import averaged, ladder, reduced, tables
 from drive.scene.model import Scene
 
 Progress = Callable[[str], None]
@@ -228,7 +228,7 @@ class Simulation:
                 }
         if scene.fidelity == "averaged":  # its deck is written from these tables
             for ch in scene.active_channels:
-                reduced.characterise(scene, ch, progress=self.progress)
+                tables.characterise(scene, ch, progress=self.progress)
         done_cycles = 0
         while True:
             deck, out = self._run_once(cycles, initial_V=initial)

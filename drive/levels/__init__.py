@@ -1,2 +1,4 @@
-"""The fidelity ladder below the device models: the reduced model (:mod:`.reduced`), the
-averaged flyback (:mod:`.averaged`) and the choice of a level for a scene (:mod:`.ladder`)."""
+"""The fidelity ladder below the device models: the reduced model's tables (:mod:`.tables`,
+measured on the decks of :mod:`drive.circuit.characterisation`), its per-pulse core
+(:mod:`.pulse_map`) and its runner (:mod:`.reduced`); the averaged level's tables
+(:mod:`.averaged`); and the choice of a level for a scene (:mod:`.ladder`)."""

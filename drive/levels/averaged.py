@@ -1,6 +1,6 @@
 """The ``averaged`` level's tables: what one PWM slot of each channel carries, on average,
 into the output and out of the rail, from the device-level characterisation of
-:func:`drive.levels.reduced.characterise` (nothing is fitted to a run of the scene), and
+:func:`drive.levels.tables.characterise` (nothing is fitted to a run of the scene), and
 the levels the regulation holds: the mean output while the DEA charges
 (:func:`charge_level_V`) and the V_C at which the charge ends (:func:`hold_level_V`).
 The deck written from them is :mod:`drive.circuit.averaged`'s. The model, its calibration
@@ -16,7 +16,7 @@ import numpy as np
 from drive import parts
 from drive.circuit import averaged as deck_averaged
 from drive.circuit import board, deck
-from drive.levels import reduced
+from drive.levels import tables as char_tables
 from drive.scene.model import Channel, Scene
 
 CHARGE_LEVEL_UNCERTAINTY_V = 0.5
@@ -48,7 +48,9 @@ def mean_output_V(
     return np.asarray(start_V) + np.asarray(charge_C) / c_out_F * (0.5 - where)
 
 
-def _rail_slope(chz: reduced.Characterisation, rows: tuple[tuple[float, ...], ...]) -> np.ndarray:
+def _rail_slope(
+    chz: char_tables.Characterisation, rows: tuple[tuple[float, ...], ...]
+) -> np.ndarray:
     """Slope of a three-rail table in the rail voltage, central difference [C/V]."""
     lo, hi = np.asarray(rows[0]), np.asarray(rows[-1])
     return (hi - lo) / (chz.rails_V[-1] - chz.rails_V[0])
@@ -66,7 +68,7 @@ def _increasing(x: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
 
 
 def hold_level_V(
-    scene: Scene, channel: Channel, chz: reduced.Characterisation, c_out_F: float
+    scene: Scene, channel: Channel, chz: char_tables.Characterisation, c_out_F: float
 ) -> tuple[float, float]:
     """V_C at which a regulated charge ends, and its uncertainty δ/2 [V]: the lower threshold
     (target − hysteresis) plus half the DEA's rise per isolated pulse fired there at the
@@ -79,7 +81,7 @@ def hold_level_V(
 
 
 def charge_level_V(
-    scene: Scene, channel: Channel, chz: reduced.Characterisation, c_out_F: float
+    scene: Scene, channel: Channel, chz: char_tables.Characterisation, c_out_F: float
 ) -> float:
     """The mean output held while a regulated DEA charges [V]: the middle of the comparator's
     band, raised by half the amount (Δ − band) by which one isolated pulse's jump at the
@@ -92,7 +94,9 @@ def charge_level_V(
     return min(scene.target_voltage_V, low + 0.5 * band + 0.5 * max(jump - band, 0.0))
 
 
-def tables(scene: Scene, channel: Channel, chz: reduced.Characterisation) -> deck_averaged.Tables:
+def tables(
+    scene: Scene, channel: Channel, chz: char_tables.Characterisation
+) -> deck_averaged.Tables:
     """The averaged tables of one channel from its device-level characterisation."""
     if not math.isclose(chz.pwm_period_s, 1.0 / channel.charge.pwm_frequency_Hz, rel_tol=1e-9):
         raise ValueError(
@@ -150,9 +154,10 @@ def slot_charge_C(duty: float, isolated_C: float, follow_C: float) -> float:
 
 def channel_tables(scene: Scene) -> dict[int, deck_averaged.Tables]:
     """Each active channel's tables by channel id, from its characterisation
-    (:func:`drive.levels.reduced.characterise`: cached, or made once in ngspice)."""
+    (:func:`drive.levels.tables.characterise`: cached, or made once in ngspice)."""
     return {
-        ch.id: tables(scene, ch, reduced.characterise(scene, ch)) for ch in scene.active_channels
+        ch.id: tables(scene, ch, char_tables.characterise(scene, ch))
+        for ch in scene.active_channels
     }
 
 

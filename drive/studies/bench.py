@@ -37,7 +37,7 @@ from typing import Any
 from drive import provenance
 from drive.circuit import deck as circuit
 from drive.errors import DriveError
-from drive.levels import ladder, reduced
+from drive.levels import ladder, reduced, tables
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
@@ -448,7 +448,7 @@ def run_case(case: BenchCase) -> dict[str, Any]:
 def _characterise(sc: Scene) -> tuple[float, bool]:
     """The reduced model's tables of a scene (worker process): their ngspice cost [s] and
     whether they came from the cache."""
-    costs = [reduced.characterise(sc, ch) for ch in sc.active_channels]
+    costs = [tables.characterise(sc, ch) for ch in sc.active_channels]
     return sum(c.cost_s for c in costs), all(c.cached for c in costs)
 
 

@@ -49,7 +49,7 @@ from drive.analysis import validity
 from drive.circuit import deck as circuit
 from drive.engine import ngspice as engine
 from drive.errors import DriveError, InputError
-from drive.levels import reduced
+from drive.levels import tables
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
@@ -933,7 +933,7 @@ def _target_V() -> float:
 def _characterise(point: StressPoint) -> tuple[float, bool]:
     """The reduced model's tables of a point's scene (worker process): cost [s], cached."""
     sc = scene_for(point)
-    made = [reduced.characterise(sc, ch) for ch in sc.active_channels]
+    made = [tables.characterise(sc, ch) for ch in sc.active_channels]
     return sum(c.cost_s for c in made), all(c.cached for c in made)
 
 
@@ -952,7 +952,7 @@ def build_tables(points: list[StressPoint], jobs: int, progress: Progress) -> di
             continue
         if validity.before_run(sc):
             continue
-        wanted.setdefault(reduced.cache_name(sc, sc.active_channels[0]), p)
+        wanted.setdefault(tables.cache_name(sc, sc.active_channels[0]), p)
     out: dict[str, Any] = {"built": 0, "cached": 0, "failed": 0, "cost_s": 0.0}
     if not wanted:
         return out

@@ -33,7 +33,7 @@ from drive import provenance
 from drive.dea import dynamics
 from drive.engine import ngspice as engine
 from drive.errors import DriveError, InputError, unknown_name_error
-from drive.levels import ladder, reduced
+from drive.levels import ladder, tables
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
 from drive.simulation import Simulation
@@ -357,7 +357,7 @@ def shared_tables(scenes: Sequence[Scene]) -> list[tuple[Scene, Any]]:
             continue
         for ch in sc.active_channels:
             try:
-                name = reduced.cache_name(sc, ch)
+                name = tables.cache_name(sc, ch)
             except Exception:  # noqa: BLE001, S112 (the point itself will say what is wrong)
                 continue
             users.setdefault(name, []).append((sc, ch))
@@ -365,14 +365,14 @@ def shared_tables(scenes: Sequence[Scene]) -> list[tuple[Scene, Any]]:
         found[0]
         for name, found in users.items()
         if len(found) > 1
-        and not (reduced.cache_dir() / name).exists()
-        and not (reduced.SHIPPED_DIR / name).exists()
+        and not (tables.cache_dir() / name).exists()
+        and not (tables.SHIPPED_DIR / name).exists()
     ]
 
 
 def _characterise(scene: Scene, channel: Any) -> float:
     """Build one set of tables (in a worker process); its ngspice time [s]."""
-    return reduced.characterise(scene, channel).cost_s
+    return tables.characterise(scene, channel).cost_s
 
 
 def _prebuild(

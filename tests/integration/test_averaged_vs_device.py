@@ -22,7 +22,7 @@ import pytest
 from drive.analysis.metrics import integrate
 from drive.analysis.result import Result
 from drive.engine import ngspice as engine
-from drive.levels import averaged, ladder, reduced
+from drive.levels import averaged, ladder, reduced, tables
 from drive.scene.model import Scene
 from drive.simulation import Simulation
 from drive.studies import bench
@@ -90,7 +90,7 @@ def test_charge_and_energy_books_close(short: Scene) -> None:
     t = data["time"]
     i_src = data["i(@b.x1.bout[i])"]  # ngspice: from gnd through Bout into out
     i_q2 = data["i(@b.x1.bq2[i])"]
-    tab = averaged.tables(sc, ch, reduced.characterise(sc, ch))
+    tab = averaged.tables(sc, ch, tables.characterise(sc, ch))
     vout, vc = data["v(out1)"], data["v(vc1)"]
     c_dea = sc.load.capacitance_F
     q_in = integrate(t, i_src)

@@ -12,7 +12,7 @@ import pytest
 from drive.circuit import averaged as deck_averaged
 from drive.circuit import deck as circuit
 from drive.errors import InputError
-from drive.levels import averaged, reduced
+from drive.levels import averaged, tables
 from drive.scene import model as scene
 
 
@@ -21,10 +21,10 @@ def demo(**changes: object) -> scene.Scene:
     return dataclasses.replace(base, fidelity="averaged", **changes)  # type: ignore[arg-type]
 
 
-def demo_tables() -> tuple[scene.Scene, deck_averaged.Tables, reduced.Characterisation]:
+def demo_tables() -> tuple[scene.Scene, deck_averaged.Tables, tables.Characterisation]:
     sc = demo()
     ch = sc.active_channels[0]
-    chz = reduced.characterise(sc, ch)
+    chz = tables.characterise(sc, ch)
     return sc, averaged.tables(sc, ch, chz), chz
 
 

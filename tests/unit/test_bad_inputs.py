@@ -30,7 +30,7 @@ from toml_writer import toml_text
 
 from drive import io as dio
 from drive.cli import main
-from drive.levels import reduced
+from drive.levels import tables as char_tables
 from drive.scene import model as scene
 from drive.scene import paths as scenepath
 from drive.studies import study
@@ -826,8 +826,8 @@ def test_a_bad_input_is_one_message_its_exit_code_and_nothing_written(
 # cache entries ------------------------------------------------------------------------------
 def _demo_entry() -> tuple[Path, dict[str, Any]]:
     ch = DEMO.active_channels[0]
-    name = reduced.cache_name(DEMO, ch)
-    shipped = reduced.SHIPPED_DIR / name
+    name = char_tables.cache_name(DEMO, ch)
+    shipped = char_tables.SHIPPED_DIR / name
     return shipped, json.loads(shipped.read_text())
 
 
@@ -863,7 +863,7 @@ def _tampered(kind: str) -> str | None:
         data["v0_step_V"] = 10**400
     if kind in ("short-list", "wrong-key", "extra-field", "deep", "huge-number"):  # matching digest
         data.pop("sha256")
-        data["sha256"] = reduced._content_digest(data)
+        data["sha256"] = char_tables._content_digest(data)
     return json.dumps(data)
 
 
@@ -890,9 +890,9 @@ def test_cache_entries_are_checked(
     """A spoiled user cache entry for the paper's tables is named and passed over; the
     shipped copy (checked the same way) is used instead, so no ngspice runs here."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    monkeypatch.setattr(reduced, "_MEMO", {})
+    monkeypatch.setattr(char_tables, "_MEMO", {})
     shipped, _ = _demo_entry()
-    entry = reduced.cache_dir() / shipped.name
+    entry = char_tables.cache_dir() / shipped.name
     entry.parent.mkdir(parents=True)
     text = _tampered(kind)
     if text is None:
@@ -904,10 +904,10 @@ def test_cache_entries_are_checked(
     def no_ngspice(*args: Any, **kwargs: Any) -> Any:
         raise AssertionError("ngspice must not run: the shipped tables hold")
 
-    monkeypatch.setattr(reduced.engine, "run_deck", no_ngspice)
-    tables = reduced.characterise(DEMO, DEMO.active_channels[0], progress=notes.append)
+    monkeypatch.setattr(char_tables.engine, "run_deck", no_ngspice)
+    tables = char_tables.characterise(DEMO, DEMO.active_channels[0], progress=notes.append)
     assert any(str(entry) in n and "fail their check" in n for n in notes), notes
-    good = reduced.Characterisation.from_json(shipped.read_text())
+    good = char_tables.Characterisation.from_json(shipped.read_text())
     assert tables.q_follow_C == good.q_follow_C
 
 

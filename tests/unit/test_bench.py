@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from drive.levels import ladder
+from drive.levels import ladder, tables
 from drive.report import bench as bench_report
 from drive.studies import bench
 
@@ -221,7 +221,6 @@ def test_bench_scenes_are_valid_variants_of_the_default_scene() -> None:
 
 def test_the_open_loop_twin_delivers_the_regulated_charge_in_one_burst() -> None:
     # the reduced model on the shipped tables of the paper's scene: no ngspice run
-    from drive.levels import reduced
 
     sc = ladder.bench_scenes(False)["paper-demo"]
     n = bench.twin_pulses(sc)
@@ -229,7 +228,7 @@ def test_the_open_loop_twin_delivers_the_regulated_charge_in_one_burst() -> None
     ch = twin.active_channels[0]
     assert ch.charge.mode == "burst" and ch.charge.burst_pulses == n
     # same parts and drive: the twin reads the regulated scene's tables
-    assert reduced.cache_name(twin, ch) == reduced.cache_name(sc, sc.active_channels[0])
+    assert tables.cache_name(twin, ch) == tables.cache_name(sc, sc.active_channels[0])
     goal = bench._reduced_peak(sc)
     # the fewest pulses that reach the regulated peak: one fewer falls short
     assert bench._reduced_peak(twin) >= goal > bench._reduced_peak(bench.burst_twin(sc, n - 1))

@@ -25,6 +25,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from drive import deckguard
+from drive.circuit import characterisation as chardecks
 from drive.circuit import deck as circuit
 from drive.errors import InputError
 from drive.golden import case as golden
@@ -241,8 +242,8 @@ def test_every_deck_of_the_builtin_scenes_passes_the_guard() -> None:
         for fidelity in ("device", "switch"):
             deckguard.check_deck(deck_at(sc, fidelity, 2))
     ch = DEMO.active_channels[0]
-    deckguard.check_deck(reduced._pulse_deck(DEMO, ch)[0])
-    deckguard.check_deck(reduced._dc_deck(DEMO)[0])
+    deckguard.check_deck(chardecks.pulse_deck(DEMO, ch)[0])
+    deckguard.check_deck(chardecks.dc_deck(DEMO)[0])
 
 
 @pytest.mark.parametrize(

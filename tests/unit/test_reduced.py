@@ -16,7 +16,9 @@ import numpy as np
 import pytest
 
 from drive.circuit import board
-from drive.levels import reduced
+from drive.circuit import characterisation as chardecks
+from drive.levels import pulse_map, reduced
+from drive.levels import tables as char_tables
 from drive.report import run as report
 from drive.scene import model as scene
 
@@ -32,28 +34,28 @@ SHORT = {
 
 def _synthetic(
     sc: scene.Scene, q_scale: float = 1.0, q2_A: float = 0.0
-) -> reduced.Characterisation:
+) -> char_tables.Characterisation:
     """Tables of a made-up flyback: the pulse charge falls linearly from 8 nC at 0 V to 0 at
     1.2 x the target; the rail gives 0.12 uC per pulse; Q2 a constant current above 10 mV."""
     ch = sc.active_channels[0]
-    step, n = reduced._grid(sc)
+    step, n = chardecks.output_grid(sc)
     top = 1.2 * sc.target_voltage_V
     q = tuple(q_scale * 8e-9 * max(0.0, 1.0 - k * step / top) for k in range(n))
     qr = tuple(0.12e-6 for _ in range(n))
-    vds = reduced.Q2_VDS_GRID_V
+    vds = chardecks.Q2_VDS_GRID_V
     on = tuple(0.0 if v == 0.0 else q2_A * min(1.0, v / 0.01) for v in vds)
-    return reduced.Characterisation(
+    return char_tables.Characterisation(
         key="synthetic",
         on_time_s=ch.charge.on_time_s,
         pwm_period_s=1 / ch.charge.pwm_frequency_Hz,
         v0_step_V=step,
-        rails_V=reduced._rails(sc),
+        rails_V=chardecks.rail_voltages(sc),
         q_iso_C=(q, q, q),
         qr_iso_C=(qr, qr, qr),
         q_follow_C=q,
         qr_follow_C=qr,
-        q_partial_C=tuple(tuple(f * x for x in q) for f in reduced.ON_TIME_FRACTIONS),
-        qr_partial_C=tuple(tuple(f * x for x in qr) for f in reduced.ON_TIME_FRACTIONS),
+        q_partial_C=tuple(tuple(f * x for x in q) for f in chardecks.ON_TIME_FRACTIONS),
+        qr_partial_C=tuple(tuple(f * x for x in qr) for f in chardecks.ON_TIME_FRACTIONS),
         t_inject_s=1e-6,
         vds_V=tuple(vds),
         i_q2_on_A=on,
@@ -68,11 +70,11 @@ def short() -> scene.Scene:
     return scene.from_dict(SHORT)
 
 
-def _model(sc: scene.Scene, **kw: float) -> reduced._Channel:
-    return reduced._Channel(sc, sc.active_channels[0], _synthetic(sc, **kw))
+def _model(sc: scene.Scene, **kw: float) -> pulse_map.ChannelModel:
+    return pulse_map.ChannelModel(sc, sc.active_channels[0], _synthetic(sc, **kw))
 
 
-def _step(model: reduced._Channel, x: tuple[float, float, float], h: float) -> list[float]:
+def _step(model: pulse_map.ChannelModel, x: tuple[float, float, float], h: float) -> list[float]:
     m = model.lin.phi(h)
     return [sum(m[3 * r + c] * x[c] for c in range(3)) for r in range(3)]
 
@@ -141,11 +143,11 @@ def test_discharge_at_constant_current_is_a_linear_ramp(short: scene.Scene) -> N
 # regulation ------------------------------------------------------------------------------
 def _named(rec: list[float]) -> dict[str, np.ndarray]:
     """A run's flat sample record as one array per field."""
-    rows = reduced._rows(rec)
-    return {name: rows[:, k] for k, name in enumerate(reduced.SAMPLE_FIELDS)}
+    rows = pulse_map.sample_rows(rec)
+    return {name: rows[:, k] for k, name in enumerate(pulse_map.SAMPLE_FIELDS)}
 
 
-def _cycle(sc: scene.Scene, **kw: float) -> tuple[reduced._Channel, dict[str, np.ndarray]]:
+def _cycle(sc: scene.Scene, **kw: float) -> tuple[pulse_map.ChannelModel, dict[str, np.ndarray]]:
     model = _model(sc, **kw)
     rec: list[float] = []
     st = reduced._rest_state(model)
@@ -158,7 +160,7 @@ def _pulse_starts(out: dict[str, np.ndarray]) -> np.ndarray:
     """Indices of the samples at the start of a fired PWM slot (current steps up there)."""
     ip = np.asarray(out["ip"])
     t = np.asarray(out["t"])
-    step_up = (ip[1:] > 0) & (np.diff(t) <= 1.5 * reduced.CURRENT_STEP_S)
+    step_up = (ip[1:] > 0) & (np.diff(t) <= 1.5 * pulse_map.CURRENT_STEP_S)
     return np.nonzero(step_up)[0] + 1
 
 
@@ -249,10 +251,10 @@ def test_pruned_skip_searches_make_the_same_jumps(
     all have failed: with pruning off (an infinite margin) the samples are the same, bit for
     bit (in this scene 50 of the 52 skip searches are pruned, 34 of them to none)."""
     _, pruned = _cycle(short)
-    monkeypatch.setattr(reduced, "PRUNE_MARGIN_V", math.inf)
+    monkeypatch.setattr(pulse_map, "PRUNE_MARGIN_V", math.inf)
     _, full = _cycle(short)
     assert pruned["t"].size > 100
-    for name in reduced.SAMPLE_FIELDS:
+    for name in pulse_map.SAMPLE_FIELDS:
         assert np.array_equal(pruned[name], full[name]), name
 
 
@@ -290,7 +292,7 @@ STROKE_REL = 2e-2
 def test_a_run_keeps_its_figures(short: scene.Scene, monkeypatch: pytest.MonkeyPatch) -> None:
     fake = _synthetic(short, q2_A=20e-6)
     monkeypatch.setattr(
-        reduced, "characterise", lambda *a, **k: dataclasses.replace(fake, cached=True)
+        char_tables, "characterise", lambda *a, **k: dataclasses.replace(fake, cached=True)
     )
     result = reduced.simulate(short)
     got = [(c.v_c_peak_V, c.v_c_min_V, c.energy_J) for c in result.channels[0].cycles]
@@ -312,44 +314,44 @@ def test_cache_is_written_atomically_and_reused(
     short: scene.Scene, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    monkeypatch.setattr(reduced, "_MEMO", {})
+    monkeypatch.setattr(char_tables, "_MEMO", {})
     calls: list[str] = []
     fake = _synthetic(short)
 
-    def fake_measure(*args: object, **kw: object) -> reduced.Characterisation:
+    def fake_measure(*args: object, **kw: object) -> char_tables.Characterisation:
         calls.append("measure")
         return dataclasses.replace(fake, key=str(args[5]), cost_s=1.5)
 
     class Out:
         pass
 
-    monkeypatch.setattr(reduced, "_measure", fake_measure)
-    monkeypatch.setattr(reduced.engine, "run_deck", lambda deck, timeout_s: Out())
+    monkeypatch.setattr(char_tables, "_measure", fake_measure)
+    monkeypatch.setattr(char_tables.engine, "run_deck", lambda deck, timeout_s: Out())
     written: list[Path] = []
-    real_write = reduced.io.write_text_atomic
+    real_write = char_tables.dio.write_text_atomic
 
     def spy(path: Path, text: str) -> None:
         written.append(Path(path))
         real_write(path, text)
 
-    monkeypatch.setattr(reduced.io, "write_text_atomic", spy)
-    first = reduced.characterise(short, short.active_channels[0])
+    monkeypatch.setattr(char_tables.dio, "write_text_atomic", spy)
+    first = char_tables.characterise(short, short.active_channels[0])
     assert not first.cached and first.cost_s == 1.5
     assert len(written) == 1 and written[0].parent == tmp_path / "drive-sim" / "reduced"
     # no temporary file left beside it
     assert sorted(p.name for p in written[0].parent.iterdir()) == [written[0].name]
-    second = reduced.characterise(short, short.active_channels[0])
+    second = char_tables.characterise(short, short.active_channels[0])
     assert calls == ["measure"] and second.cached
     assert second.q_follow_C == pytest.approx(first.q_follow_C)
     assert second.key == first.key
     # another part value is another deck, so another entry
     other = dataclasses.replace(short, parts=dataclasses.replace(short.parts, q2_vto_V=3.2))
-    reduced.characterise(other, other.active_channels[0])
+    char_tables.characterise(other, other.active_channels[0])
     assert calls == ["measure", "measure"]
     # a corrupt file is made again, not trusted (by a process that has not read it yet)
-    reduced._MEMO.clear()
+    char_tables._MEMO.clear()
     written[0].write_text("{not json")
-    reduced.characterise(short, short.active_channels[0])
+    char_tables.characterise(short, short.active_channels[0])
     assert len(calls) == 3
     assert os.path.getsize(written[0]) > 100
 
@@ -368,23 +370,23 @@ def test_what_to_report_does_not_enter_the_tables() -> None:
         "preset": "reference",
         "fidelity": "device",
     }
-    assert set(variants) == set(reduced._NOT_IN_MODEL)
+    assert set(variants) == set(char_tables._NOT_IN_MODEL)
     for name, value in variants.items():
         other = dataclasses.replace(demo, **{name: value})
-        assert reduced.cache_name(other, ch) == reduced.cache_name(demo, ch), name
-        assert reduced._model_key(other) == reduced._model_key(demo)
+        assert char_tables.cache_name(other, ch) == char_tables.cache_name(demo, ch), name
+        assert char_tables.model_key(other) == char_tables.model_key(demo)
     load = dataclasses.replace(demo, load=dataclasses.replace(demo.load, capacitance_F=1e-9))
-    assert reduced._model_key(load) != reduced._model_key(demo)
+    assert char_tables.model_key(load) != char_tables.model_key(demo)
 
 
 def test_characterisation_json_round_trip(short: scene.Scene) -> None:
     chz = _synthetic(short)
-    back = reduced.Characterisation.from_json(chz.as_json())
+    back = char_tables.Characterisation.from_json(chz.as_json())
     assert back.cached
     assert dataclasses.replace(back, cached=False) == chz
     with pytest.raises(ValueError):
-        reduced.Characterisation.from_json(
-            chz.as_json().replace(f'"format": {reduced.FORMAT_VERSION}', '"format": 0')
+        char_tables.Characterisation.from_json(
+            chz.as_json().replace(f'"format": {char_tables.FORMAT_VERSION}', '"format": 0')
         )
 
 
@@ -393,7 +395,7 @@ def test_simulate_returns_a_comparable_result(
 ) -> None:
     fake = _synthetic(short, q2_A=20e-6)
     monkeypatch.setattr(
-        reduced, "characterise", lambda *a, **k: dataclasses.replace(fake, cached=True)
+        char_tables, "characterise", lambda *a, **k: dataclasses.replace(fake, cached=True)
     )
     result = reduced.simulate(short)
     assert len(result.channels[0].cycles) == 3
@@ -415,15 +417,15 @@ def test_simulate_returns_a_comparable_result(
 
 def test_built_in_scenes_ship_fresh_characterisations() -> None:
     # a change in a model file, the channel or the tables' grid changes the key: then
-    # `python -m drive.levels.reduced` must be rerun and its files committed
+    # `python -m drive.levels.tables` must be rerun and its files committed
     for name in scene.builtin_names():
         sc = scene.resolve(name)
         for ch in sc.active_channels:
-            shipped = reduced.SHIPPED_DIR / reduced.cache_name(sc, ch)
+            shipped = char_tables.SHIPPED_DIR / char_tables.cache_name(sc, ch)
             assert shipped.exists(), (
-                f"{name} channel {ch.id}: stale; run python -m drive.levels.reduced"
+                f"{name} channel {ch.id}: stale; run python -m drive.levels.tables"
             )
-            tables = reduced.Characterisation.from_json(shipped.read_text())
+            tables = char_tables.Characterisation.from_json(shipped.read_text())
             assert tables.on_time_s == pytest.approx(ch.charge.on_time_s)
 
 
@@ -431,14 +433,14 @@ def test_shipped_tables_are_used_when_the_users_cache_is_empty(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    monkeypatch.setattr(reduced, "_MEMO", {})
+    monkeypatch.setattr(char_tables, "_MEMO", {})
 
     def no_ngspice(*args: object, **kw: object) -> None:
         raise AssertionError("the shipped tables should have been read")
 
-    monkeypatch.setattr(reduced.engine, "run_deck", no_ngspice)
+    monkeypatch.setattr(char_tables.engine, "run_deck", no_ngspice)
     demo = scene.resolve("paper-demo")
-    tables = reduced.characterise(demo, demo.active_channels[0])
+    tables = char_tables.characterise(demo, demo.active_channels[0])
     assert tables.cached and tables.cost_s > 0  # the cost of making them, when they were made
 
 
@@ -451,7 +453,7 @@ def _steady(**duration: object) -> scene.Scene:
 def _fake(monkeypatch: pytest.MonkeyPatch, sc: scene.Scene, **kw: float) -> None:
     fake = _synthetic(sc, **kw)
     monkeypatch.setattr(
-        reduced, "characterise", lambda *a, **k: dataclasses.replace(fake, cached=True)
+        char_tables, "characterise", lambda *a, **k: dataclasses.replace(fake, cached=True)
     )
 
 
@@ -547,7 +549,7 @@ def test_a_flyback_that_hardly_lifts_v_c_while_it_sinks_starts_again_from_rest(
         ),
     )
     fake = dataclasses.replace(_synthetic(sc, q_scale=0.0005, q2_A=20e-6), cost_s=1.5)
-    monkeypatch.setattr(reduced, "characterise", lambda *a, **k: fake)
+    monkeypatch.setattr(char_tables, "characterise", lambda *a, **k: fake)
     model = _model(sc, q2_A=20e-6)
     floor = reduced._floor_state(model, sc.target_voltage_V)
     assert floor.v_c > reduced.FLOOR_REACH * sc.target_voltage_V  # not the first test

@@ -22,7 +22,7 @@ from drive.circuit import deck as circuit
 from drive.cli import main
 from drive.engine import ngspice as engine
 from drive.errors import InputError
-from drive.levels import reduced
+from drive.levels import tables as char_tables
 from drive.report import stress as stress_report
 from drive.studies import stress
 
@@ -255,7 +255,9 @@ def test_the_quick_grid_needs_no_reduced_model_tables_but_the_shipped_ones() -> 
     for p in points:
         if p.fidelity in ("averaged", "reduced"):
             sc = stress.scene_for(p)
-            assert (reduced.SHIPPED_DIR / reduced.cache_name(sc, sc.active_channels[0])).exists()
+            assert (
+                char_tables.SHIPPED_DIR / char_tables.cache_name(sc, sc.active_channels[0])
+            ).exists()
     kinds = {g.split(":", 1)[1] for p in points for g in p.groups if g.startswith("quick:")}
     for verdict in stress.VERDICTS:
         assert any(k.startswith(verdict) for k in kinds), verdict
