@@ -32,7 +32,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("drive.studies",),
     ("drive.golden",),
     ("drive.report",),
-    ("drive.cli", "drive"),
+    ("drive.cli",),
+    ("drive",),
 )
 """The layers, from the bottom: a module may import from its own layer (with no loop) and
 from those below, never from those above. A name stands for the module and everything
