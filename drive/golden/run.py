@@ -1,7 +1,7 @@
 """``drive-sim check``: run golden cases, print one line per check.
 
-:func:`run_checks` runs each case's scene (:func:`drive.golden.case.run_case`), compares it
-with the gold (:func:`drive.golden.case.compare`) and prints every check's line;
+:func:`run_checks` runs each case's scene (:func:`drive.golden.sample.run_case`), compares it
+with the gold (:func:`drive.golden.gold.compare`) and prints every check's line;
 ``update=True`` regenerates the gold instead, deriving every tolerance again, and prints
 what changed. What failed is written by :func:`drive.report.check.write`: the output folder
 (``reports/check`` by default), replaced whole, with ``summary.txt`` (every line) and, for
@@ -22,6 +22,8 @@ from pathlib import Path
 from drive.errors import DriveError, InputError
 from drive.golden import case as golden
 from drive.golden import compare as check
+from drive.golden import gold as gold_files
+from drive.golden import sample as golden_sample
 
 Echo = Callable[[str], None]
 
@@ -36,9 +38,9 @@ class CheckRun:
     written: list[Path] = field(default_factory=list)
     updated: list[str] = field(default_factory=list)
     wall_s: float = 0.0
-    failures: dict[str, tuple[golden.GoldenCase, golden.Gold, golden.Sample, set[str]]] = field(
-        default_factory=dict
-    )
+    failures: dict[
+        str, tuple[golden.GoldenCase, gold_files.Gold, golden_sample.Sample, set[str]]
+    ] = field(default_factory=dict)
     """Each case with a failed check: its case, gold, new sample and failed checks' names
     (what :func:`drive.report.check.write` plots)."""
 
@@ -85,7 +87,7 @@ def run_checks(
     began = time.perf_counter()
     cases = golden.find_cases(specs)
     for case in cases:  # every scene resolves before any ngspice run
-        golden.case_scene(case)
+        golden_sample.case_scene(case)
     run = CheckRun()
 
     def say(line: str) -> None:
@@ -107,7 +109,7 @@ def run_checks(
     if update:
         say(
             f"updated {len(run.updated)} of {len(cases)} case(s) in {run.wall_s:.1f} s; gold "
-            f"data {golden.total_size(cases) / 1e3:.1f} kB"
+            f"data {gold_files.total_size(cases) / 1e3:.1f} kB"
         )
     else:
         say(
@@ -119,9 +121,9 @@ def run_checks(
 
 def _check_one(
     case: golden.GoldenCase, run: CheckRun, say: Echo, progress: Echo
-) -> tuple[golden.GoldenCase, golden.Gold, golden.Sample, set[str]] | None:
+) -> tuple[golden.GoldenCase, gold_files.Gold, golden_sample.Sample, set[str]] | None:
     try:
-        gold = golden.read_gold(case)
+        gold = gold_files.read_gold(case)
     except DriveError as err:
         _run_failure(case, run, say, str(err))
         return None
@@ -134,22 +136,22 @@ def _check_one(
         )
         return None
     try:
-        sample = golden.run_case(case, progress=progress)
+        sample = golden_sample.run_case(case, progress=progress)
     except InputError:
         raise
     except DriveError as err:
         _run_failure(case, run, say, f"the run failed: {err}")
         return None
-    for note in golden.provenance_notes(gold, sample):
+    for note in gold_files.provenance_notes(gold, sample):
         say(f"note {case.name}: {note}")
-    changed = golden.case_changes(case, gold)
+    changed = gold_files.case_changes(case, gold)
     if changed:
         say(
             f"note {case.name}: the case file changed since its gold was made ("
             + "; ".join(changed)
             + "): run drive-sim check --update if that was meant"
         )
-    outcomes = golden.compare(case, gold, sample)
+    outcomes = gold_files.compare(case, gold, sample)
     for o in outcomes:
         run.outcomes.append(o)
         say(o.line())
@@ -165,12 +167,12 @@ def _run_failure(case: golden.GoldenCase, run: CheckRun, say: Echo, message: str
 
 def _update_one(case: golden.GoldenCase, run: CheckRun, say: Echo, progress: Echo) -> None:
     try:
-        old = golden.read_gold(case)
+        old = gold_files.read_gold(case)
     except DriveError as err:
         say(f"note {case.name}: the old gold is unreadable ({err}); writing a new one")
         old = None
     try:
-        new, notes = golden.update(case, progress=progress)
+        new, notes = gold_files.update(case, progress=progress)
     except InputError:
         raise
     except DriveError as err:
@@ -178,9 +180,9 @@ def _update_one(case: golden.GoldenCase, run: CheckRun, say: Echo, progress: Ech
         return
     for note in notes:
         say(f"note {case.name}: {note}")
-    for line in golden.changes(case, old, new):
+    for line in gold_files.changes(case, old, new):
         say(line)
-    json_bytes, npz_bytes = golden.write_gold(case, new)
+    json_bytes, npz_bytes = gold_files.write_gold(case, new)
     run.updated.append(case.name)
     run.written += [case.gold_json, case.gold_npz]
     say(

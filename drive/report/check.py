@@ -19,12 +19,14 @@ import numpy as np
 from drive import io as dio
 from drive.golden import compare
 from drive.golden import compare as check
-from drive.golden.case import signal_time_tolerance_s
+from drive.golden.gold import signal_time_tolerance_s
 from drive.golden.run import CheckRun
 from drive.report.plots import _png
 
 if TYPE_CHECKING:
-    from drive.golden.case import Gold, GoldenCase, Sample
+    from drive.golden.case import GoldenCase
+    from drive.golden.gold import Gold
+    from drive.golden.sample import Sample
 
 
 def _axes(count: int) -> tuple[plt.Figure, list[plt.Axes]]:

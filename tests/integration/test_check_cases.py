@@ -14,6 +14,8 @@ from click.testing import CliRunner
 
 from drive.cli import main
 from drive.golden import case as golden
+from drive.golden import gold as gold_files
+from drive.golden import sample as golden_sample
 from drive.scene import paths as scenepath
 
 pytestmark = pytest.mark.ngspice
@@ -44,11 +46,11 @@ def test_a_case_passes_under_a_held_out_solver_perturbation(
     name: str, perturbation: golden.Perturbation
 ) -> None:
     case = _case(name)
-    gold = golden.read_gold(case)
+    gold = gold_files.read_gold(case)
     assert gold is not None
     assert all(p.name != perturbation.name for p in case.perturbations)
-    sample = golden.run_case(case, perturbation)
-    outcomes = golden.compare(case, gold, sample)
+    sample = golden_sample.run_case(case, perturbation)
+    outcomes = gold_files.compare(case, gold, sample)
     assert len(outcomes) == len(case.items())
     failed = [o.line() for o in outcomes if not o.passed]
     assert not failed, "\n".join(failed)
@@ -57,10 +59,10 @@ def test_a_case_passes_under_a_held_out_solver_perturbation(
 
 
 def _fail_lines(case: golden.GoldenCase, changes: dict[str, float]) -> dict[str, str]:
-    gold = golden.read_gold(case)
+    gold = gold_files.read_gold(case)
     assert gold is not None
-    scene = scenepath.with_changes(golden.case_scene(case), changes)
-    outcomes = golden.compare(case, gold, golden.run_case(case, scene=scene))
+    scene = scenepath.with_changes(golden_sample.case_scene(case), changes)
+    outcomes = gold_files.compare(case, gold, golden_sample.run_case(case, scene=scene))
     return {f"{o.kind} {o.item}": o.line() for o in outcomes if not o.passed}
 
 

@@ -30,6 +30,7 @@ from toml_writer import toml_text
 
 from drive import io as dio
 from drive.cli import main
+from drive.golden import gold as gold_files
 from drive.levels import tables as char_tables
 from drive.scene import model as scene
 from drive.scene import paths as scenepath
@@ -979,5 +980,5 @@ def test_a_gold_file_that_cannot_be_read_is_named(tmp_path: Path) -> None:
     for text in ("{ not json", "[" * 5000 + "]" * 5000, '{"format": ' + "9" * 400 + "}"):
         case.gold_json.write_text(text)
         with pytest.raises(DriveError, match="cannot be read|gold format") as err:
-            golden.read_gold(case)
+            gold_files.read_gold(case)
         assert str(case.gold_json) in str(err.value)

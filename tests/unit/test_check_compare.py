@@ -18,6 +18,8 @@ from drive.cli import main
 from drive.errors import InputError
 from drive.golden import case as golden
 from drive.golden import compare as check
+from drive.golden import gold as gold_files
+from drive.golden import sample as golden_sample
 
 PERIOD_S = 1 / 86
 GRID = 2000
@@ -173,15 +175,15 @@ def test_running_mean_is_exact_for_piecewise_linear_signals() -> None:
     t = np.linspace(0, 1, 101)
     ramp = 3 * t
     at = np.array([0.2, 0.5, 0.8])
-    assert golden.running_mean(t, ramp, at, 0.1) == pytest.approx(3 * at)
-    assert golden.running_mean(t, ramp, at, 0.0) == pytest.approx(3 * at)
+    assert golden_sample.running_mean(t, ramp, at, 0.1) == pytest.approx(3 * at)
+    assert golden_sample.running_mean(t, ramp, at, 0.0) == pytest.approx(3 * at)
     # a square wave of period 0.1 (with 1e-6 edges) averages to its mean over one period
     fine = np.sort(np.concatenate([np.arange(0, 1.0001, 0.05), np.arange(0, 1, 0.05) + 1e-6]))
     square = np.where(np.floor(fine / 0.05 + 1e-9) % 2 == 0, 1.0, 0.0)
-    mean = golden.running_mean(fine, square, np.array([0.3, 0.52]), 0.1)
+    mean = golden_sample.running_mean(fine, square, np.array([0.3, 0.52]), 0.1)
     assert mean == pytest.approx([0.5, 0.5], abs=1e-4)
     # at the data's end the span is clipped: the mean of 3t over [0.95, 1]
-    assert golden.running_mean(t, ramp, np.array([1.0]), 0.1) == pytest.approx([2.925])
+    assert golden_sample.running_mean(t, ramp, np.array([1.0]), 0.1) == pytest.approx([2.925])
 
 
 # Cases, gold files and the command, with a fake run --------------------------------------------
@@ -208,7 +210,7 @@ perturbations = [
 
 
 class FakeRuns:
-    """Stands in for :func:`drive.golden.case.run_case`: V_C an edge at 3 ms, plus what
+    """Stands in for :func:`drive.golden.sample.run_case`: V_C an edge at 3 ms, plus what
     ``mode`` says (``nominal``, ``shifted``, ``scaled``), each perturbation a little noise."""
 
     def __init__(self) -> None:
@@ -222,7 +224,7 @@ class FakeRuns:
         *,
         scene: Any = None,
         progress: Any = None,
-    ) -> golden.Sample:
+    ) -> golden_sample.Sample:
         name = None if perturbation is None else perturbation.name
         self.calls.append(name)
         t = np.linspace(0, PERIOD_S, case.grid_points)
@@ -257,7 +259,7 @@ class FakeRuns:
             "wall_s": 0.1,
             "scene": {"channels": [{"active": True, "charge": {"pwm_frequency_Hz": 250e3}}]},
         }
-        return golden.Sample(
+        return golden_sample.Sample(
             t, {"v(vc1)": vc, "i(v.x1.vip)": ip}, {"V_C mid-ramp": point}, metrics, info
         )
 
@@ -265,8 +267,8 @@ class FakeRuns:
 @pytest.fixture
 def fake(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> tuple[FakeRuns, Path]:
     runs = FakeRuns()
-    monkeypatch.setattr(golden, "run_case", runs)
-    monkeypatch.setattr(golden, "_machine", lambda: {"commit": "test"})
+    monkeypatch.setattr(golden_sample, "run_case", runs)
+    monkeypatch.setattr(gold_files, "_machine", lambda: {"commit": "test"})
     case = tmp_path / "cases" / "synthetic.check.toml"
     case.parent.mkdir()
     case.write_text(CASE_TOML)
@@ -302,7 +304,7 @@ def test_update_writes_self_describing_gold_and_leaves_out_a_run_past_the_budget
     t95 = record["tolerances"]["metric ch1.t95_s"]
     assert t95["abstol"] == pytest.approx(3 * 10e-6 - 0.01 * 0.7e-3, rel=1e-6)
     assert record["signal_dtypes"] == {"v(vc1)": "float32", "i(v.x1.vip)": "float32"}
-    gold = golden.read_gold(golden.load_case(case))
+    gold = gold_files.read_gold(golden.load_case(case))
     assert gold is not None
     assert gold.sample.signals["v(vc1)"].size == 2000
 
@@ -318,10 +320,10 @@ def test_check_passes_its_own_run_and_a_noisy_one(
     assert len(lines) == 6 and all(ln.startswith("pass") for ln in lines)
     assert "6 checks in 1 case(s): 6 passed, 0 failed" in out
     # a perturbed run (noise) is inside the tolerances derived from it and its kind
-    gold = golden.read_gold(golden.load_case(case))
+    gold = gold_files.read_gold(golden.load_case(case))
     assert gold is not None
     noisy = runs(golden.load_case(case), golden.Perturbation("noise a", reltol_scale=0.8))
-    outcomes = golden.compare(golden.load_case(case), gold, noisy)
+    outcomes = gold_files.compare(golden.load_case(case), gold, noisy)
     assert all(o.passed for o in outcomes)
     e = next(o for o in outcomes if o.kind == "rms" and o.item == "v(vc1)")
     assert 0.2 < e.error <= 1 / 3 * 1.0001  # the gold is float32
@@ -361,11 +363,11 @@ def test_a_scaled_signal_fails_and_the_error_is_the_measured_one(
     runs, case = fake
     assert invoke(str(case), "--update", "--out", str(tmp_path / "o"))[0] == 0
     c = golden.load_case(case)
-    gold = golden.read_gold(c)
+    gold = gold_files.read_gold(c)
     assert gold is not None
     runs.mode = "scaled"
     new = runs(c)
-    o = next(x for x in golden.compare(c, gold, new) if x.kind == "rms" and x.item == "v(vc1)")
+    o = next(x for x in gold_files.compare(c, gold, new) if x.kind == "rms" and x.item == "v(vc1)")
     tol = gold.tolerances["rms v(vc1)"]
     diff = new.signals["v(vc1)"] - gold.sample.signals["v(vc1)"]
     assert not o.passed
@@ -433,7 +435,7 @@ def test_case_files_are_validated() -> None:
             load('metrics = [{ name = "ch1.t95_s", abstol = -1.0 }]\n', tmp)
         case = load('scene = "paper-demo"\nwindow = "all"\nsignals = ["v(vc1)"]\n', tmp)
         with pytest.raises(InputError, match="duration.mode = 'fixed'"):
-            golden.case_scene(case)
+            golden_sample.case_scene(case)
         # [derive] budget: the noise budget of a sensitive case, checked key by key
         base = 'scene = "paper-demo"\nsignals = ["v(vc1)"]\n[derive]\n'
         with pytest.raises(InputError, match=r"derive\.budget"):
@@ -451,14 +453,14 @@ def test_events_of_the_last_cycle_survive_a_rounded_window_start() -> None:
         path = Path(d) / "x.check.toml"
         path.write_text('scene = "paper-demo"\nsignals = ["v(vc1)"]\n')
         case = golden.load_case(path)
-        scene = golden.case_scene(case)
+        scene = golden_sample.case_scene(case)
         start = 2.3e-11  # a stop time a hair over one period
         window = (start, start + scene.period_s)
-        assert golden.event_time_s(case, scene, "ch1.charge_start", -1, window) == 0.0
-        assert golden.event_time_s(case, scene, "ch1.charge_end", -1, window) == pytest.approx(
-            scene.period_s / 2
-        )
-        assert golden.event_time_s(case, scene, "window_end", -1, window) == window[1]
+        assert golden_sample.event_time_s(case, scene, "ch1.charge_start", -1, window) == 0.0
+        assert golden_sample.event_time_s(
+            case, scene, "ch1.charge_end", -1, window
+        ) == pytest.approx(scene.period_s / 2)
+        assert golden_sample.event_time_s(case, scene, "window_end", -1, window) == window[1]
 
 
 def test_the_projects_cases_are_found_and_their_gold_is_small() -> None:
@@ -467,14 +469,14 @@ def test_the_projects_cases_are_found_and_their_gold_is_small() -> None:
     assert {"paper-demo", "three-channel"} <= names
     assert any(c.stress_corner for c in cases)
     for c in cases:
-        gold = golden.read_gold(c)
+        gold = gold_files.read_gold(c)
         assert gold is not None, c.name
         assert set(gold.tolerances) == set(c.items()), c.name
         assert gold.record["made_by"]["fidelity"] == (
             c.fidelity or gold.record["made_by"]["fidelity"]
         )
         assert gold.record["made_by"]["ngspice_version"]
-    assert golden.total_size(cases) < 2_000_000
+    assert gold_files.total_size(cases) < 2_000_000
     import drive.scene.model
 
     assert not any(n.endswith(".check") for n in drive.scene.model.builtin_names())

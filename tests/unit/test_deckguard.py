@@ -29,6 +29,7 @@ from drive.circuit import characterisation as chardecks
 from drive.circuit import deck as circuit
 from drive.errors import InputError
 from drive.golden import case as golden
+from drive.golden import sample as golden_sample
 from drive.levels import averaged, reduced
 from drive.scene import model as scene
 from drive.scene import paths as scenepath
@@ -195,7 +196,7 @@ def test_check_case_changes_reach_no_deck_as_commands(
     )
     try:
         case = golden.load_case(case_path)
-        sc = golden.case_scene(case)
+        sc = golden_sample.case_scene(case)
     except InputError as err:
         assert err.field in (field, "changes", "case")
         return
@@ -310,9 +311,9 @@ def test_a_perturbations_name_is_a_label_or_refused_and_changes_no_deck_line(
     except InputError as err:
         assert err.field == "derive.perturbations[0].name"
         return
-    sc = golden.case_scene(case)
-    named, preset = golden.perturbed_settings(sc, case.perturbations[0])
-    plain, plain_preset = golden.perturbed_settings(
+    sc = golden_sample.case_scene(case)
+    named, preset = golden_sample.perturbed_settings(sc, case.perturbations[0])
+    plain, plain_preset = golden_sample.perturbed_settings(
         sc, dataclasses.replace(case.perturbations[0], name="x")
     )
     deck = circuit.build_deck(named, 1, preset)
