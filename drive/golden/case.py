@@ -31,7 +31,7 @@ A case file, every key but one of ``signals``/``points``/``metrics`` optional::
     perturbations = [{ name = "reltol x0.8", reltol_scale = 0.8 }]
 
 ``stress_corner = "<name>"`` instead of ``scene`` takes a corner of
-:data:`drive.studies.stress.CORNERS` as the stress study builds it (from rest, fixed cycles).
+:data:`drive.studies.stress_plan.CORNERS` as the stress study builds it (from rest, fixed cycles).
 ``[changes]`` sets scene fields by dotted path on top (:func:`drive.scene.paths.with_changes`).
 
 Tolerances (:mod:`drive.golden.compare` for the comparisons): an item's ``abstol`` is derived from

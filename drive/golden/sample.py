@@ -26,19 +26,19 @@ from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
 from drive.simulation import Simulation
-from drive.studies import stress
+from drive.studies import stress_plan
 
 
 def case_scene(case: GoldenCase) -> Scene:
     """The scene the case runs: its scene file or stress corner, its changes, its
     fidelity and preset."""
     if case.stress_corner is not None:
-        corners = {c.name: c for c in stress.CORNERS}
+        corners = {c.name: c for c in stress_plan.CORNERS}
         if case.stress_corner not in corners:
             raise unknown_name_error("stress_corner", case.stress_corner, corners)
         corner = corners[case.stress_corner]
-        sc = stress.scene_for(
-            stress.StressPoint(
+        sc = stress_plan.scene_for(
+            stress_plan.StressPoint(
                 corner.changes,
                 case.fidelity or "device",
                 case.preset or "accurate",

@@ -29,22 +29,24 @@ from drive import io as dio
 from drive.analysis import validity
 from drive.studies.stress import (
     AGREEMENT_TOLERANCE,
-    AXES,
     CHARGE_TOLERANCE,
     COLUMNS,
-    CORNERS,
     ENERGY_TOLERANCE,
-    MAPS,
-    MIN_SIMULATED_S,
-    POINT_BUDGET_S,
     REFERENCE_COST_FACTOR,
-    RETRY_BUDGET_S,
     RETRY_RUNG,
     TRUSTED,
     VERDICTS,
+    _groups,
+)
+from drive.studies.stress_plan import (
+    AXES,
+    CORNERS,
+    MAPS,
+    MIN_SIMULATED_S,
+    POINT_BUDGET_S,
+    RETRY_BUDGET_S,
     Axis,
     _baseline_value,
-    _groups,
 )
 
 if TYPE_CHECKING:

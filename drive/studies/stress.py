@@ -1,20 +1,20 @@
 """``drive-sim stress``: the whole envelope a user may ask for, a verdict at every point.
 
-What runs (:func:`plan`; ``--quick`` runs a small grid that takes every verdict path):
+What runs (:func:`stress_plan.plan`; ``--quick`` runs a small grid that takes every verdict path):
 
-* **sweeps**: each axis of :data:`AXES` alone, around the baseline (the paper's
+* **sweeps**: each axis of :data:`stress_plan.AXES` alone, around the baseline (the paper's
   demonstration, channel 1), over the issue's range: DEA capacitance 0.1-20 nF, electrode
   resistance 1 kΩ-10 MΩ, parallel leakage none to 10 MΩ, cell EMF 2.8-4.3 V and internal
   resistance 0.1-20 Ω, PWM 20 kHz-1 MHz, on-time 0.1 µs up to past the transformer's
   saturation, actuation 1 Hz-1 kHz;
-* **maps**: pairs of axes on a coarser grid (:data:`MAPS`), one heat map each;
+* **maps**: pairs of axes on a coarser grid (:data:`stress_plan.MAPS`), one heat map each;
 * **saturation**: long on-times with the gate driven from a full cell and Q1 at its low
   threshold corner, where the transformer does saturate (at a 3.3 V gate Q1 holds the
   primary near 0.37 A whatever the on-time);
-* **fidelity**: every fidelity level and preset on a few corners (:data:`CORNERS`), each
+* **fidelity**: every fidelity level and preset on a few corners (:data:`stress_plan.CORNERS`), each
   compared with the device models at ``reference`` on the same corner.
 
-How each point runs: from rest, for a fixed number of cycles (:func:`cycles_for`), so no
+How each point runs: from rest, for a fixed number of cycles (:func:`stress_plan.cycles_for`), so no
 point needs the reduced model's tables (35 s of ngspice for each new set of parts, drive
 and cell) except those of the ``averaged`` and ``reduced`` levels, which are built before
 the points run (:func:`build_tables`). Device-level points ask for the part stress and the
@@ -38,7 +38,7 @@ import dataclasses
 import math
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,28 +50,16 @@ from drive.circuit import deck as circuit
 from drive.engine import ngspice as engine
 from drive.errors import DriveError, InputError
 from drive.levels import tables
-from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
 from drive.simulation import Simulation
 from drive.studies import pool as workers
+from drive.studies import stress_plan
 
 Progress = Callable[[str], None]
 
 # Settings of every point --------------------------------------------------------------------
-MIN_SIMULATED_S = 1.0 / 86.0
-"""Least simulated time of a point [s]: one period of the baseline's 86 Hz. A point runs
-``max(1, ceil(MIN_SIMULATED_S × f))`` cycles from rest, so a 1 kHz point runs 12 cycles
-(the DEA ratchets up over several cycles there) and an 86 Hz or slower one runs one. The
-figures are those of the last cycle; ``cycle_change`` says how far it is from periodic."""
 
-POINT_BUDGET_S = 600.0
-"""Wall-time budget of each ngspice run of a point [s] (its recovery retries included); a
-run over it is ``failed`` with the reason "time budget"."""
-
-RETRY_BUDGET_S = 300.0
-"""Budget of the retry at preset ``reference`` when a device-level point fails its physics
-checks at a coarser preset [s]; the retry runs only when :func:`retry_estimate_s` fits."""
 
 REFERENCE_COST_FACTOR = 6.0
 """Wall time of a device-level run at ``reference`` over the same run at ``accurate`` [1]:
@@ -107,389 +95,11 @@ TRUSTED = ("ok", "recovered", "out-of-rating")
 
 VERDICTS = ("ok", "recovered", "out-of-rating", "refused", "failed")
 
-LEVELS = ("device", "switch", "averaged", "reduced")
-PRESETS = ("reference", "accurate", "fast")
-
 
 # Axes, maps, corners ------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Axis:
-    """One input of the envelope."""
-
-    key: str
-    """Its column in results.csv (SI unit in the name)."""
-    path: str
-    """Its field in a scene, dotted (``load.capacitance_F``)."""
-    label: str
-    unit: str
-    scale: float
-    """Factor from SI to the unit shown."""
-    sweep: tuple[float | None, ...]
-    """Values of the one-at-a-time sweep (None: the field absent, e.g. no leakage)."""
-    coarse: tuple[float | None, ...]
-    """Values on the maps: the ends of the range and a few between, fewer where a point
-    costs more (the full grid's target is 40 minutes with two jobs on two cores)."""
-
-
-AXES: dict[str, Axis] = {
-    a.key: a
-    for a in (
-        Axis(
-            "capacitance_F",
-            "load.capacitance_F",
-            "DEA capacitance",
-            "nF",
-            1e9,
-            (0.1e-9, 0.3e-9, 1e-9, 1.69e-9, 5e-9, 10e-9, 20e-9),
-            (0.1e-9, 0.4e-9, 1.69e-9, 5e-9, 20e-9),
-        ),
-        Axis(
-            "resistance_ohm",
-            "load.resistance_ohm",
-            "electrode resistance",
-            "kohm",
-            1e-3,
-            (1e3, 1e4, 1e5, 0.41e6, 1e6, 3e6, 1e7),
-            (1e3, 3e4, 0.41e6, 3e6, 1e7),
-        ),
-        Axis(
-            "leakage_ohm",
-            "load.leakage_ohm",
-            "parallel leakage",
-            "Mohm",
-            1e-6,
-            (None, 1e9, 1e8, 3e7, 1e7),
-            (None, 1e9, 1e8, 1e7),
-        ),
-        Axis(
-            "cell_voltage_V",
-            "cell.open_circuit_voltage_V",
-            "cell EMF",
-            "V",
-            1.0,
-            (2.8, 3.0, 3.4, 3.7, 4.0, 4.2, 4.3),
-            (2.8, 3.2, 3.7, 4.3),
-        ),
-        Axis(
-            "cell_resistance_ohm",
-            "cell.internal_resistance_ohm",
-            "cell internal resistance",
-            "ohm",
-            1.0,
-            (0.1, 0.5, 1.0, 2.5, 5.0, 10.0, 20.0),
-            (0.1, 2.5, 8.0, 20.0),
-        ),
-        Axis(
-            "pwm_frequency_Hz",
-            "channels.0.charge.pwm_frequency_Hz",
-            "PWM frequency",
-            "kHz",
-            1e-3,
-            (20e3, 50e3, 100e3, 150e3, 250e3, 500e3, 1e6),
-            (20e3, 50e3, 150e3, 400e3, 1e6),
-        ),
-        Axis(
-            "on_time_s",
-            "channels.0.charge.on_time_s",
-            "PWM on-time",
-            "us",
-            1e6,
-            (0.1e-6, 0.2e-6, 0.4e-6, 0.8e-6, 1.2e-6, 1.6e-6, 2.4e-6, 3.2e-6, 3.9e-6),
-            (0.1e-6, 0.3e-6, 0.8e-6, 3.2e-6, 8e-6),
-        ),
-        Axis(
-            "actuation_frequency_Hz",
-            "actuation_frequency_Hz",
-            "actuation frequency",
-            "Hz",
-            1.0,
-            (1.0, 3.0, 10.0, 30.0, 86.0, 300.0, 1000.0),
-            (1.0, 10.0, 86.0, 300.0, 1000.0),
-        ),
-    )
-}
-"""The envelope's axes. The on-time sweep runs at the baseline's 250 kHz (4 µs period, so
-it stops at 3.9 µs); the maps' PWM × on-time pair reaches 8 µs at 20-50 kHz and refuses
-on-times at or past the PWM period. At a 3.7 V cell the ATB322515 reaches its 0.6 A knee
-after 3.7 V·µs (1 µs) and 1 A after 5.5 V·µs (1.5 µs), if Q1 lets the current through."""
-
-OTHER_COLUMNS = {"mcu_supply": "mcu.supply", "q1_vto_V": "parts.q1_vto_V"}
-"""Inputs besides the axes that some points set (results.csv columns → scene fields)."""
-
-MAPS: tuple[tuple[str, str], ...] = (
-    ("capacitance_F", "resistance_ohm"),
-    ("capacitance_F", "leakage_ohm"),
-    ("cell_voltage_V", "cell_resistance_ohm"),
-    ("pwm_frequency_Hz", "on_time_s"),
-    ("actuation_frequency_Hz", "capacitance_F"),
-)
-"""The pairs of axes with a heat map (x, y)."""
-
-SATURATION_GATE: tuple[tuple[str, Any], ...] = (
-    ("mcu.supply", "cell"),
-    ("cell.open_circuit_voltage_V", 4.2),
-)
-"""The gate driven from a full cell (4.2 V): Q1 passes ~1 A at its nominal threshold."""
-
-Q1_LOW_THRESHOLD_VTO_V = 1.06
-"""VDMOS Vto of Q1 at the 2N7002K's lowest threshold, VGS(th) 1.0 V (scene.Parts: Vto about
-1.06-2.56 V for VGS(th) 1.0-2.5 V, Vishay doc 71333)."""
-
-SATURATION_ON_TIMES_S = (0.8e-6, 1.6e-6, 3.2e-6)
-"""On-times of the saturation group [s] (at 4.2 V: 3.4, 6.7 and 13 V·µs; 1 A takes 5.5)."""
-
-
-@dataclass(frozen=True)
-class Corner:
-    """A corner of the fidelity × preset block."""
-
-    name: str
-    changes: tuple[tuple[str, Any], ...]
-    cycles: int | None = None
-    budget_s: float = POINT_BUDGET_S
-
-
-CORNERS: tuple[Corner, ...] = (
-    Corner("baseline", ()),
-    Corner("tiny DEA", (("load.capacitance_F", 0.1e-9),)),
-    Corner(
-        "flat cell",
-        (("cell.open_circuit_voltage_V", 2.8), ("cell.internal_resistance_ohm", 20.0)),
-    ),
-    Corner(
-        "short pulses, 1 kHz",
-        (("channels.0.charge.on_time_s", 0.1e-6), ("actuation_frequency_Hz", 1000.0)),
-        cycles=2,
-    ),
-    Corner(
-        "1 MHz PWM, 1 kHz",
-        (
-            ("channels.0.charge.pwm_frequency_Hz", 1e6),
-            ("channels.0.charge.on_time_s", 0.5e-6),
-            ("actuation_frequency_Hz", 1000.0),
-        ),
-        cycles=2,
-    ),
-    Corner(
-        "huge DEA, 1 kHz",
-        (("load.capacitance_F", 20e-9), ("actuation_frequency_Hz", 1000.0)),
-        cycles=2,
-    ),
-    Corner("1 Hz", (("actuation_frequency_Hz", 1.0),), budget_s=60.0),
-)
-"""Corners of the fidelity block. The 1 kHz ones run two cycles (the reference's cost); at
-1 Hz the ``reference`` preset's step cap (1/200 of the PWM period, 20 ns) makes one cycle
-some 50 M time points, so its budget is short: those runs show the time-budget path."""
 
 
 # Points ---------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class StressPoint:
-    """One run of the grid."""
-
-    changes: tuple[tuple[str, Any], ...]
-    """Scene fields set on the baseline (dotted path, value; None removes the field)."""
-    fidelity: str = "device"
-    preset: str = "accurate"
-    cycles: int | None = None
-    """Fixed cycles from rest; None: :func:`cycles_for`."""
-    groups: tuple[str, ...] = ()
-    """Where the point belongs: ``sweep:<axis>``, ``map:<x>×<y>``, ``saturation``,
-    ``fidelity:<corner>``, ``quick:<what>``."""
-    budget_s: float = POINT_BUDGET_S
-    retry_budget_s: float = RETRY_BUDGET_S
-    defer_retry: bool = False
-    """A fidelity-block point at ``accurate`` or ``fast`` leaves its physics retry to its
-    corner's device/reference point, the same scene at ``reference`` (the same deck: ngspice
-    is deterministic, tests/integration/test_determinism.py), instead of running it twice
-    (:func:`resolve_corners`)."""
-
-    @property
-    def key(self) -> tuple[Any, ...]:
-        """What makes two points the same run (:attr:`defer_retry` aside)."""
-        return (
-            tuple(sorted(self.changes, key=lambda c: c[0])),
-            self.fidelity,
-            self.preset,
-            self.cycles,
-            self.budget_s,
-            self.retry_budget_s,
-        )
-
-    @property
-    def label(self) -> str:
-        """The inputs that differ from the baseline, in words."""
-        if not self.changes:
-            return "baseline"
-        return ", ".join(f"{_short(path)}={_value_text(path, v)}" for path, v in self.changes)
-
-
-def _short(path: str) -> str:
-    for axis in AXES.values():
-        if axis.path == path:
-            return axis.key
-    for key, p in OTHER_COLUMNS.items():
-        if p == path:
-            return key
-    return path
-
-
-def _value_text(path: str, value: Any) -> str:
-    if value is None:
-        return "none"
-    return f"{value:g}" if isinstance(value, float) else str(value)
-
-
-def baseline_data() -> dict[str, Any]:
-    """The baseline scene as a table: paper-demo's channel 1 alone, from rest, for a fixed
-    number of cycles, stroke asked for, no plots or waveform files."""
-    base = scene_mod.resolve("paper-demo")
-    data = scenepath.scene_table(base)
-    data["channels"] = [c for c in data["channels"] if c["active"]]
-    data["name"] = "stress"
-    data["description"] = "drive-sim stress: paper-demo's channel 1 from rest"
-    data["duration"] = {"mode": "fixed", "cycles": 1, "max_cycles": 1, "warm_start": False}
-    data["outputs"] = {
-        "stroke": True,
-        "stress": True,
-        "plots": False,
-        "waveforms": False,
-        "energy_audit": True,
-    }
-    return data
-
-
-def cycles_for(actuation_frequency_Hz: float) -> int:
-    """Cycles a point runs from rest: at least one, and at least :data:`MIN_SIMULATED_S`."""
-    return max(1, math.ceil(MIN_SIMULATED_S * actuation_frequency_Hz - 1e-9))
-
-
-def scene_for(point: StressPoint) -> Scene:
-    """The validated scene of a point (raises :class:`InputError` naming the field)."""
-    data = baseline_data()
-    for path, value in point.changes:
-        scenepath.set_path(data, path, value)
-    cycles = point.cycles or cycles_for(float(data["actuation_frequency_Hz"]))
-    data["duration"].update(cycles=cycles, max_cycles=cycles)
-    data["fidelity"] = point.fidelity
-    data["preset"] = point.preset if point.preset in PRESETS else "accurate"
-    device = point.fidelity == "device"
-    data["outputs"].update(stress=device, energy_audit=device)
-    return scene_mod.from_dict(data)
-
-
-def _merge(points: Iterable[StressPoint]) -> list[StressPoint]:
-    """One point per distinct run, with the groups of its duplicates."""
-    merged: dict[tuple[Any, ...], StressPoint] = {}
-    for p in points:
-        known = merged.get(p.key)
-        if known is None:
-            merged[p.key] = p
-        else:
-            groups = known.groups + tuple(g for g in p.groups if g not in known.groups)
-            defer = known.defer_retry and p.defer_retry  # a sweep's point runs its own retry
-            merged[p.key] = dataclasses.replace(known, groups=groups, defer_retry=defer)
-    return list(merged.values())
-
-
-def _baseline_value(axis: Axis) -> Any:
-    return scenepath.get_path(baseline_data(), axis.path)
-
-
-def full_plan() -> list[StressPoint]:
-    """Sweeps, maps, the saturation group and the fidelity block."""
-    points: list[StressPoint] = []
-    for axis in AXES.values():
-        base = _baseline_value(axis)
-        for value in axis.sweep:
-            changes: tuple[tuple[str, Any], ...] = () if value == base else ((axis.path, value),)
-            points.append(StressPoint(changes, groups=(f"sweep:{axis.key}",)))
-    for x, y in MAPS:
-        ax, ay = AXES[x], AXES[y]
-        bx, by = _baseline_value(ax), _baseline_value(ay)
-        for vx in ax.coarse:
-            for vy in ay.coarse:
-                changes = tuple((a.path, v) for a, v, b in ((ax, vx, bx), (ay, vy, by)) if v != b)
-                points.append(StressPoint(changes, groups=(f"map:{x}×{y}",)))
-    on_path = AXES["on_time_s"].path
-    for on in SATURATION_ON_TIMES_S:
-        points.append(StressPoint((*SATURATION_GATE, (on_path, on)), groups=("saturation",)))
-        low = (*SATURATION_GATE, ("parts.q1_vto_V", Q1_LOW_THRESHOLD_VTO_V), (on_path, on))
-        points.append(StressPoint(low, groups=("saturation",)))
-    for corner in CORNERS:
-        for level in LEVELS:
-            for preset in ("-",) if level == "reduced" else PRESETS:
-                points.append(
-                    StressPoint(
-                        corner.changes,
-                        level,
-                        preset,
-                        corner.cycles,
-                        (f"fidelity:{corner.name}",),
-                        corner.budget_s,
-                        defer_retry=level == "device" and preset != "reference",
-                    )
-                )
-    return _merge(points)
-
-
-QUICK_TIME_BUDGET_S = 1.0
-"""Budget of the quick grid's time-budget probe [s]: a one-cycle baseline run takes ~8 s."""
-
-
-def quick_plan() -> list[StressPoint]:
-    """A small grid that takes every verdict path in about a minute, on parts whose reduced
-    tables ship with the package (so a fresh machine builds none)."""
-    kilohertz = (("actuation_frequency_Hz", 1000.0),)
-    on_path = AXES["on_time_s"].path
-    points = [
-        # ok: a huge DEA that the flyback charges only part way in one 1 kHz cycle
-        StressPoint((("load.capacitance_F", 20e-9), *kilohertz), cycles=1, groups=("quick:ok",)),
-        # out-of-rating: a tiny DEA; D1 avalanches at the peaks of V(out)
-        StressPoint((("load.capacitance_F", 0.1e-9),), groups=("quick:out-of-rating",)),
-        # recovered: 0.1 us pulses; the energy books close only at preset reference
-        StressPoint(((on_path, 0.1e-6), *kilohertz), cycles=1, groups=("quick:recovered",)),
-        # refused by the scene: an on-time longer than the 1 MHz PWM period
-        StressPoint(
-            (("channels.0.charge.pwm_frequency_Hz", 1e6), (on_path, 1.6e-6)),
-            groups=("quick:refused (scene)",),
-        ),
-        # refused by a validity limit before the run: a pulse shorter than two edges
-        StressPoint(((on_path, 15e-9),), groups=("quick:refused (before the run)",)),
-        # refused after the run: hard saturation of the transformer
-        StressPoint(
-            (*SATURATION_GATE, ("parts.q1_vto_V", Q1_LOW_THRESHOLD_VTO_V), (on_path, 3.2e-6)),
-            groups=("quick:refused (after the run)",),
-        ),
-        # failed: the time budget
-        StressPoint((), budget_s=QUICK_TIME_BUDGET_S, groups=("quick:failed (time budget)",)),
-        # failed: the charge books at preset fast, no retry allowed
-        StressPoint(
-            (("load.capacitance_F", 0.1e-9),),
-            preset="fast",
-            retry_budget_s=0.0,
-            groups=("quick:failed (physics)",),
-        ),
-    ]
-    for x, y in (("capacitance_F", "resistance_ohm"),):
-        for vx in (0.1e-9, 20e-9):
-            for vy in (1e3, 1e7):
-                changes = ((AXES[x].path, vx), (AXES[y].path, vy), *kilohertz)
-                points.append(StressPoint(changes, cycles=1, groups=(f"map:{x}×{y}",)))
-    for level, preset in (
-        ("device", "reference"),
-        ("device", "accurate"),
-        ("switch", "fast"),
-        ("averaged", "accurate"),
-        ("reduced", "-"),
-    ):
-        points.append(StressPoint(kilohertz, level, preset, 2, ("fidelity:1 kHz",)))
-    return _merge(points)
-
-
-def plan(quick: bool) -> list[StressPoint]:
-    """The points of the grid."""
-    return quick_plan() if quick else full_plan()
 
 
 # Verdicts -------------------------------------------------------------------------------------
@@ -666,8 +276,8 @@ COLUMNS = [
     "preset",
     "preset_used",
     "cycles",
-    *AXES,
-    *OTHER_COLUMNS,
+    *stress_plan.AXES,
+    *stress_plan.OTHER_COLUMNS,
     "v_c_peak_V",
     "charge_deficit",
     "discharge_residual",
@@ -705,19 +315,22 @@ come from; ``reason`` why the verdict; ``message`` ngspice's or the error's own 
 failed point that ran keeps its figures (for diagnosis: they are not an answer)."""
 
 
-def inputs_of(point: StressPoint) -> dict[str, Any]:
+def inputs_of(point: stress_plan.StressPoint) -> dict[str, Any]:
     """The point's input columns (the baseline's value where the point leaves one alone)."""
-    data = baseline_data()
+    data = stress_plan.baseline_data()
     for path, value in point.changes:
         scenepath.set_path(data, path, value)
     row: dict[str, Any] = {}
-    for key, path in [*((a.key, a.path) for a in AXES.values()), *OTHER_COLUMNS.items()]:
+    for key, path in [
+        *((a.key, a.path) for a in stress_plan.AXES.values()),
+        *stress_plan.OTHER_COLUMNS.items(),
+    ]:
         row[key] = scenepath.get_path(data, path)
-    row["cycles"] = point.cycles or cycles_for(float(data["actuation_frequency_Hz"]))
+    row["cycles"] = point.cycles or stress_plan.cycles_for(float(data["actuation_frequency_Hz"]))
     return row
 
 
-def run_point(point: StressPoint) -> dict[str, Any]:
+def run_point(point: stress_plan.StressPoint) -> dict[str, Any]:
     """Run one point (in a worker process) and return its row with its verdict."""
     start = time.perf_counter()
     row: dict[str, Any] = {
@@ -734,7 +347,7 @@ def run_point(point: StressPoint) -> dict[str, Any]:
         return row
 
     try:
-        sc = scene_for(point)
+        sc = stress_plan.scene_for(point)
     except InputError as err:
         return done("refused", f"the scene is refused: {err}", str(err))
     why = validity.before_run(sc)
@@ -860,7 +473,7 @@ FIGURES = (
 
 
 def resolve_corners(rows: list[dict[str, Any]]) -> None:
-    """In place, on the fidelity block: settle each deferred retry (:attr:`StressPoint.defer_retry`)
+    """In place, on the fidelity block: settle each deferred retry (:attr:`stress_plan.StressPoint.defer_retry`)
     from its corner's device/reference row, then compare every row's V_C peak with the
     corner's most accurate trusted device-level row (``reference``, else ``accurate``, else
     ``fast``; columns ``vs_device_v_c_peak`` and ``compared_with``): a trusted row off by more
@@ -896,7 +509,7 @@ def resolve_corners(rows: list[dict[str, Any]]) -> None:
 def compare_with_reference(rows: list[dict[str, Any]]) -> None:
     """The comparison step of :func:`resolve_corners`."""
     best: dict[str, dict[str, Any]] = {}
-    for preset in reversed(PRESETS):  # fast first, so reference wins where trusted
+    for preset in reversed(stress_plan.PRESETS):  # fast first, so reference wins where trusted
         for r in rows:
             if r["fidelity"] != "device" or r["preset"] != preset or r["verdict"] not in TRUSTED:
                 continue
@@ -926,28 +539,30 @@ def _groups(row: dict[str, Any]) -> list[str]:
 
 
 def _target_V() -> float:
-    return float(baseline_data()["target_voltage_V"])
+    return float(stress_plan.baseline_data()["target_voltage_V"])
 
 
 # Tables and workers ---------------------------------------------------------------------------
-def _characterise(point: StressPoint) -> tuple[float, bool]:
+def _characterise(point: stress_plan.StressPoint) -> tuple[float, bool]:
     """The reduced model's tables of a point's scene (worker process): cost [s], cached."""
-    sc = scene_for(point)
+    sc = stress_plan.scene_for(point)
     made = [tables.characterise(sc, ch) for ch in sc.active_channels]
     return sum(c.cost_s for c in made), all(c.cached for c in made)
 
 
-def build_tables(points: list[StressPoint], jobs: int, progress: Progress) -> dict[str, Any]:
+def build_tables(
+    points: list[stress_plan.StressPoint], jobs: int, progress: Progress
+) -> dict[str, Any]:
     """Build the reduced model's tables of every ``averaged`` and ``reduced`` point before
     the points run (two workers building the same tables at once would both pay for them).
     Returns the count built, read from the cache, failed, and the ngspice time of those
     built [s]."""
-    wanted: dict[str, StressPoint] = {}
+    wanted: dict[str, stress_plan.StressPoint] = {}
     for p in points:
         if p.fidelity not in ("averaged", "reduced"):
             continue
         try:
-            sc = scene_for(p)
+            sc = stress_plan.scene_for(p)
         except InputError:
             continue
         if validity.before_run(sc):
@@ -975,21 +590,21 @@ def build_tables(points: list[StressPoint], jobs: int, progress: Progress) -> di
     return out
 
 
-def cost_guess_s(point: StressPoint) -> float:
+def cost_guess_s(point: stress_plan.StressPoint) -> float:
     """A rough wall time of a point, to run the longest first and to tell the time left [s].
 
     Fitted by eye to device-level runs at ``accurate`` from rest (8-10 s for the baseline's
     one cycle, 41 s at 20 nF, 79 s at 1 MHz, 13-24 s at 1-10 Hz): the cost follows the
     pulses fired and the PWM rate far more than the simulated time."""
     try:
-        sc = scene_for(point)
+        sc = stress_plan.scene_for(point)
     except InputError:
         return 0.0
     if validity.before_run(sc):
         return 0.0
     ch = sc.active_channels[0]
     simulated = circuit.stop_time(sc, sc.duration.cycles)
-    base = 10.0 * max(0.1, simulated / MIN_SIMULATED_S) ** 0.2
+    base = 10.0 * max(0.1, simulated / stress_plan.MIN_SIMULATED_S) ** 0.2
     base *= (ch.charge.pwm_frequency_Hz / 250e3) ** 1.2
     base *= max(0.2, sc.load.capacitance_F / 1.69e-9) ** 0.5
     factor = {"reference": REFERENCE_COST_FACTOR, "fast": 0.5}.get(sc.preset, 1.0)
@@ -997,8 +612,10 @@ def cost_guess_s(point: StressPoint) -> float:
     return min(base * factor * level, point.budget_s) + 0.3
 
 
-def execute(points: list[StressPoint], jobs: int, progress: Progress) -> list[dict[str, Any]]:
-    """Run the points, ``jobs`` worker processes at once, the longest first; rows in plan
+def execute(
+    points: list[stress_plan.StressPoint], jobs: int, progress: Progress
+) -> list[dict[str, Any]]:
+    """Run the points, ``jobs`` worker processes at once, the longest first; rows in stress_plan.plan
     order. A worker that dies takes its point down as ``failed`` with the reason."""
     guesses = [cost_guess_s(p) for p in points]
     rows: list[dict[str, Any] | None] = [None] * len(points)
@@ -1058,10 +675,10 @@ class StressStudy:
 
 
 def run_study(*, quick: bool, jobs: int, progress: Progress) -> StressStudy:
-    """The whole study: plan, tables, points and comparison (its report:
+    """The whole study: stress_plan.plan, tables, points and comparison (its report:
     :func:`drive.report.stress.write`)."""
     engine.ngspice_version()  # a missing ngspice fails here, not at every point
-    points = plan(quick)
+    points = stress_plan.plan(quick)
     progress(f"stress: {len(points)} points, {jobs} at once{' (quick grid)' if quick else ''}")
     start = time.perf_counter()
     tables = build_tables(points, jobs, progress)

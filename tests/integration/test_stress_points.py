@@ -10,13 +10,13 @@ from typing import Any
 import pytest
 
 from drive.analysis import validity
-from drive.studies import stress
+from drive.studies import stress, stress_plan
 
 pytestmark = pytest.mark.ngspice
 
 
 def run(*changes: tuple[str, Any], cycles: int | None = None) -> dict[str, Any]:
-    return stress.run_point(stress.StressPoint(tuple(changes), cycles=cycles))
+    return stress.run_point(stress_plan.StressPoint(tuple(changes), cycles=cycles))
 
 
 @pytest.fixture(scope="module")
@@ -66,8 +66,8 @@ def test_hard_saturation_is_refused_after_the_run() -> None:
     # the 5.5 V·us that takes the ATB322515 to 1 A; Q1 then limits the current, at most its
     # square-law saturation current kp/2 (Vgs - Vto)^2 = 0.25 x 3.14^2 = 2.5 A
     row = run(
-        *stress.SATURATION_GATE,
-        ("parts.q1_vto_V", stress.Q1_LOW_THRESHOLD_VTO_V),
+        *stress_plan.SATURATION_GATE,
+        ("parts.q1_vto_V", stress_plan.Q1_LOW_THRESHOLD_VTO_V),
         ("channels.0.charge.on_time_s", 3.2e-6),
     )
     assert row["verdict"] == "refused", row["reason"]
@@ -86,14 +86,14 @@ def test_a_point_that_needs_the_reference_retry_is_recovered_by_it() -> None:
     # reference did not resolve these pulses either.)
     from drive.simulation import Simulation
 
-    point = stress.StressPoint(
+    point = stress_plan.StressPoint(
         (("channels.0.charge.on_time_s", 0.1e-6), ("actuation_frequency_Hz", 1000.0)), cycles=2
     )
     row = stress.run_point(point)
     assert row["verdict"] == "recovered", row["reason"]
     assert row["recovery_rungs"] == stress.RETRY_RUNG
     assert "at accurate" in row["retry"]
-    sc = stress.scene_for(point)
+    sc = stress_plan.scene_for(point)
     first = Simulation(sc).run()
     problems = stress.physics_problems(first)
     assert problems and all(("balance" in p or "conservation" in p) for p in problems), problems

@@ -24,7 +24,7 @@ from drive.engine import ngspice as engine
 from drive.errors import InputError
 from drive.levels import tables as char_tables
 from drive.report import stress as stress_report
-from drive.studies import stress
+from drive.studies import stress, stress_plan
 
 
 # Hand-made results ----------------------------------------------------------------------------
@@ -42,14 +42,14 @@ def audit(
 
 
 def result(
-    point: stress.StressPoint | None = None,
+    point: stress_plan.StressPoint | None = None,
     *,
     audit_: analysis.Audit | None = None,
     checks: list[StressCheck] | None = None,
     wave: Waveforms | None = None,
     flags: list[guards.Flag] | None = None,
 ) -> result_mod.Result:
-    sc = stress.scene_for(point or stress.StressPoint(()))
+    sc = stress_plan.scene_for(point or stress_plan.StressPoint(()))
     ch = result_mod.ChannelResult(1, [cycle()], 220.0, stress=checks or [], audit=audit_)
     return result_mod.Result(
         scene=sc,
@@ -126,7 +126,7 @@ def test_out_of_rating_names_each_part_over_its_rating() -> None:
     over = stress.over_rating(result(checks=checks))
     assert over == ["D1 reverse voltage 300.4 V (absolute maximum 300 V)"]
     # a level without device models reports no ratings
-    switch = result(stress.StressPoint((), fidelity="switch"), checks=checks)
+    switch = result(stress_plan.StressPoint((), fidelity="switch"), checks=checks)
     assert stress.over_rating(switch) == []
 
 
@@ -160,7 +160,7 @@ def hold_wave(pulse_every_s: float | None, sag_V: float = 5.0) -> Waveforms:
 
 
 def test_a_hold_with_no_pulse_below_the_threshold_is_skipped_pulses() -> None:
-    at_1_hz = stress.StressPoint((("actuation_frequency_Hz", 1.0),))
+    at_1_hz = stress_plan.StressPoint((("actuation_frequency_Hz", 1.0),))
     why = stress.skipped_pulses(result(at_1_hz, wave=hold_wave(None)))
     assert why.startswith("regulation: V(out) stayed below the comparator's lower threshold")
     # pulses keep firing while the output is low: the regulation works, however coarse
@@ -171,9 +171,13 @@ def test_a_hold_with_no_pulse_below_the_threshold_is_skipped_pulses() -> None:
 
 # Validity limits --------------------------------------------------------------------------------
 def test_a_pulse_shorter_than_two_edges_is_refused_before_the_run() -> None:
-    short = stress.scene_for(stress.StressPoint((("channels.0.charge.on_time_s", 15e-9),)))
+    short = stress_plan.scene_for(
+        stress_plan.StressPoint((("channels.0.charge.on_time_s", 15e-9),))
+    )
     assert "two edge times" in validity.before_run(short)
-    exact = stress.scene_for(stress.StressPoint((("channels.0.charge.on_time_s", 20e-9),)))
+    exact = stress_plan.scene_for(
+        stress_plan.StressPoint((("channels.0.charge.on_time_s", 20e-9),))
+    )
     assert validity.before_run(exact) == ""
 
 
@@ -181,10 +185,12 @@ def test_the_stroke_needs_a_force_balance_up_to_its_table() -> None:
     # the paper's TS-DEA has a static balance up to about 797 V (Gent layers against the
     # tensioner); the stroke tabulates 1.5 x the target, so targets above ~531 V are refused
     assert validity.force_balance_limit_V() == pytest.approx(797.0, abs=2.0)
-    high = stress.scene_for(stress.StressPoint((("target_voltage_V", 560.0),)))
+    high = stress_plan.scene_for(stress_plan.StressPoint((("target_voltage_V", 560.0),)))
     assert "force balance" in validity.before_run(high)
     assert (
-        validity.before_run(stress.scene_for(stress.StressPoint((("target_voltage_V", 500.0),))))
+        validity.before_run(
+            stress_plan.scene_for(stress_plan.StressPoint((("target_voltage_V", 500.0),)))
+        )
         == ""
     )
 
@@ -218,7 +224,7 @@ ISSUE_RANGES = {
 
 
 def test_the_full_grid_spans_the_issues_envelope() -> None:
-    rows = [stress.inputs_of(p) for p in stress.plan(quick=False)]
+    rows = [stress.inputs_of(p) for p in stress_plan.plan(quick=False)]
     for key, (low, high) in ISSUE_RANGES.items():
         values = [r[key] for r in rows]
         assert min(values) == pytest.approx(low) and max(values) == pytest.approx(high), key
@@ -231,30 +237,32 @@ def test_the_full_grid_spans_the_issues_envelope() -> None:
 
 
 def test_the_full_grid_runs_every_level_and_preset_and_the_maps_are_complete() -> None:
-    points = stress.plan(quick=False)
+    points = stress_plan.plan(quick=False)
     pairs = {(p.fidelity, p.preset) for p in points}
     for level in ("device", "switch", "averaged"):
         for preset in ("reference", "accurate", "fast"):
             assert (level, preset) in pairs
     assert ("reduced", "-") in pairs
-    for x, y in stress.MAPS:
+    for x, y in stress_plan.MAPS:
         group = f"map:{x}×{y}"
         cells = {(r[x], r[y]) for r in (stress.inputs_of(p) for p in points if group in p.groups)}
-        assert len(cells) == len(stress.AXES[x].coarse) * len(stress.AXES[y].coarse)
+        assert len(cells) == len(stress_plan.AXES[x].coarse) * len(stress_plan.AXES[y].coarse)
     # duplicates run once, in every group they belong to
     keys = [p.key for p in points]
     assert len(keys) == len(set(keys))
     base = next(
         p for p in points if not p.changes and p.fidelity == "device" and p.preset == "accurate"
     )
-    assert {g for g in base.groups if g.startswith("sweep:")} == {f"sweep:{k}" for k in stress.AXES}
+    assert {g for g in base.groups if g.startswith("sweep:")} == {
+        f"sweep:{k}" for k in stress_plan.AXES
+    }
 
 
 def test_the_quick_grid_needs_no_reduced_model_tables_but_the_shipped_ones() -> None:
-    points = stress.plan(quick=True)
+    points = stress_plan.plan(quick=True)
     for p in points:
         if p.fidelity in ("averaged", "reduced"):
-            sc = stress.scene_for(p)
+            sc = stress_plan.scene_for(p)
             assert (
                 char_tables.SHIPPED_DIR / char_tables.cache_name(sc, sc.active_channels[0])
             ).exists()
@@ -264,34 +272,34 @@ def test_the_quick_grid_needs_no_reduced_model_tables_but_the_shipped_ones() -> 
 
 
 def test_points_run_from_rest_for_at_least_the_baselines_period() -> None:
-    assert [stress.cycles_for(f) for f in (1.0, 86.0, 300.0, 1000.0)] == [1, 1, 4, 12]
-    sc = stress.scene_for(stress.StressPoint((("actuation_frequency_Hz", 1000.0),)))
+    assert [stress_plan.cycles_for(f) for f in (1.0, 86.0, 300.0, 1000.0)] == [1, 1, 4, 12]
+    sc = stress_plan.scene_for(stress_plan.StressPoint((("actuation_frequency_Hz", 1000.0),)))
     assert (sc.duration.mode, sc.duration.warm_start, sc.duration.cycles) == ("fixed", False, 12)
     assert sc.outputs.energy_audit and sc.outputs.stress
-    lower = stress.scene_for(stress.StressPoint((), fidelity="averaged"))
+    lower = stress_plan.scene_for(stress_plan.StressPoint((), fidelity="averaged"))
     assert not lower.outputs.energy_audit and not lower.outputs.stress
 
 
 def test_a_scene_the_driver_cannot_produce_names_its_field() -> None:
-    bad = stress.StressPoint(
+    bad = stress_plan.StressPoint(
         (("channels.0.charge.pwm_frequency_Hz", 1e6), ("channels.0.charge.on_time_s", 1.6e-6))
     )
     with pytest.raises(InputError) as err:
-        stress.scene_for(bad)
+        stress_plan.scene_for(bad)
     assert err.value.field == "channels[0].charge.on_time_s"
-    no_leak = stress.scene_for(stress.StressPoint((("load.leakage_ohm", None),)))
+    no_leak = stress_plan.scene_for(stress_plan.StressPoint((("load.leakage_ohm", None),)))
     assert no_leak.load.leakage_ohm is None
 
 
 def test_the_retry_estimate_follows_the_reference_step_cap() -> None:
-    base = stress.scene_for(stress.StressPoint(()))
+    base = stress_plan.scene_for(stress_plan.StressPoint(()))
     cap = 4e-6 * circuit.PRESETS["reference"].max_step_per_pwm  # type: ignore[operator]
     # 6 x a 30 s first run beats the 2.3 M step caps of 5 ns in 11.6 ms (103 s at 45 k points/s)
     assert stress.retry_estimate_s(base, 30.0) == pytest.approx(180.0)
     # a 1 s first run: the caps' points
     steps = circuit.stop_time(base, base.duration.cycles) / cap
     assert stress.retry_estimate_s(base, 1.0) == pytest.approx(2 * steps / 45e3, rel=1e-3)
-    slow = stress.scene_for(stress.StressPoint((("actuation_frequency_Hz", 1.0),)))
+    slow = stress_plan.scene_for(stress_plan.StressPoint((("actuation_frequency_Hz", 1.0),)))
     # one 1 s cycle: 200 M step caps of 5 ns, 2 points each at 45 k/s
     assert stress.retry_estimate_s(slow, 13.0) == pytest.approx(2 * 1.0 / cap / 45e3, rel=1e-3)
 
@@ -316,7 +324,7 @@ class FakeSimulation:
 
 
 def play(
-    monkeypatch: pytest.MonkeyPatch, script: dict[str, Any], point: stress.StressPoint
+    monkeypatch: pytest.MonkeyPatch, script: dict[str, Any], point: stress_plan.StressPoint
 ) -> dict[str, Any]:
     monkeypatch.setattr(stress, "Simulation", FakeSimulation)
     FakeSimulation.script, FakeSimulation.runs = script, []
@@ -333,7 +341,9 @@ def made(audit_: analysis.Audit, checks: list[StressCheck] | None = None) -> Any
 
 def test_a_failed_point_carries_ngspices_message(monkeypatch: pytest.MonkeyPatch) -> None:
     words = "doAnalyses: TRAN:  Timestep too small; time = 1.2e-05, timestep = 1.25e-19"
-    row = play(monkeypatch, {"accurate": engine.ConvergenceError(words)}, stress.StressPoint(()))
+    row = play(
+        monkeypatch, {"accurate": engine.ConvergenceError(words)}, stress_plan.StressPoint(())
+    )
     assert row["verdict"] == "failed"
     assert words in row["message"] and row["reason"].startswith("ConvergenceError")
 
@@ -342,7 +352,7 @@ def test_a_point_over_its_time_budget_fails_with_the_reason(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     late = engine.NgspiceTimeout("ngspice ran past its time budget of 1 s and was ended")
-    row = play(monkeypatch, {"accurate": late}, stress.StressPoint(()))
+    row = play(monkeypatch, {"accurate": late}, stress_plan.StressPoint(()))
     assert row["verdict"] == "failed" and row["reason"].startswith("time budget")
     assert stress_report.failure_kind(row["reason"]) == "time budget"
 
@@ -351,7 +361,7 @@ def test_physics_failing_at_accurate_is_retried_at_reference(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     script = {"accurate": made(audit(0.036)), "reference": made(audit(0.004))}
-    row = play(monkeypatch, script, stress.StressPoint(()))
+    row = play(monkeypatch, script, stress_plan.StressPoint(()))
     assert FakeSimulation.runs == ["accurate", "reference"]
     assert row["verdict"] == "recovered" and row["recovery_rungs"] == stress.RETRY_RUNG
     assert row["preset_used"] == "reference" and row["energy_error"] == pytest.approx(0.004)
@@ -360,32 +370,32 @@ def test_physics_failing_at_accurate_is_retried_at_reference(
 
 def test_a_retry_that_fails_too_leaves_the_point_failed(monkeypatch: pytest.MonkeyPatch) -> None:
     script = {"accurate": made(audit(0.036)), "reference": made(audit(0.03))}
-    row = play(monkeypatch, script, stress.StressPoint(()))
+    row = play(monkeypatch, script, stress_plan.StressPoint(()))
     assert row["verdict"] == "failed" and "at reference too" in row["reason"]
 
 
 def test_no_retry_when_it_would_not_fit_its_budget(monkeypatch: pytest.MonkeyPatch) -> None:
     script = {"fast": made(audit(0.0, -0.055))}
-    row = play(monkeypatch, script, stress.StressPoint((), preset="fast", retry_budget_s=0.0))
+    row = play(monkeypatch, script, stress_plan.StressPoint((), preset="fast", retry_budget_s=0.0))
     assert FakeSimulation.runs == ["fast"]
     assert row["verdict"] == "failed" and "no retry at reference" in row["reason"]
     assert row["retry"].startswith("not run")
 
 
 def test_refused_points_never_start_ngspice(monkeypatch: pytest.MonkeyPatch) -> None:
-    too_long = stress.StressPoint(
+    too_long = stress_plan.StressPoint(
         (("channels.0.charge.pwm_frequency_Hz", 1e6), ("channels.0.charge.on_time_s", 1.6e-6))
     )
     row = play(monkeypatch, {}, too_long)
     assert row["verdict"] == "refused" and "channels[0].charge.on_time_s" in row["reason"]
-    row = play(monkeypatch, {}, stress.StressPoint((("channels.0.charge.on_time_s", 15e-9),)))
+    row = play(monkeypatch, {}, stress_plan.StressPoint((("channels.0.charge.on_time_s", 15e-9),)))
     assert row["verdict"] == "refused" and "validity" in row["reason"]
     assert FakeSimulation.runs == []
 
 
 def test_out_of_rating_row_names_the_parts(monkeypatch: pytest.MonkeyPatch) -> None:
     checks = [check("D1 reverse voltage", 300.4, 300.0), check("Q1 Vds", 61.0, 60.0)]
-    row = play(monkeypatch, {"accurate": made(audit(0.01), checks)}, stress.StressPoint(()))
+    row = play(monkeypatch, {"accurate": made(audit(0.01), checks)}, stress_plan.StressPoint(()))
     assert row["verdict"] == "out-of-rating"
     assert (
         row["out_of_rating"]
@@ -430,7 +440,7 @@ def test_lower_levels_are_compared_with_the_best_trusted_device_run() -> None:
 
 
 def test_the_envelope_is_the_unbroken_trusted_run_through_the_baseline() -> None:
-    axis = stress.AXES["on_time_s"]
+    axis = stress_plan.AXES["on_time_s"]
     verdicts = ["failed", "ok", "ok", "out-of-rating", "ok", "ok", "refused", "ok", "ok"]
     rows = [
         {"groups": "sweep:on_time_s", "on_time_s": v, "verdict": k}
@@ -442,7 +452,7 @@ def test_the_envelope_is_the_unbroken_trusted_run_through_the_baseline() -> None
     # no leakage is the baseline: its range starts at none
     leak = [
         {"groups": "sweep:leakage_ohm", "leakage_ohm": v, "verdict": "ok"}
-        for v in stress.AXES["leakage_ohm"].sweep
+        for v in stress_plan.AXES["leakage_ohm"].sweep
     ]
     env = stress_report.trusted_envelope(leak)["leakage_ohm"]
     assert env.trusted and (env.low, env.high) == (None, 10e6)
@@ -482,7 +492,7 @@ def sample_rows() -> list[dict[str, Any]]:
         ),
         ("recovered", {"recovery_rungs": stress.RETRY_RUNG, "retry": "run after, at accurate: x"}),
     ):
-        p = stress.StressPoint(
+        p = stress_plan.StressPoint(
             (("load.capacitance_F", 1e-9),), groups=("map:capacitance_F×resistance_ohm",)
         )
         r = {
@@ -577,7 +587,7 @@ def test_an_output_path_that_is_a_file_exits_2(tmp_path: Path) -> None:
 def test_a_fidelity_point_leaves_its_retry_to_the_corners_reference_run(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    deferred = stress.StressPoint((), groups=("fidelity:c",), defer_retry=True)
+    deferred = stress_plan.StressPoint((), groups=("fidelity:c",), defer_retry=True)
     row = play(monkeypatch, {"accurate": made(audit(0.036))}, deferred)
     assert FakeSimulation.runs == ["accurate"]  # no second run here
     assert row["retry"].startswith(stress.DEFERRED) and "energy balance" in row["_first"]
@@ -609,7 +619,7 @@ def test_a_fidelity_point_leaves_its_retry_to_the_corners_reference_run(
 
 
 def test_a_sweep_point_shared_with_a_corner_runs_its_own_retry() -> None:
-    points = stress.plan(quick=False)
+    points = stress_plan.plan(quick=False)
     base = next(
         p for p in points if not p.changes and (p.fidelity, p.preset) == ("device", "accurate")
     )
