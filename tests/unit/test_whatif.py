@@ -303,10 +303,18 @@ def test_a_runner_that_loses_rows_is_an_error() -> None:
 
 
 def test_benchmarked_error_is_the_ladders() -> None:
+    """The what-if quotes the shipped ladder's worst errors of its level (whatever the bench
+    measured: the reduced level runs at any preset, so it is the "-" rung)."""
+    import json
+    from importlib import resources
+
+    data = json.loads((resources.files("drive") / "data" / "ladder.json").read_text())
+    rung = next(r for r in data["rungs"] if r["fidelity"] == "reduced")
     err = whatif.benchmarked_error("reduced", "accurate")
     assert err is not None
-    assert 0 < err["charge_deficit_pp"] < 1
-    assert 0 < err["stroke_rel"] < 0.02
+    assert err["charge_deficit_pp"] == rung["errors"]["err_charge_deficit_pp"] > 0
+    assert err["stroke_rel"] == rung["errors"]["err_stroke_floored"] > 0
+    assert err["commit"] == data["machine"]["commit"]
     assert whatif.benchmarked_error("switch", "reference") is None
 
 
