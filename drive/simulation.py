@@ -387,18 +387,8 @@ class Simulation:
         scene = self.scene
         result = ChannelResult(ch.id, metrics, scene.target_voltage_V)
         if scene.outputs.stroke:
-            params = stroke.dea_parameters(scene)
-            vmax = max(1.5 * scene.target_voltage_V, float(wave[f"v(vc{ch.id})"].max()) * 1.01)
-            osc = dynamics.oscillator(
-                params, quality_factor=self.quality_factor, max_voltage_V=vmax
-            )
-            last = metrics[-1]
-            w = wave.window(last.start_s, last.start_s + scene.period_s)
-            result.stroke_pp_m = osc.steady_stroke(
-                w.time_s, w[f"v(vc{ch.id})"], scene.actuation_frequency_Hz
-            )
-            result.reference_stroke_pp_m = dynamics.reference_stroke(
-                params, osc, scene.target_voltage_V, scene.actuation_frequency_Hz
+            result.stroke_pp_m, result.reference_stroke_pp_m = stroke.strokes(
+                scene, self.quality_factor, wave.time_s, wave[f"v(vc{ch.id})"], metrics[-1].start_s
             )
         switching = scene.fidelity != "averaged"  # the averaged level has no Q1, T1, D1
         if scene.outputs.stress and switching:

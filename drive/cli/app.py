@@ -10,6 +10,7 @@ import sys
 import threading
 import warnings
 from collections.abc import Callable, Iterator
+from importlib import metadata
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -19,6 +20,13 @@ from drive import io as dio
 from drive.errors import DriveError, InputError, Terminated
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+try:
+    VERSION = metadata.version("drive-sim")
+except metadata.PackageNotFoundError:  # a source tree that is not installed
+    VERSION = "0.0.0+unknown"
+"""The installed version, read without importing the package's layers (as
+:data:`drive.provenance.__version__`)."""
 
 
 def fail(err: DriveError) -> None:
@@ -168,7 +176,7 @@ def parse_overrides(pairs: tuple[str, ...]) -> dict[str, float]:
 
 
 @click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(package_name="drive-sim", prog_name="drive-sim")
+@click.version_option(VERSION, prog_name="drive-sim")
 def main() -> None:
     """drive-sim: can a 2-gram flyback charge a DEA at resonance?
 

@@ -635,7 +635,3 @@ def whatif_capacitance(
         return
     click.echo("\n".join(whatif_report.headline(study)))
     click.echo(f"wrote {folder}/summary.md, results.csv and the plots")
-
-
-if __name__ == "__main__":  # pragma: no cover
-    main()

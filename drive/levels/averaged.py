@@ -31,7 +31,7 @@ bands: 217.9-218.7 V and 214.7-216.5 V against 218.0 and 215.0 V). Moving the le
 
 def output_capacitance_F(scene: Scene) -> float:
     """C1 plus the output node's parasitic capacitance [F] (the reduced model's estimate,
-    :data:`drive.levels.board.OUT_PARASITIC_F`)."""
+    :data:`drive.circuit.board.OUT_PARASITIC_F`)."""
     c1 = deck.channel_parameters(scene).get("c1")
     if c1 is None:
         c1 = parts.subckt_defaults("channel.lib", "flyback_channel")["c1"]

@@ -140,7 +140,7 @@ def _slopes(table: tuple[float, ...]) -> list[float]:
 
 _SETUPS: dict[tuple[Any, ...], dict[str, Any]] = {}
 """Per-channel set-ups this process has built (matrix exponentials, tables, the discharge
-path; ~1 ms), by (:func:`_model_key`, channel, characterisation): the state of a run is
+path; ~1 ms), by (:func:`drive.levels.tables.model_key`, channel, characterisation): the state of a run is
 not in them. At most :data:`_SETUPS_KEPT`, the oldest dropped first."""
 
 

@@ -20,13 +20,13 @@ drive (pin resistance and gate resistors included).
 
 Calibration
 -----------
-Only from the device-level models: :func:`characterise` builds two decks from the same
+Only from the device-level models: :func:`drive.levels.tables.characterise` builds two decks from the same
 ``spice/*.lib`` files the full run inlines (a transient deck of single pulses and pulse
 pairs from precharged outputs, an operating-point deck of Q2, off and on, and D1 reverse
 leakage) and runs them with :func:`drive.engine.ngspice.run_deck`. Nothing is fitted to a full
 run of the scene under test. The tables are cached on disk, keyed by a hash of the deck
 text (``$XDG_CACHE_HOME/drive-sim/reduced`` or ``~/.cache/drive-sim/reduced``), written
-atomically; their cost is reported apart from a run's (:attr:`Characterisation.cost_s`).
+atomically; their cost is reported apart from a run's (:attr:`drive.levels.tables.Characterisation.cost_s`).
 
 What is approximate (each a named constant below, with its uncertainty): the pulse is a
 charge jump at a fixed instant after the pulse starts; the ring's memory is kept for one

@@ -503,5 +503,12 @@ def characterise(
 
 
 if __name__ == "__main__":  # pragma: no cover (a maintenance command)
+    import argparse
+
+    argparse.ArgumentParser(
+        prog="python -m drive.levels.tables",
+        description="Characterise the built-in scenes' channels in ngspice and rewrite the "
+        "shipped tables (drive/data/reduced).",
+    ).parse_args()
     for shipped in ship_builtin(progress=print):
         print(f"wrote {shipped}")

@@ -401,6 +401,12 @@ def startup_section(rows: list[dict[str, Any]]) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        if r.get("error"):
+            lines.append(
+                f"| `{r['command']}` | {r['runs']} | | | | | {r['target_s']:g} | "
+                f"FAILED: {r['error']} |"
+            )
+            continue
         lines.append(
             f"| `{r['command']}` | {r['runs']} | {r['wall_min_s']:.3f} | {r['wall_median_s']:.3f} "
             f"| {r['wall_max_s']:.3f} | {r['cpu_min_s']:.3f} | {r['target_s']:g} | "

@@ -214,7 +214,8 @@ def write(f: Findings, folder: Path) -> Path:
 def main(argv: Sequence[str] | None = None) -> None:
     """``python -m drive.report.findings [--quick] [--jobs N] [--out FOLDER]``."""
     ap = argparse.ArgumentParser(
-        prog="python -m drive.report.findings", description=__doc__.split("\n")[0]
+        prog="python -m drive.report.findings",
+        description="Run the findings study (Q2 threshold x cell voltage x MCU supply) and write its report.",
     )
     ap.add_argument("--quick", action="store_true", help="four reduced points (a plumbing test)")
     ap.add_argument("--jobs", type=int, default=None, help="worker processes [default: cores]")

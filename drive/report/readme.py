@@ -122,9 +122,9 @@ def stale(root: Path = ROOT) -> list[str]:
                 if m.group("key") in made and m.group("body") != made[m.group("key")]
             }
         )
-        out += [f"{k} ({name})" for k in differ]
-        out += [f"{k} (unknown block in {name})" for k in unknown]
-    out += [f"{k} (no such block in {', '.join(FILES)})" for k in made if k not in found]
+        out += [f"{name}: block {k} differs from the committed report" for k in differ]
+        out += [f"{name}: block {k} is one nothing makes" for k in unknown]
+    out += [f"no file has a block {k} ({', '.join(FILES)})" for k in made if k not in found]
     return out
 
 
@@ -134,20 +134,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if args == ["--check"]:
         bad = stale()
-        for key in bad:
-            print(f"block {key} differs from the committed report", file=sys.stderr)
+        for line in bad:
+            print(line, file=sys.stderr)
         return 1 if bad else 0
     if args:
         print("usage: python -m drive.report.readme [--check]", file=sys.stderr)
         return 2
     made = blocks()
-    for name in FILES:
-        path = ROOT / name
-        new, unknown = render(path.read_text(encoding="utf-8"), made)
+    rendered = {}
+    for name in FILES:  # every file rendered and checked before any is written
+        new, unknown = render((ROOT / name).read_text(encoding="utf-8"), made)
         if unknown:
             print(f"{name}: unknown block(s) {', '.join(unknown)}", file=sys.stderr)
             return 1
-        dio.write_text_atomic(path, new)
+        rendered[name] = new
+    for name, new in rendered.items():
+        dio.write_text_atomic(ROOT / name, new)
     print(f"{', '.join(FILES)}: blocks rewritten from reports/")
     return 0
 

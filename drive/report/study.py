@@ -185,7 +185,7 @@ def summary_md(study: SweepStudy) -> str:
         "",
         (
             "- `results.csv`: one row per point: `point`, the inputs (scene fields by dotted "
-            "path, SI units), then the figures (`drive.studies.row_mod.ROW_COLUMNS`; the first active "
+            "path, SI units), then the figures (`drive.studies.row.ROW_COLUMNS`; the first active "
             "channel's, and `ch<id>_...` for the others), `fidelity` and `preset` as run, "
             "`cycles`, `steady_state`, `recovered`, `flags`, `error`, `wall_s`, `cached`."
         ),

@@ -23,12 +23,14 @@ package's copy, ``drive/data/ladder.json``).
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
 import math
 import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -477,24 +479,25 @@ def execute(cases: list[BenchCase], jobs: int, progress: Progress) -> list[dict[
     rows: list[dict[str, Any] | None] = [None] * len(cases)
     start = time.perf_counter()
     costs = [_cost_guess(c) for c in cases]
-    for n, (i, row, err) in enumerate(workers.longest_first(run_case, cases, jobs, costs), 1):
-        c = cases[i]
-        if row is None:  # a crashed worker takes one case down
-            row = {
-                "group": c.group,
-                "scene": c.scene_label,
-                "fidelity": c.fidelity,
-                "preset": c.preset,
-                "variant": c.variant,
-                "error": f"{type(err).__name__}: {err}",
-            }
-        rows[i] = row
-        shown = f"{row['wall_s']:.2f} s" if row.get("wall_s") is not None else "failed"
-        tail = f"  ERROR {row['error']}" if row.get("error") else ""
-        progress(
-            f"[{n}/{len(cases)}, {time.perf_counter() - start:.0f} s] {c.group} "
-            f"{c.scene_label} {c.fidelity}/{c.preset} {c.variant}: {shown}{tail}"
-        )
+    with contextlib.closing(workers.longest_first(run_case, cases, jobs, costs)) as done:
+        for n, (i, row, err) in enumerate(done, 1):
+            c = cases[i]
+            if row is None:  # a crashed worker takes one case down
+                row = {
+                    "group": c.group,
+                    "scene": c.scene_label,
+                    "fidelity": c.fidelity,
+                    "preset": c.preset,
+                    "variant": c.variant,
+                    "error": f"{type(err).__name__}: {err}",
+                }
+            rows[i] = row
+            shown = f"{row['wall_s']:.2f} s" if row.get("wall_s") is not None else "failed"
+            tail = f"  ERROR {row['error']}" if row.get("error") else ""
+            progress(
+                f"[{n}/{len(cases)}, {time.perf_counter() - start:.0f} s] {c.group} "
+                f"{c.scene_label} {c.fidelity}/{c.preset} {c.variant}: {shown}{tail}"
+            )
     return [r for r in rows if r is not None]
 
 
@@ -805,6 +808,9 @@ STARTUP_TARGETS_S = {
 STARTUP_RUNS = 5
 """Runs of each start-up command [1]; the minimum is the figure (the least disturbed)."""
 
+STARTUP_TIMEOUT_S = 120.0
+"""Longest a start-up command may take before its row records it as hung [s]."""
+
 _CLI = "import sys; from drive.cli import main; sys.argv[0] = 'drive-sim'; main()"
 """What the ``drive-sim`` console script runs."""
 
@@ -812,40 +818,52 @@ _CLI = "import sys; from drive.cli import main; sys.argv[0] = 'drive-sim'; main(
 def startup_times(
     runs: int = STARTUP_RUNS, progress: Progress | None = None
 ) -> list[dict[str, Any]]:
-    """Each of :data:`STARTUP_COMMANDS` run ``runs`` times as a whole process, one at a time:
-    its wall time and CPU time (user + system, of the process and its children) [s], with the
-    minimum, median and maximum, and whether the minimum meets :data:`STARTUP_TARGETS_S`."""
+    """Each of :data:`STARTUP_COMMANDS` run ``runs`` times as a whole process, one at a time,
+    in an empty folder: its wall time and CPU time (user + system of the process and its
+    children) [s], with the minimum, median and maximum, and whether the minimum meets
+    :data:`STARTUP_TARGETS_S`. A command that fails or hangs gives a row with its ``error``
+    (a measurement never stops the bench)."""
     out = []
-    for label, args in STARTUP_COMMANDS.items():
-        walls, cpus = [], []
-        for _ in range(runs):
-            before = resource.getrusage(resource.RUSAGE_CHILDREN)
-            start = time.perf_counter()
-            done = subprocess.run(
-                [sys.executable, "-c", _CLI, *args],
-                capture_output=True,
-                text=True,
-                timeout=RUN_TIMEOUT_S,
-                check=False,
-            )
-            walls.append(time.perf_counter() - start)
-            after = resource.getrusage(resource.RUSAGE_CHILDREN)
-            cpus.append((after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
-            if done.returncode != 0:
-                raise DriveError(f"{label} exited {done.returncode}: {done.stderr.strip()[-300:]}")
-        row = {
-            "command": label,
-            "runs": runs,
-            "wall_min_s": min(walls),
-            "wall_median_s": statistics.median(walls),
-            "wall_max_s": max(walls),
-            "cpu_min_s": min(cpus),
-            "target_s": STARTUP_TARGETS_S[label],
-            "met": min(walls) <= STARTUP_TARGETS_S[label],
-        }
-        out.append(row)
-        if progress is not None:
-            progress(f"start-up: {label}: {row['wall_min_s']:.3f} s (min of {runs})")
+    with tempfile.TemporaryDirectory(prefix="drive-sim-startup-") as here:
+        for label, args in STARTUP_COMMANDS.items():
+            walls, cpus, error = [], [], ""
+            for _ in range(runs):
+                before = resource.getrusage(resource.RUSAGE_CHILDREN)
+                start = time.perf_counter()
+                try:
+                    done = subprocess.run(
+                        [sys.executable, "-c", _CLI, *args],
+                        capture_output=True,
+                        text=True,
+                        timeout=STARTUP_TIMEOUT_S,
+                        check=False,
+                        cwd=here,
+                    )
+                except subprocess.TimeoutExpired:
+                    error = f"did not end within {STARTUP_TIMEOUT_S:g} s"
+                    break
+                walls.append(time.perf_counter() - start)
+                after = resource.getrusage(resource.RUSAGE_CHILDREN)
+                cpus.append((after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
+                if done.returncode != 0:
+                    error = f"exit {done.returncode}: {done.stderr.strip()[-200:]}"
+                    break
+            row: dict[str, Any] = {"command": label, "runs": len(walls), "error": error}
+            row["target_s"] = STARTUP_TARGETS_S[label]
+            if walls and not error:
+                row.update(
+                    wall_min_s=min(walls),
+                    wall_median_s=statistics.median(walls),
+                    wall_max_s=max(walls),
+                    cpu_min_s=min(cpus),
+                    met=min(walls) <= STARTUP_TARGETS_S[label],
+                )
+            else:
+                row["met"] = False
+            out.append(row)
+            if progress is not None:
+                shown = f"{row['wall_min_s']:.3f} s (min of {runs})" if not error else error
+                progress(f"start-up: {label}: {shown}")
     return out
 
 

@@ -65,7 +65,7 @@ Progress = Callable[[str], None]
 @dataclasses.dataclass
 class Findings:
     """The points of the findings, each a dict: ``supply``, ``q2_vth_V``, ``cell_V``,
-    ``q2_ksub_V``, ``fidelity``, and the row's figures (:data:`drive.studies.row_mod.ROW_COLUMNS`)."""
+    ``q2_ksub_V``, ``fidelity``, and the row's figures (:data:`drive.studies.row.ROW_COLUMNS`)."""
 
     grid: list[dict[str, Any]]
     subthreshold: list[dict[str, Any]]

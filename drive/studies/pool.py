@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import importlib
 import os
 import shutil
 import signal
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -40,9 +41,16 @@ def _on_term(signum: int, frame: Any) -> None:
     os._exit(WORKER_TERM_EXIT)
 
 
+WARM_MODULES = ("drive.simulation", "drive.levels.reduced", "drive.levels.averaged")
+"""What a worker imports before its first point (the simulation and the table-based levels;
+the plots load only when a report is written)."""
+
+
 def warm() -> None:
     """Import what a run needs once per worker process (about half a second), so no point
-    pays it and the bench's times leave it out."""
+    pays it and the bench's times leave it out; and ask ngspice its version (once)."""
+    for name in WARM_MODULES:
+        importlib.import_module(name)
     engine.ngspice_version()
 
 
@@ -84,7 +92,7 @@ def process_pool(
 
 def longest_first(
     fn: Callable[[T], R], items: Sequence[T], jobs: int, costs: Sequence[float]
-) -> Iterator[tuple[int, R | None, Exception | None]]:
+) -> Generator[tuple[int, R | None, Exception | None], None, None]:
     """Run ``fn`` on every item in a :func:`process_pool` of ``jobs`` workers, the costliest
     (by ``costs``) first, and yield ``(index, result, None)`` as each finishes, or
     ``(index, None, error)`` when its worker raised or died: a crashed worker takes its item

@@ -34,6 +34,7 @@ cannot produce, or a limit of :mod:`drive.analysis.validity`, before or after th
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
 import math
 import time
@@ -622,37 +623,39 @@ def execute(
     left_guess = sum(guesses)
     done_guess = done_wall = 0.0
     start = time.perf_counter()
-    done = workers.longest_first(run_point, points, jobs, guesses)
-    for n, (i, row, err) in enumerate(done, 1):
-        p = points[i]
-        if row is None:  # a crashed worker: that point's verdict
-            row = {
-                "point": p.label,
-                "groups": "; ".join(p.groups),
-                "fidelity": p.fidelity,
-                "preset": p.preset,
-                **inputs_of(p),
-                "verdict": "failed",
-                "reason": f"the worker process died: {type(err).__name__}: {err}",
-                "message": repr(err),
-            }
-        rows[i] = row
-        elapsed = time.perf_counter() - start
-        done_guess += guesses[i]
-        left_guess -= guesses[i]
-        done_wall += float(row.get("wall_s") or 0.0)
-        rate = n / elapsed * 60.0 if elapsed > 0 else 0.0
-        # the guesses scaled by how far off they were on the points done
-        scale = done_wall / done_guess if done_guess > 0 else 1.0
-        left = max(0.0, left_guess) * scale / jobs
-        wall = row.get("wall_s")
-        took = f" in {wall:.1f} s" if isinstance(wall, float) else ""
-        reason = f": {_first_line(str(row.get('reason') or ''))[:140]}" if row.get("reason") else ""
-        progress(
-            f"[{n}/{len(points)}, {rate:.1f} points/min, {elapsed / 60:.1f} min, about "
-            f"{left / 60:.0f} min left] {p.label} {p.fidelity}/{p.preset}: "
-            f"{row['verdict']}{took}{reason}"
-        )
+    with contextlib.closing(workers.longest_first(run_point, points, jobs, guesses)) as done:
+        for n, (i, row, err) in enumerate(done, 1):
+            p = points[i]
+            if row is None:  # a crashed worker: that point's verdict
+                row = {
+                    "point": p.label,
+                    "groups": "; ".join(p.groups),
+                    "fidelity": p.fidelity,
+                    "preset": p.preset,
+                    **inputs_of(p),
+                    "verdict": "failed",
+                    "reason": f"the worker process died: {type(err).__name__}: {err}",
+                    "message": repr(err),
+                }
+            rows[i] = row
+            elapsed = time.perf_counter() - start
+            done_guess += guesses[i]
+            left_guess -= guesses[i]
+            done_wall += float(row.get("wall_s") or 0.0)
+            rate = n / elapsed * 60.0 if elapsed > 0 else 0.0
+            # the guesses scaled by how far off they were on the points done
+            scale = done_wall / done_guess if done_guess > 0 else 1.0
+            left = max(0.0, left_guess) * scale / jobs
+            wall = row.get("wall_s")
+            took = f" in {wall:.1f} s" if isinstance(wall, float) else ""
+            reason = (
+                f": {_first_line(str(row.get('reason') or ''))[:140]}" if row.get("reason") else ""
+            )
+            progress(
+                f"[{n}/{len(points)}, {rate:.1f} points/min, {elapsed / 60:.1f} min, about "
+                f"{left / 60:.0f} min left] {p.label} {p.fidelity}/{p.preset}: "
+                f"{row['verdict']}{took}{reason}"
+            )
     return [r for r in rows if r is not None]
 
 

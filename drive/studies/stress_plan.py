@@ -29,7 +29,7 @@ run over it is ``failed`` with the reason "time budget"."""
 
 RETRY_BUDGET_S = 300.0
 """Budget of the retry at preset ``reference`` when a device-level point fails its physics
-checks at a coarser preset [s]; the retry runs only when :func:`retry_estimate_s` fits."""
+checks at a coarser preset [s]; the retry runs only when :func:`drive.studies.stress.retry_estimate_s` fits."""
 
 
 LEVELS = ("device", "switch", "averaged", "reduced")
@@ -232,7 +232,7 @@ class StressPoint:
     """A fidelity-block point at ``accurate`` or ``fast`` leaves its physics retry to its
     corner's device/reference point, the same scene at ``reference`` (the same deck: ngspice
     is deterministic, tests/integration/test_determinism.py), instead of running it twice
-    (:func:`resolve_corners`)."""
+    (:func:`drive.studies.stress.resolve_corners`)."""
 
     @property
     def key(self) -> tuple[Any, ...]:

@@ -238,7 +238,7 @@ def run_point(
     Returns
     -------
     dict
-        The row: :data:`METRICS`, ``wall_s`` [s] and ``cached`` (False).
+        The row: :data:`drive.studies.row.METRICS`, ``wall_s`` [s] and ``cached`` (False).
     """
     start = time.perf_counter()
     try:
@@ -519,8 +519,8 @@ def run_scenes(
     Returns
     -------
     list of dict
-        One row per scene (:data:`ROW_COLUMNS`, and ``ch<id>_<metric>`` for the channels
-        after the first of a multi-channel scene). :data:`METRICS` are the same, bit for bit,
+        One row per scene (:data:`drive.studies.row.ROW_COLUMNS`, and ``ch<id>_<metric>`` for the channels
+        after the first of a multi-channel scene). The metrics are the same, bit for bit,
         whether a row was computed in the pool, on Dask or read from the cache.
 
     Raises

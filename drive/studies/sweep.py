@@ -27,7 +27,7 @@ On the command line: ``--param PATH=VALUES`` (repeatable) and ``--zip``; or a TO
 Requirements
 ------------
 ``METRIC OP VALUE`` with OP one of ``<= < >= >``, e.g. ``charge_deficit_pp<=5`` or
-``stroke_um>=50``; METRIC is a numeric column of the rows (:data:`drive.studies.row_mod.METRICS`).
+``stroke_um>=50``; METRIC is a numeric column of the rows (:data:`drive.studies.row.METRICS`).
 """
 
 from __future__ import annotations

@@ -62,7 +62,7 @@ from drive.studies import study
 Progress = Callable[[str], None]
 PointRunner = Callable[[Sequence[Scene], str], list[dict[str, Any]]]
 """Runs scenes and returns one row per scene with the columns of
-:data:`drive.studies.row_mod.ROW_COLUMNS`; the second argument labels its progress lines."""
+:data:`drive.studies.row.ROW_COLUMNS`; the second argument labels its progress lines."""
 
 Policy = Literal["fixed", "resonance"]
 POLICIES: tuple[Policy, ...] = ("fixed", "resonance")

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.ngspice  # two_levels.py runs the averaged level in ngspice
+
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 

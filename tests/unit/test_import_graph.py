@@ -37,7 +37,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 """The layers, from the bottom: a module may import from its own layer (with no loop) and
 from those below, never from those above. A name stands for the module and everything
-under it."""
+under it, except ``drive``, the facade, which stands for itself only."""
 
 
 def module_names() -> dict[str, Path]:
@@ -65,8 +65,8 @@ def _imports(node: ast.AST, in_function: bool = False) -> Iterator[tuple[ast.AST
     """Every import statement under ``node`` that runs, with whether it is in a function."""
     for child in ast.iter_child_nodes(node):
         if isinstance(child, ast.If) and _type_checking(child):
-            for other in child.orelse:
-                yield from _imports(other, in_function)
+            else_branch = ast.Module(body=child.orelse, type_ignores=[])
+            yield from _imports(else_branch, in_function)  # the else branch runs
             continue
         if isinstance(child, ast.Import | ast.ImportFrom):
             yield child, in_function
@@ -102,8 +102,10 @@ def edges() -> dict[str, dict[str, bool]]:
                     targets.append(sub if sub in MODULES else base)
             for target in targets:
                 module = _resolve(target) if target.startswith("drive") else None
-                if module is None or module == name or name.startswith(module + "."):
-                    continue  # outside, itself, or its own parent package
+                if module is None or module == name:
+                    continue
+                if module != "drive" and name.startswith(module + "."):
+                    continue  # outside, itself, or its own parent package (not the facade)
                 found[module] = found.get(module, False) or in_function
         out[name] = found
     return out
@@ -114,7 +116,8 @@ def layer_of(module: str) -> int:
     best, index = "", -1
     for i, layer in enumerate(LAYERS):
         for prefix in layer:
-            if (module == prefix or module.startswith(prefix + ".")) and len(prefix) > len(best):
+            inside = module == prefix or (prefix != "drive" and module.startswith(prefix + "."))
+            if inside and len(prefix) > len(best):
                 best, index = prefix, i
     return index
 
@@ -187,6 +190,23 @@ def test_a_loop_and_an_upward_import_are_caught() -> None:
     graph = {"a": {"b": False}, "b": {"c": False}, "c": {"a": True}, "d": {}}
     assert cycles(graph) == [["a", "b", "c"]]
     assert layer_of("drive.report.run") > layer_of("drive.simulation") > layer_of("drive.scene")
+    assert layer_of("drive.newmodule") == -1  # a module nobody placed has no layer
+    assert layer_of("drive") == len(LAYERS) - 1
+
+
+def test_imports_that_run_are_read_and_type_checking_ones_are_not() -> None:
+    tree = ast.parse(
+        "from typing import TYPE_CHECKING\n"
+        "if TYPE_CHECKING:\n    import drive.simulation\nelse:\n    import drive.engine\n"
+        "class C:\n    import drive.io\n"
+        "def f():\n    from drive import parts\n"
+    )
+    found = {
+        (n.names[0].name if isinstance(n, ast.Import) else n.module, f) for n, f in _imports(tree)
+    }
+    assert ("drive.engine", False) in found and ("drive.io", False) in found
+    assert ("drive", True) in found
+    assert not any(name == "drive.simulation" for name, _ in found)
 
 
 def _says_why(lines: list[str], lineno: int) -> bool:
