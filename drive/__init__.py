@@ -1,12 +1,12 @@
 """drive-sim: the onboard flyback driver of a thin DEA soft robot, simulated.
 
 The package is layered, each layer importing only those below it (a test checks this,
-``tests/unit/test_import_graph.py``): ``errors``, ``io``, ``parts``; ``dea`` (the TS-DEA
-model of the UTS-Robot paper); ``scene``; ``circuit`` (SPICE text); ``engine`` (ngspice);
-``provenance``; ``analysis`` (metrics, results, verdict); ``levels`` (the reduced and
-averaged models, the choice of a level); ``simulation``; ``studies``; ``golden``;
-``report``; ``cli``. This module is the top: ``drive.Simulation`` and the subpackages, each
-imported on first use.
+``tests/unit/test_import_graph.py``): ``errors``, ``io``, ``numeric``, ``parts``,
+``deckguard``; ``dea`` (the TS-DEA model of the UTS-Robot paper); ``scene``; ``circuit``
+(SPICE text); ``engine`` (ngspice); ``provenance``; ``analysis`` (metrics, results,
+verdict); ``levels`` (the reduced and averaged models, the choice of a level);
+``simulation``; ``studies``; ``golden``; ``report``; ``cli``. This module is the top:
+``drive.Simulation`` and the subpackages, each imported on first use.
 """
 
 from __future__ import annotations
