@@ -56,16 +56,10 @@ def bench(quick: bool, out: Path | None, jobs: int, strict: bool) -> None:
     from drive.report import bench as bench_report
     from drive.studies import bench as bench_mod
 
-    if out is None:  # a refused default is an input error: the command group says it
-        out = dio.check_default_folder(
-            Path("build/bench-quick") if quick else Path("reports/bench")
-        )
-
-    def progress(message: str) -> None:
-        click.echo(message, err=True)
+    out = out if out is not None else _default_folder("bench", quick)
 
     try:
-        done = bench_mod.run_bench(quick=quick, jobs=jobs, progress=progress)
+        done = bench_mod.run_bench(quick=quick, jobs=jobs, progress=_to_stderr)
         bench_report.write(out, done)
     except DriveError as err:
         fail(err)
@@ -124,16 +118,10 @@ def stress(quick: bool, out: Path | None, jobs: int) -> None:
     from drive.report import stress as stress_report
     from drive.studies import stress as stress_mod
 
-    if out is None:  # a refused default is an input error: the command group says it
-        out = dio.check_default_folder(
-            Path("build/stress-quick") if quick else Path("reports/stress")
-        )
-
-    def progress(message: str) -> None:
-        click.echo(message, err=True)
+    out = out if out is not None else _default_folder("stress", quick)
 
     try:
-        study = stress_mod.run_study(quick=quick, jobs=jobs, progress=progress)
+        study = stress_mod.run_study(quick=quick, jobs=jobs, progress=_to_stderr)
         stress_report.write(out, study)
     except KeyboardInterrupt:
         if dio.swapped_in(out):
@@ -307,6 +295,20 @@ def _cache_choice(cache_dir: Path | None, no_cache: bool) -> Any:
     if no_cache:
         return None
     return study_mod.DEFAULT_CACHE if cache_dir is None else cache_dir
+
+
+def _to_stderr(message: str) -> None:
+    """A study's progress line, on stderr (stdout keeps the results)."""
+    click.echo(message, err=True)
+
+
+def _default_folder(name: str, quick: bool) -> Path:
+    """Where a study writes when ``--out`` is not given: ``reports/<name>``, or
+    ``build/<name>-quick`` with ``--quick`` (a refused default is an input error: the
+    command group says it)."""
+    return dio.check_default_folder(
+        Path(f"build/{name}-quick") if quick else Path(f"reports/{name}")
+    )
 
 
 @main.command()
