@@ -21,6 +21,7 @@ from drive.cli.app import (
     parse_overrides,
 )
 from drive.errors import DriveError, InputError
+from drive.studies import cache as study_cache
 
 
 # bench ---------------------------------------------------------------------------
@@ -288,13 +289,12 @@ def _run_study(kind: str, out: Path | None, make: Callable[[Any], Any], cache: A
 
 def _cache_choice(cache_dir: Path | None, no_cache: bool) -> Any:
     # heavy: numpy, scipy and PySpice load with these; --help needs none of them
-    from drive.studies import study as study_mod
 
     if no_cache and cache_dir is not None:
         raise InputError("--no-cache", True, "either --no-cache or --cache-dir, not both")
     if no_cache:
         return None
-    return study_mod.DEFAULT_CACHE if cache_dir is None else cache_dir
+    return study_cache.DEFAULT_CACHE if cache_dir is None else cache_dir
 
 
 def _to_stderr(message: str) -> None:

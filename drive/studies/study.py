@@ -4,7 +4,7 @@
 order. Points run in a local process pool sized to the machine (``jobs``), or on an existing
 Dask cluster (``scheduler="tcp://HOST:PORT"``, the optional ``dask`` extra). Every point
 that succeeds is cached on disk under a content hash of what it depends on
-(:func:`point_key`), so an interrupted study resumes where it stopped and a repeated one
+(:func:`drive.studies.cache.point_key`), so an interrupted study resumes where it stopped and a repeated one
 costs nothing. Rows are deterministic: the same scene gives the same row, bit for bit,
 from the pool, from Dask or from the cache (``wall_s`` and ``cached`` aside, which say how
 it was obtained).
@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
-import hashlib
-import json
 import math
 import os
 import time
@@ -37,6 +35,7 @@ from drive.levels import ladder, tables
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
 from drive.simulation import Simulation
+from drive.studies import cache as study_cache
 from drive.studies import pool as workers
 from drive.studies import sweep as sweepspec
 from drive.studies import tolerances as tol_mod
@@ -45,8 +44,6 @@ from drive.studies.row import CHANNEL_METRICS, ROW_COLUMNS
 Progress = Callable[[str], None]
 Runner = Callable[[Scene, float, float], dict[str, Any]]
 
-CACHE_FORMAT = 1
-"""Version of the cached rows' layout; part of every cache key [1]."""
 
 POINT_TIME_BUDGET_S = 1800.0
 """Default wall-time budget of each ngspice run of a point [s] (as ``drive-sim run``)."""
@@ -58,19 +55,7 @@ PROGRESS_INTERVAL_S = 1.0
 """Least time between two progress lines [s] (the last point always gets one)."""
 
 
-# Cache keys ----------------------------------------------------------------------------
-def default_cache_dir() -> Path:
-    """Where points are cached by default: ``$DRIVE_SIM_STUDY_CACHE``, else
-    ``$XDG_CACHE_HOME/drive-sim/study``, else ``~/.cache/drive-sim/study``."""
-    explicit = os.environ.get("DRIVE_SIM_STUDY_CACHE")
-    if explicit:
-        return Path(explicit)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "drive-sim" / "study"
-
-
-DEFAULT_CACHE: Any = object()
-"""Marker of :func:`run_scenes`'s default ``cache_dir`` (:func:`default_cache_dir`)."""
+# study_cache.Cache keys ----------------------------------------------------------------------------
 
 
 def resolve(scene: Scene, *, keep_preset: bool = False) -> Scene:
@@ -82,92 +67,6 @@ def resolve(scene: Scene, *, keep_preset: bool = False) -> Scene:
         fidelity=choice.fidelity,  # type: ignore[arg-type]
         preset=choice.preset,  # type: ignore[arg-type]
     )
-
-
-def point_key(scene: Scene, quality_factor: float) -> str:
-    """The cache key of a point [hex]: a SHA-256 of the resolved scene (every field but its
-    ``name`` and ``description``, which no figure depends on), the fidelity and preset that
-    run, the stroke's quality factor, the cache format, the tool (:func:`drive.provenance.code_digest`), the
-    device models (:func:`drive.provenance.model_digest`) and the ngspice version (:func:`drive.provenance.engine_version`).
-
-    ``scene`` must be resolved already (:func:`resolve`)."""
-    data = dataclasses.asdict(scene)
-    data.pop("name", None)
-    data.pop("description", None)
-    text = json.dumps(
-        {
-            "format": CACHE_FORMAT,
-            "scene": data,
-            "quality_factor": quality_factor,
-            "tool": provenance.code_digest(),
-            "models": provenance.model_digest(),
-            "ngspice": provenance.engine_version(),
-        },
-        sort_keys=True,
-        allow_nan=True,
-    )
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def _no_constant(name: str) -> Any:
-    raise ValueError(f"{name} in a cache entry")
-
-
-_FIGURE_COLUMNS = frozenset((*CHANNEL_METRICS, "cell_energy_per_cycle_J", "cycles", "wall_s"))
-
-
-def _is_figure(value: Any) -> bool:
-    if value is None:
-        return True
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return False
-    try:
-        return math.isfinite(float(value))
-    except OverflowError:  # a 400-digit integer
-        return False
-
-
-class Cache:
-    """Rows of finished points on disk, one JSON file per key, written atomically
-    (:mod:`drive.io`); only points without an error are stored."""
-
-    def __init__(self, folder: Path) -> None:
-        self.folder = Path(folder)
-
-    def path(self, key: str) -> Path:
-        """The file of a key."""
-        return self.folder / key[:2] / f"{key}.json"
-
-    def get(self, key: str) -> dict[str, Any] | None:
-        """The cached row of a key, or None (absent, unreadable or of another format)."""
-        try:
-            data = json.loads(
-                self.path(key).read_text(encoding="utf-8"), parse_constant=_no_constant
-            )
-        except (OSError, ValueError, RecursionError):
-            return None  # absent, a folder, unreadable, not JSON, NaN or Infinity in it
-        if not isinstance(data, dict) or data.get("format") != CACHE_FORMAT:
-            return None
-        if data.get("key") != key or not isinstance(data.get("row"), dict):
-            return None
-        row: dict[str, Any] = data["row"]
-        scalar = (str, int, float, bool, type(None))
-        if not all(isinstance(k, str) and isinstance(v, scalar) for k, v in row.items()):
-            return None  # a row holds one value per column, never a table
-        if not all(_is_figure(v) for k, v in row.items() if k in _FIGURE_COLUMNS):
-            return None  # a figure is a number or absent, never a word
-        return row
-
-    def put(self, key: str, row: dict[str, Any]) -> None:
-        """Store a successful point's row (a row with an error is not stored)."""
-        if row.get("error"):
-            return
-        stored = {k: v for k, v in row.items() if k != "cached"}
-        text = json.dumps({"format": CACHE_FORMAT, "key": key, "row": stored}, allow_nan=False)
-        try:
-            dio.write_text_atomic(self.path(key), text + "\n")
-        except OSError:
-            pass  # a folder in the way, a full or read-only cache: the point stays uncached
 
 
 # One point ----------------------------------------------------------------------------
@@ -471,7 +370,7 @@ def run_scenes(
     *,
     jobs: int | None = None,
     scheduler: str | None = None,
-    cache_dir: Path | None = DEFAULT_CACHE,
+    cache_dir: Path | None = study_cache.DEFAULT_CACHE,
     progress: Progress | None = None,
     quality_factor: float | None = None,
     timeout_s: float = POINT_TIME_BUDGET_S,
@@ -482,7 +381,7 @@ def run_scenes(
     """Run many scenes; one row of metrics per scene, in input order.
 
     Each scene's ``fidelity = "auto"`` is resolved first (:func:`resolve`), then its cache
-    key taken (:func:`point_key`); points found in the cache are not run, the others run
+    key taken (:func:`drive.studies.cache.point_key`); points found in the cache are not run, the others run
     in a local process pool or on a Dask cluster and are cached as they finish (successful
     ones only; writes are atomic, so an interrupted study leaves no half entry and a rerun
     resumes with the points not yet cached). Identical scenes in the list run once.
@@ -499,7 +398,7 @@ def run_scenes(
         its workers instead of the local pool (``pip install 'drive-sim[dask]'``). The
         workers need drive-sim and ngspice installed; the cache stays on this machine.
     cache_dir : Path or None
-        Folder of the cache; default :func:`default_cache_dir`. None: no cache (every point
+        Folder of the cache; default :func:`drive.studies.cache.default_cache_dir`. None: no cache (every point
         runs, nothing is stored).
     progress : callable, optional
         Receives progress lines: points done of the total, cache hits, rate, time left.
@@ -541,10 +440,12 @@ def run_scenes(
     if not (math.isfinite(timeout_s) and 0.0 < timeout_s <= 86400.0):
         raise InputError("--time-budget", timeout_s, "must lie in (0, 86400] s")
     run = runner or run_point
-    folder = default_cache_dir() if cache_dir is DEFAULT_CACHE else cache_dir
-    cache = None if folder is None else Cache(Path(folder))
+    folder = (
+        study_cache.default_cache_dir() if cache_dir is study_cache.DEFAULT_CACHE else cache_dir
+    )
+    cache = None if folder is None else study_cache.Cache(Path(folder))
     resolved = [resolve(sc, keep_preset=keep_preset) for sc in scenes]
-    keys = [point_key(sc, q) for sc in resolved]
+    keys = [study_cache.point_key(sc, q) for sc in resolved]
     rows: list[dict[str, Any] | None] = [None] * len(resolved)
     first_of: dict[str, int] = {}
     todo: list[tuple[int, Scene]] = []
@@ -752,7 +653,9 @@ def _requirements(base: Scene, require: Sequence[Any]) -> list[Any]:
 
 
 def _execution(jobs: int | None, scheduler: str | None, cache_dir: Any) -> dict[str, Any]:
-    folder = default_cache_dir() if cache_dir is DEFAULT_CACHE else cache_dir
+    folder = (
+        study_cache.default_cache_dir() if cache_dir is study_cache.DEFAULT_CACHE else cache_dir
+    )
     return {
         "where": f"Dask scheduler {scheduler}"
         if scheduler
@@ -771,7 +674,7 @@ def sweep(
     require: Sequence[Any] = (),
     jobs: int | None = None,
     scheduler: str | None = None,
-    cache_dir: Path | None = DEFAULT_CACHE,
+    cache_dir: Path | None = study_cache.DEFAULT_CACHE,
     progress: Progress | None = None,
     quality_factor: float | None = None,
     timeout_s: float = POINT_TIME_BUDGET_S,
@@ -897,7 +800,7 @@ def montecarlo(
     require: Sequence[Any] = (),
     jobs: int | None = None,
     scheduler: str | None = None,
-    cache_dir: Path | None = DEFAULT_CACHE,
+    cache_dir: Path | None = study_cache.DEFAULT_CACHE,
     progress: Progress | None = None,
     quality_factor: float | None = None,
     timeout_s: float = POINT_TIME_BUDGET_S,

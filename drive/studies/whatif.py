@@ -57,6 +57,7 @@ from drive.levels import ladder
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
+from drive.studies import cache as study_cache
 from drive.studies import study
 
 Progress = Callable[[str], None]
@@ -402,7 +403,7 @@ def plan(spec: Spec) -> list[WhatifPoint]:
 def study_runner(
     *,
     jobs: int | None = None,
-    cache_dir: Any = study.DEFAULT_CACHE,
+    cache_dir: Any = study_cache.DEFAULT_CACHE,
     progress: Progress | None = None,
     quality_factor: float | None = None,
 ) -> PointRunner:
@@ -611,7 +612,7 @@ def run(
     runner: PointRunner | None = None,
     progress: Progress | None = None,
     jobs: int | None = None,
-    cache_dir: Any = study.DEFAULT_CACHE,
+    cache_dir: Any = study_cache.DEFAULT_CACHE,
 ) -> WhatifStudy:
     """Run the study: the sweep's points, then the spot check.
 
@@ -626,7 +627,7 @@ def run(
     jobs : int, optional
         Worker processes of the default runner (default: the cores).
     cache_dir : path or None
-        The default runner's result cache (default :func:`drive.studies.study.default_cache_dir`;
+        The default runner's result cache (default :func:`drive.studies.cache.default_cache_dir`;
         None: no cache).
     """
 

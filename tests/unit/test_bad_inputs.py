@@ -34,7 +34,7 @@ from drive.golden import gold as gold_files
 from drive.levels import tables as char_tables
 from drive.scene import model as scene
 from drive.scene import paths as scenepath
-from drive.studies import study
+from drive.studies import cache as study_cache
 
 BUILTIN = Path(scene.__file__).parents[1] / "scenes" / "paper-demo.toml"
 BASE: dict[str, Any] = tomllib.loads(BUILTIN.read_text())
@@ -928,17 +928,19 @@ def test_cache_entries_are_checked(
     ],
 )
 def test_a_study_cache_entry_that_fails_its_check_is_a_miss(text: str, tmp_path: Path) -> None:
-    cache = study.Cache(tmp_path)
+    cache = study_cache.Cache(tmp_path)
     path = cache.path("k" * 8)
     path.parent.mkdir(parents=True)
-    path.write_text(text.replace("FORMAT", str(study.CACHE_FORMAT)).replace('"k"', '"kkkkkkkk"'))
+    path.write_text(
+        text.replace("FORMAT", str(study_cache.CACHE_FORMAT)).replace('"k"', '"kkkkkkkk"')
+    )
     assert cache.get("k" * 8) is None
 
 
 def test_a_study_cache_entry_that_is_a_folder_is_a_miss_and_not_overwritten(
     tmp_path: Path,
 ) -> None:
-    cache = study.Cache(tmp_path)
+    cache = study_cache.Cache(tmp_path)
     path = cache.path("k" * 8)
     path.mkdir(parents=True)
     assert cache.get("k" * 8) is None

@@ -20,6 +20,7 @@ from drive.cli import main
 from drive.report import study as study_report
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
+from drive.studies import cache as study_cache
 from drive.studies import row as row_mod
 from drive.studies import study
 from drive.studies import sweep as sweepspec
@@ -89,10 +90,10 @@ def _fresh() -> None:
 # cache keys ---------------------------------------------------------------------------
 def test_the_key_changes_with_every_field_and_not_with_the_label() -> None:
     q = 5.0
-    key = study.point_key(study.resolve(BASE), q)
-    assert study.point_key(study.resolve(BASE), q) == key
+    key = study_cache.point_key(study.resolve(BASE), q)
+    assert study_cache.point_key(study.resolve(BASE), q) == key
     renamed = dataclasses.replace(BASE, name="other", description="words")
-    assert study.point_key(study.resolve(renamed), q) == key
+    assert study_cache.point_key(study.resolve(renamed), q) == key
     for path, value in [
         ("load.capacitance_F", 1.7e-9),
         ("channels.1.active", True),
@@ -102,19 +103,19 @@ def test_the_key_changes_with_every_field_and_not_with_the_label() -> None:
         ("fidelity", "averaged"),
     ]:
         changed = scenepath.with_changes(BASE, {path: value})
-        assert study.point_key(study.resolve(changed), q) != key, path
-    assert study.point_key(study.resolve(BASE), 5.5) != key
+        assert study_cache.point_key(study.resolve(changed), q) != key, path
+    assert study_cache.point_key(study.resolve(BASE), 5.5) != key
 
 
 def test_the_key_follows_the_device_models_and_the_code(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
-    key = study.point_key(BASE, 5.0)
+    key = study_cache.point_key(BASE, 5.0)
     monkeypatch.setattr(provenance, "model_digest", lambda: "another model")
-    assert study.point_key(BASE, 5.0) != key
+    assert study_cache.point_key(BASE, 5.0) != key
     monkeypatch.undo()
     monkeypatch.setattr(provenance, "code_digest", lambda: "another version")
-    assert study.point_key(BASE, 5.0) != key
+    assert study_cache.point_key(BASE, 5.0) != key
     # the digest reads the files' content
     (tmp_path / "a.lib").write_text(".model x d is=1e-14\n")
     first = provenance.tree_digest(tmp_path, ["*"])
@@ -126,7 +127,9 @@ def test_auto_is_resolved_before_the_key() -> None:
     auto = dataclasses.replace(BASE, fidelity="auto")
     resolved = study.resolve(auto)
     assert resolved.fidelity != "auto"
-    assert study.point_key(resolved, 5.0) == study.point_key(study.resolve(resolved), 5.0)
+    assert study_cache.point_key(resolved, 5.0) == study_cache.point_key(
+        study.resolve(resolved), 5.0
+    )
 
 
 # hits, errors, resume -------------------------------------------------------------------
