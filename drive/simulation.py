@@ -23,6 +23,7 @@ import numpy as np
 from drive import parts
 from drive.analysis import guards, stroke
 from drive.analysis import metrics as analysis
+from drive.analysis import verdict as verdict_mod
 from drive.analysis.metrics import CycleMetrics, StressCheck, Waveforms
 from drive.analysis.result import Attempt, ChannelResult, Result
 from drive.circuit import deck as circuit
@@ -209,6 +210,8 @@ class Simulation:
             result = self._run_ngspice()
         result.fidelity_reason = choice.reason
         result.flags = guards.flags_of(result)
+        for ch in result.channels:
+            ch.verdict = verdict_mod.judge(result, ch)
         for flag in result.flags:
             self.progress(f"WARNING ({flag.check}): {flag.message}")
         result.wall_s = time.perf_counter() - start

@@ -22,13 +22,10 @@ not stop the run: the figures are kept, marked. The checks:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from drive.analysis.result import Result
+from drive.analysis.result import Flag, Result
 
 ENERGY_MARGIN = 0.02
 """Allowed excess of the DEA's energy gain over the energy drawn [1]: the issue's 2 % energy
@@ -46,17 +43,6 @@ RINGING_STEP_REL = 1e-4
 NEGATIVE_REL = 5e-3
 """V_C below −0.5 % of the target is a negative DEA charge [1] (−1.1 V at 220 V; a few mV
 below 0 V are the discharge switch's and the solver's tolerance)."""
-
-
-@dataclass(frozen=True)
-class Flag:
-    """One failed sanity check."""
-
-    check: str
-    message: str
-
-    def as_dict(self) -> dict[str, str]:
-        return {"check": self.check, "message": self.message}
 
 
 def longest_alternation(values: np.ndarray, min_step: float) -> int:

@@ -10,14 +10,50 @@ from typing import Any
 
 import numpy as np
 
-from drive.analysis import guards
-from drive.analysis import verdict as verdict_mod
 from drive.analysis.metrics import Audit, CycleMetrics, StressCheck, Waveforms
 from drive.dea import dynamics
 from drive.engine import ngspice as engine
 from drive.engine import recovery
 from drive.provenance import __version__
 from drive.scene.model import Scene
+
+
+@dataclass(frozen=True)
+class Flag:
+    """One failed sanity check."""
+
+    check: str
+    message: str
+
+    def as_dict(self) -> dict[str, str]:
+        return {"check": self.check, "message": self.message}
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The answer of one channel."""
+
+    answer: str
+    """``yes``, ``yes, out of rating``, ``partly`` or ``no``."""
+    sentence: str
+    """One sentence: the answer, what limits it, the change that would lift it."""
+    limited_by: list[str] = field(default_factory=list)
+    """Words of :data:`drive.analysis.verdict.LIMITS`; empty when the swing is full within every rating."""
+    conditions: list[str] = field(default_factory=list)
+    """What the answer depends on, each a sentence."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON form."""
+        return {
+            "answer": self.answer,
+            "verdict": self.sentence,
+            "limited_by": list(self.limited_by),
+            "conditions": list(self.conditions),
+        }
+
+    def lines(self) -> list[str]:
+        """Text lines: the sentence, then each condition."""
+        return [self.sentence, *(f"  condition: {c}" for c in self.conditions)]
 
 
 @dataclass(frozen=True)
@@ -60,6 +96,9 @@ class ChannelResult:
     audit: Audit | None = None
     warm: bool = False
     """True when the run started from a warm state, not from rest."""
+    verdict: Verdict | None = None
+    """The answer in words (:func:`drive.analysis.verdict.judge`; set by
+    :class:`drive.simulation.Simulation`)."""
 
     @property
     def final(self) -> CycleMetrics:
@@ -154,12 +193,13 @@ class Result:
     quality_factor: float = dynamics.QUALITY_FACTOR
     fidelity_reason: str = ""
     """Why this fidelity level ran (``--fidelity auto`` says what it weighed)."""
-    flags: list[guards.Flag] = field(default_factory=list)
+    flags: list[Flag] = field(default_factory=list)
     """The sanity checks the result failed (:mod:`drive.analysis.guards`); empty when all passed."""
 
-    def verdict(self, ch: ChannelResult) -> verdict_mod.Verdict:
-        """The answer for channel ``ch`` in words (:func:`drive.analysis.verdict.judge`)."""
-        return verdict_mod.judge(self, ch)
+    def verdict(self, ch: ChannelResult) -> Verdict | None:
+        """The answer for channel ``ch`` in words: ``ch.verdict``, which
+        :class:`drive.simulation.Simulation` sets (:func:`drive.analysis.verdict.judge`)."""
+        return ch.verdict
 
     @property
     def recovered(self) -> bool:
@@ -216,7 +256,8 @@ class Result:
                 "vbus_min_V": self.vbus_min_V,
                 "vbus_max_V": self.vbus_max_V,
                 "channels": [
-                    {**ch.as_dict(), **self.verdict(ch).as_dict()} for ch in self.channels
+                    {**ch.as_dict(), **(ch.verdict.as_dict() if ch.verdict else {})}
+                    for ch in self.channels
                 ],
                 "runs": [
                     {

@@ -22,21 +22,18 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from drive import parts
 from drive.analysis.metrics import StressCheck
+from drive.analysis.result import Result
 from drive.circuit import deck as circuit
 from drive.dea import statics
 from drive.dea.params import PAPER
 from drive.errors import DriveError
 from drive.numeric import trapezoid
-
-if TYPE_CHECKING:
-    from drive.analysis.result import Result
-    from drive.scene.model import Scene
+from drive.scene.model import Scene
 
 
 @dataclass(frozen=True)

@@ -30,15 +30,10 @@ answer is within the spread of Q2's threshold.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
-
 from drive import parts
 from drive.analysis import validity
+from drive.analysis.result import ChannelResult, Result, Verdict
 from drive.circuit import board
-
-if TYPE_CHECKING:
-    from drive.analysis.result import ChannelResult, Result
 
 LIMITS: tuple[str, ...] = ("charge", "discharge", "cell", "ratings")
 """The words of ``limited_by`` (see the module's docstring)."""
@@ -75,33 +70,6 @@ C·ΔV/t = 1.79 nF × 209 V / 5.8 ms ≈ 65 µA on average, and on the model's s
 
 CELL_RANGE_V = (3.0, 4.2)
 """The LiPo cell's state of charge, empty to full [V] (generic LiPo chemistry, estimate)."""
-
-
-@dataclass(frozen=True)
-class Verdict:
-    """The answer of one channel."""
-
-    answer: str
-    """``yes``, ``yes, out of rating``, ``partly`` or ``no``."""
-    sentence: str
-    """One sentence: the answer, what limits it, the change that would lift it."""
-    limited_by: list[str] = field(default_factory=list)
-    """Words of :data:`LIMITS`; empty when the swing is full within every rating."""
-    conditions: list[str] = field(default_factory=list)
-    """What the answer depends on, each a sentence."""
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON form."""
-        return {
-            "answer": self.answer,
-            "verdict": self.sentence,
-            "limited_by": list(self.limited_by),
-            "conditions": list(self.conditions),
-        }
-
-    def lines(self) -> list[str]:
-        """Text lines: the sentence, then each condition."""
-        return [self.sentence, *(f"  condition: {c}" for c in self.conditions)]
 
 
 def q2_gate_V(result: Result) -> float:

@@ -13,9 +13,10 @@ import numpy as np
 
 from drive import deckguard
 from drive import io as dio
+from drive.analysis import verdict as verdict_mod
 
 if TYPE_CHECKING:
-    from drive.analysis.result import Result
+    from drive.analysis.result import ChannelResult, Result
 
 WAVEFORM_RATE_HZ = 200e3
 """Sample rate of the resampled waveforms kept in ``waveforms.npz`` [Hz]: enough
@@ -28,6 +29,11 @@ def _fmt(
     return none if value is None else format(value * scale, spec)
 
 
+def _verdict(result: Result, ch: ChannelResult) -> verdict_mod.Verdict:
+    """The channel's verdict: the one its run set, or judged now (a result made by hand)."""
+    return ch.verdict if ch.verdict is not None else verdict_mod.judge(result, ch)
+
+
 def channel_lines(result: Result) -> list[str]:
     """The per-channel figures as text lines (shared by the CLI and summary.md)."""
     target = result.scene.target_voltage_V
@@ -35,7 +41,7 @@ def channel_lines(result: Result) -> list[str]:
     for ch in result.channels:
         f = ch.final
         lines.append(f"channel {ch.channel_id}:")
-        lines += [f"  {line}" for line in result.verdict(ch).lines()]
+        lines += [f"  {line}" for line in _verdict(result, ch).lines()]
         lines.append(
             f"  V_C peak            {f.v_c_peak_V:8.2f} V   (target {target:g} V, inside the "
             f"{result.scene.load.resistance_ohm / 1e6:g} Mohm)"
@@ -124,7 +130,7 @@ def summary_markdown(result: Result) -> str:
     scene = result.scene
     lines = [f"# drive-sim report: {scene.name}", "", "## Verdict", ""]
     for ch in result.channels:
-        v = result.verdict(ch)
+        v = _verdict(result, ch)
         limits = ", ".join(v.limited_by) or "nothing"
         lines.append(
             f"- **channel {ch.channel_id}** ({v.answer}; limited by {limits}): {v.sentence}"

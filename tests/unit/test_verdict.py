@@ -137,7 +137,7 @@ def test_limits_are_from_the_documented_set_and_json_carries_them() -> None:
 
     result, ch = outcome()
     lines = report.channel_lines(result)
-    assert lines[1] == "  " + result.verdict(ch).sentence
+    assert lines[1] == "  " + verdict.judge(result, ch).sentence
     assert lines[2].startswith("    condition: ")
 
 
