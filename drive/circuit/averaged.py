@@ -11,10 +11,10 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from PySpice.Spice.Netlist import Circuit
+from PySpice.Spice.Netlist import Circuit, SubCircuit
 
-from drive import deckguard, parts
-from drive.circuit import deck
+from drive import deckguard
+from drive.circuit import deck, netlist
 from drive.scene.model import Channel, Scene
 
 REGULATION_BAND_V = 0.01
@@ -101,29 +101,17 @@ def _pwl(arg: str, x: tuple[float, ...], y: tuple[float, ...], flat: bool = True
     return f"pwl({arg}, {pairs})"
 
 
-def _wrapped(head: str, expression: str, width: int = 100) -> list[str]:
-    """A long element line broken at commas into ``+`` continuation lines."""
-    words = expression.split(", ")
-    lines = [head]
-    for w in words:
-        piece = w + ", "
-        if len(lines[-1]) + len(piece) > width:
-            lines.append("+ ")
-        lines[-1] += piece
-    lines[-1] = lines[-1][:-2]
-    return lines
-
-
 def _step(argument: str) -> str:
     """A smooth step from 0 to 1 as ``argument`` [V] rises through 0, of width
     :data:`REGULATION_BAND_V`."""
     return f"0.5 * (1 + tanh(({argument}) / {REGULATION_BAND_V:g}))"
 
 
-def subcircuit_lines(scene: Scene, channel: Channel, tab: Tables) -> list[str]:
+def subcircuit(scene: Scene, channel: Channel, tab: Tables) -> SubCircuit:
     """The ``averaged_channelK`` subcircuit of one channel (its tables written in).
 
-    Pins: vbus gnd vdd chg dis out vc, as ``flyback_channel`` without the PWM carrier."""
+    Pins: vbus gnd vdd chg dis out vc, as ``flyback_channel`` without the PWM carrier. The
+    comment block at its head says what each source is."""
     k = channel.id
     p = deck.channel_parameters(scene)
     rpin = p["rout"] + p["rgser"] + p["rgpd"]
@@ -157,48 +145,55 @@ def subcircuit_lines(scene: Scene, channel: Channel, tab: Tables) -> list[str]:
         )
     else:
         duty = "V(chg, gnd)"
-    lines = [
-        f".subckt {DECK_SUBCKT}{k} vbus gnd vdd chg dis out vc",
-        f"* channel {k} at the averaged level: {f:g} Hz PWM, {channel.charge.on_time_s:g} s on,",
-        (
-            f"* mean output held at {tab.charge_level_V:.4f} V while V_C is below the hold "
-            f"level {tab.hold_level_V:.4f} V (+-{tab.dither_V:.3f} V),"
-        ),
-        f"* output capacitance {tab.c_out_F:.4g} F, tables at the rail {tab.rail_ref_V:.4f} V",
-        "* duty: fraction of PWM slots that fire (charge window x regulation)",
-        f"Bd d gnd V = {duty}",
-        "* follow-pulse share of the fired slots, smoothed max(0, 2d - 1)",
-        f"Bs s gnd V = {follow_share}",
-        "* charge per fired slot [nC] at the mean output and the rail: into the output",
-        "* (qi isolated, qf following a fired slot) and drawn from the rail (ri, rf)",
-    ]
+    sub = SubCircuit(f"{DECK_SUBCKT}{k}", "vbus", "gnd", "vdd", "chg", "dis", "out", "vc")
+    sub.raw_spice = "\n".join(
+        [
+            f"* channel {k} at the averaged level: {f:g} Hz PWM, {channel.charge.on_time_s:g} s on,",
+            (
+                f"* mean output held at {tab.charge_level_V:.4f} V while V_C is below the hold "
+                f"level {tab.hold_level_V:.4f} V (+-{tab.dither_V:.3f} V),"
+            ),
+            f"* output capacitance {tab.c_out_F:.4g} F, tables at the rail {tab.rail_ref_V:.4f} V",
+            "* Bd: duty, the fraction of PWM slots that fire (charge window x regulation)",
+            "* Bs: follow-pulse share of the fired slots, smoothed max(0, 2d - 1)",
+            "* Bqi, Bqf, Bri, Brf: charge per fired slot [nC] at the mean output and the rail:",
+            "*   into the output (qi isolated, qf following a fired slot), drawn from the rail (ri, rf)",
+            "* Bout: into the output, charge per slot x PWM frequency",
+            "* Vip, Bdraw: out of the rail through the primary sense, drawn charge per slot x PWM frequency",
+            "* Bpins: MCU pins into the gate resistors (Q1: the on-time fraction of the fired slots)",
+            "* Cout, Bq2, XDEA: the output node (C1 and parasitics), Q2 (at the discharge gate",
+            "*   drive, and off) and D1's reverse current, the DEA",
+        ]
+    )
+    sub.B("d", "d", "gnd", v=duty)
+    sub.B("s", "s", "gnd", v=follow_share)
     for node, expression in per_slot.items():
-        lines += _wrapped(f"B{node} {node} gnd V = ", expression)
-    lines += [
-        "* into the output: charge per slot x PWM frequency",
-        f"Bout gnd out I = {f * 1e-9:.9g} * (V(d) * V(qi) + V(s) * (V(qf) - V(qi)))",
-        "* out of the rail through the primary sense: drawn charge per slot x PWM frequency",
-        "Vip vbus p1 0",
-        f"Bdraw p1 gnd I = {f * 1e-9:.9g} * (V(d) * V(ri) + V(s) * (V(rf) - V(ri)))",
-    ]
+        sub.B(node, node, "gnd", v=netlist.continued(f"B{node} {node} gnd v=", expression))
+    sub.B("out", "gnd", "out", i=f"{f * 1e-9:.9g} * (V(d) * V(qi) + V(s) * (V(qf) - V(qi)))")
+    sub.V("ip", "vbus", "p1", 0)
+    sub.B("draw", "p1", "gnd", i=f"{f * 1e-9:.9g} * (V(d) * V(ri) + V(s) * (V(rf) - V(ri)))")
     duty_on = channel.charge.on_time_s * f
-    lines += [
-        "* MCU pins into the gate resistors (Q1: the on-time fraction of the fired slots)",
-        f"Bpins vdd gnd I = V(vdd, gnd) / {rpin:.9g} * ({duty_on:.9g} * V(d) + V(dis, gnd))",
-        "* output node: C1 and parasitics, Q2 (at the discharge gate drive, and off) and D1 reverse",
-        f"Cout out gnd {tab.c_out_F:.9g}",
-    ]
-    lines += _wrapped(
-        "Bq2 out gnd I = ",
+    sub.B(
+        "pins", "vdd", "gnd", i=f"V(vdd, gnd) / {rpin:.9g} * ({duty_on:.9g} * V(d) + V(dis, gnd))"
+    )
+    sub.C("out", "out", "gnd", f"{tab.c_out_F:.9g}")
+    q2 = (
         f"V(dis, gnd) * {_pwl(out, tab.vds_V, tab.i_q2_on_A, flat=False)} + "
         f"(1 - V(dis, gnd)) * {_pwl(out, tab.vds_V, tab.i_q2_off_A, flat=False)} + "
-        f"{_pwl(out, tab.vds_V, tab.i_d1_A, flat=False)}",
+        f"{_pwl(out, tab.vds_V, tab.i_d1_A, flat=False)}"
     )
-    lines += [
-        f"XDEA out vc gnd dea_load r={p['r_dea']:.9g} c={p['c_dea']:.9g} rleak={p['rleak']:.9g}",
-        f".ends {DECK_SUBCKT}{k}",
-    ]
-    return lines
+    sub.B("q2", "out", "gnd", i=netlist.continued("Bq2 out gnd i=", q2))
+    sub.X(
+        "DEA",
+        "dea_load",
+        "out",
+        "vc",
+        "gnd",
+        r=f"{p['r_dea']:.9g}",
+        c=f"{p['c_dea']:.9g}",
+        rleak=f"{p['rleak']:.9g}",
+    )
+    return sub
 
 
 def saved_vectors(scene: Scene) -> list[str]:
@@ -210,19 +205,20 @@ def saved_vectors(scene: Scene) -> list[str]:
     return vectors
 
 
-def analysis_lines(scene: Scene, cycles: int, preset: deck.AccuracyPreset) -> list[str]:
-    """The ``.options``, ``.save`` and ``.tran`` lines of an averaged deck."""
+def control(
+    scene: Scene,
+    cycles: int,
+    preset: deck.AccuracyPreset,
+    initial_V: dict[str, float] | None = None,
+) -> netlist.Control:
+    """The control cards of an averaged deck: the step capped at a fraction of the actuation
+    period; of ``initial_V`` only the top-level nodes (this level has no sense node)."""
     tstop = deck.stop_time(scene, cycles)
     tstep = scene.period_s * preset.print_step_per_period
     tmax = scene.period_s * (preset.max_step_per_period or preset.print_step_per_period)
-    return [
-        (
-            f".options reltol={preset.reltol:g} abstol={preset.abstol_A:g} "
-            f"vntol={preset.vntol_V:g} method={preset.method} acct"
-        ),
-        ".save " + " ".join(saved_vectors(scene)),
-        f".tran {min(tstep, tmax):.6g} {tstop:.9g} 0 {tmax:.6g}",
-    ]
+    ic = {n: v for n, v in (initial_V or {}).items() if "." not in n}
+    tran = netlist.Tran(min(tstep, tmax), tstop, tmax)
+    return netlist.Control(tran, deck.options_of(preset), ("acct",), saved_vectors(scene), ic)
 
 
 def build_deck(
@@ -242,34 +238,20 @@ def build_deck(
     preset = preset or deck.AVERAGED_PRESETS[scene.preset]
     c = Circuit(f"drive-sim {deckguard.comment_text(scene.name)} (averaged)")
     deck.add_supply(c, scene)
-    subckts: list[str] = []
     for ch in scene.active_channels:
         k = ch.id
-        subckts += subcircuit_lines(scene, ch, tables[k])
+        c.subcircuit(subcircuit(scene, ch, tables[k]))
         deck.add_timing(c, scene, ch)
         nets = ("vbus", c.gnd, "vdd", f"chg{k}", f"dis{k}", f"out{k}", f"vc{k}")
         c.X(str(k), f"{DECK_SUBCKT}{k}", *nets)
-    body = str(c).splitlines()
-    title, elements = body[0], body[1:]
-    libs = []
-    for key in ("cell", "mcu", "dea"):
-        name = deck.LIBRARIES[key]
-        libs.append(
-            f"* ---- {name} (inlined from spice/) ----\n{(parts.SPICE_DIR / name).read_text()}"
-        )
-    header = [
-        title,
+    comments = [
         deckguard.comment_line(f"scene {scene.name}: {scene.description}"),
         deckguard.comment_line(
             f"{cycles} cycles at {scene.actuation_frequency_Hz:g} Hz, averaged level, "
             f"preset {preset.name}"
         ),
-        "* generated by drive-sim; runs as it is in: ngspice -b -r out.raw deck.cir",
+        deck.RUNS_AS_IT_IS,
     ]
-    lines = header + libs + subckts + elements + analysis_lines(scene, cycles, preset)
-    if initial_V:
-        keep = {n: v for n, v in initial_V.items() if "." not in n}
-        if keep:
-            lines.append(".ic " + " ".join(f"v({n})={v:.9g}" for n, v in keep.items()))
-    lines.append(".end")
-    return "\n".join(lines) + "\n"
+    libraries = netlist.library_block(deck.LIBRARIES[key] for key in ("cell", "mcu", "dea"))
+    cards = control(scene, cycles, preset, initial_V)
+    return netlist.render(c, cards, comments=comments, libraries=libraries)

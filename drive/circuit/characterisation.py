@@ -9,8 +9,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from drive import parts
-from drive.circuit import board
+from PySpice.Spice.Netlist import Circuit
+
+from drive.circuit import board, netlist
 from drive.circuit import deck as circuit
 from drive.scene.model import Channel, Scene
 
@@ -94,13 +95,6 @@ def rail_voltages(scene: Scene) -> tuple[float, float, float]:
     return (top - span, top - 0.5 * span, top)
 
 
-def inlined_libraries(*keys: str) -> str:
-    return "\n".join(
-        f"* ---- {circuit.LIBRARIES[k]} ----\n{(parts.SPICE_DIR / circuit.LIBRARIES[k]).read_text()}"
-        for k in keys
-    )
-
-
 def output_grid(scene: Scene) -> tuple[float, int]:
     top = GRID_TOP_FRACTION * scene.target_voltage_V
     return top / (GRID_POINTS - 1), GRID_POINTS
@@ -140,27 +134,26 @@ def pulse_deck(
     params = board.channel_params(scene)
     keep: tuple[str, ...] = ("rout", "rgser", "rgpd", "r_dea", "c_dea", "rleak", "q1_vto")
     keep += ("q2_vto", "q2_ksub", "lp", "llk", "cw", "c1", "rp", "rs")
-    plist = " ".join(f"{k}={params[k]:.9g}" for k in keep)
-    lines = [
-        # no scene or channel name: scenes with the same parts and drive share the entry
-        "* drive-sim reduced model: pulse characterisation of one flyback channel",
-        inlined_libraries("q1", "q2", "t1", "d1", "mcu", "dea", "channel"),
-        "Vone one 0 1",
-        "Vzero zero 0 0",
-    ]
+    channel_params = {k: f"{params[k]:.9g}" for k in keep}
+    # no scene or channel name: scenes with the same parts and drive share the entry
+    c = Circuit("drive-sim reduced model: pulse characterisation of one flyback channel")
+    c.V("one", "one", c.gnd, 1)
+    c.V("zero", "zero", c.gnd, 0)
     for r, v in enumerate(rails):
-        lines.append(f"Vbus{r} vbus{r} 0 {v:.9g}")
-        lines.append(f"Vdd{r} vdd{r} 0 {board.gate_supply_V(scene, v):.9g}")
+        c.V(f"bus{r}", f"vbus{r}", c.gnd, f"{v:.9g}")
+        c.V(f"dd{r}", f"vdd{r}", c.gnd, f"{board.gate_supply_V(scene, v):.9g}")
     fractions = (*ON_TIME_FRACTIONS, 1.0)
     for f in fractions:
         width = max(f * ch.on_time_s - edge, edge)
         tag = f"{round(f * 1000)}"
-        lines.append(
-            f"Vpw1_{tag} pw1_{tag} 0 PULSE(0 1 {offset:.9g} {edge:g} {edge:g} {width:.9g} "
-            f"{period:.9g} 1)"
+        c.V(
+            f"pw1_{tag}",
+            f"pw1_{tag}",
+            c.gnd,
+            netlist.pulse(0, 1, offset, edge, edge, width, period, 1),
         )
     width = max(ch.on_time_s - edge, edge)
-    lines.append(f"Vpw2 pw2 0 PULSE(0 1 {offset:.9g} {edge:g} {edge:g} {width:.9g} {period:.9g} 2)")
+    c.V("pw2", "pw2", c.gnd, netlist.pulse(0, 1, offset, edge, edge, width, period, 2))
     instances: list[PulseInstance] = []
     for k in range(n):
         v0 = k * step
@@ -172,30 +165,23 @@ def pulse_deck(
             instances.append(PulseInstance(f"f{tag}_{k}", v0, f"pw1_{tag}", 1, 1, f))
     instances = instances[part::parts]
     saves = []
-    ics = []
+    ic = {}
     for inst in instances:
         i = inst.name
-        lines.append(
-            f"X{i} vbus{inst.rail} 0 vdd{inst.rail} {inst.pwm} one zero o{i} c{i} "
-            f"flyback_channel regulate=0 {plist}"
-        )
-        ics.append(f"v(o{i})={inst.v0_V:.9g} v(c{i})={inst.v0_V:.9g}")
+        nets = (f"vbus{inst.rail}", c.gnd, f"vdd{inst.rail}", inst.pwm, "one", "zero")
+        c.X(i, "flyback_channel", *nets, f"o{i}", f"c{i}", regulate=0, **channel_params)
+        ic[f"o{i}"] = ic[f"c{i}"] = inst.v0_V
         saves += [f"v(o{i})", f"i(v.x{i}.vid)", f"i(v.x{i}.vip)", f"v(x{i}.s2)"]
     preset = CHAR_PRESET
     assert preset.max_step_per_pwm is not None
     tmax = period * preset.max_step_per_pwm
     stop = 2 * period + offset
-    lines += [
-        (
-            f".options reltol={preset.reltol:g} abstol={preset.abstol_A:g} "
-            f"vntol={preset.vntol_V:g} method={preset.method}"
-        ),
-        ".save " + " ".join(saves),
-        f".tran {tmax:.6g} {stop:.9g} 0 {tmax:.6g}",
-        ".ic " + " ".join(ics),
-        ".end",
-    ]
-    return "\n".join(lines) + "\n", instances, stop
+    options = {k: v for k, v in circuit.options_of(preset).items()}
+    cards = netlist.Control(netlist.Tran(tmax, stop, tmax), options, save=saves, ic=ic)
+    libraries = netlist.library_block(
+        circuit.LIBRARIES[k] for k in ("q1", "q2", "t1", "d1", "mcu", "dea", "channel")
+    )
+    return netlist.render(c, cards, libraries=libraries), instances, stop
 
 
 def dc_deck(scene: Scene) -> tuple[str, float]:
@@ -203,26 +189,23 @@ def dc_deck(scene: Scene) -> tuple[str, float]:
     reverse leakage, one instance per drain voltage."""
     p = board.channel_params(scene)
     vdd = board.gate_supply_V(scene, board.rail_idle_V(scene, discharging=True))
-    lines = [
-        "* drive-sim reduced model: Q2 and D1 DC characterisation",
-        inlined_libraries("q2", "d1", "mcu"),
-        f"Vdd vdd 0 {vdd:.9g}",
-        "Vhi hi 0 1",
-        "Vlo lo 0 0",
-    ]
+    c = Circuit("drive-sim reduced model: Q2 and D1 DC characterisation")
+    c.V("dd", "vdd", c.gnd, f"{vdd:.9g}")
+    c.V("hi", "hi", c.gnd, 1)
+    c.V("lo", "lo", c.gnd, 0)
     for j, v in enumerate(Q2_VDS_GRID_V):
         for state, logic in (("on", "hi"), ("off", "lo")):
             i = f"{state}{j}"
-            lines += [
-                f"Vq{i} q{i} 0 {v:.9g}",
-                f"Xpin{i} {logic} vdd pin{i} 0 lpc1102_pin rout={p['rout']:.9g}",
-                f"Rgs{i} pin{i} g{i} {p['rgser']:.9g}",
-                f"Rgp{i} g{i} 0 {p['rgpd']:.9g}",
-                f"XQ{i} q{i} g{i} 0 bss127s vto={p['q2_vto']:.9g} ksub={p['q2_ksub']:.9g}",
-            ]
-        lines += [f"Vd{j} d{j} 0 {v:.9g}", f"XD{j} 0 d{j} cmsd2004s"]
+            c.V(f"q{i}", f"q{i}", c.gnd, f"{v:.9g}")
+            c.X(f"pin{i}", "lpc1102_pin", logic, "vdd", f"pin{i}", c.gnd, rout=f"{p['rout']:.9g}")
+            c.R(f"gs{i}", f"pin{i}", f"g{i}", f"{p['rgser']:.9g}")
+            c.R(f"gp{i}", f"g{i}", c.gnd, f"{p['rgpd']:.9g}")
+            q2 = {"vto": f"{p['q2_vto']:.9g}", "ksub": f"{p['q2_ksub']:.9g}"}
+            c.X(f"Q{i}", "bss127s", f"q{i}", f"g{i}", c.gnd, **q2)
+        c.V(f"d{j}", f"d{j}", c.gnd, f"{v:.9g}")
+        c.X(f"D{j}", "cmsd2004s", c.gnd, f"d{j}")
     saves = ["v(gon0)"]
     for j in range(len(Q2_VDS_GRID_V)):
         saves += [f"i(vqon{j})", f"i(vqoff{j})", f"i(vd{j})"]
-    lines += [".save " + " ".join(saves), ".op", ".end"]
-    return "\n".join(lines) + "\n", vdd
+    libraries = netlist.library_block(circuit.LIBRARIES[k] for k in ("q2", "d1", "mcu"))
+    return netlist.render(c, netlist.Control("op", save=saves), libraries=libraries), vdd

@@ -32,11 +32,11 @@ def test_the_deck_has_the_averaged_sources_and_no_switching_parts() -> None:
     sc = demo()
     deck = averaged.build_deck(sc, 1, initial_V={"vc1": 191.0, "out1": 187.6, "x1.sn": 187.6})
     assert deck.rstrip().endswith(".end") and ".include" not in deck
-    for element in ("Bd ", "Bs ", "Bqi ", "Bqf ", "Bri ", "Brf ", "Bout gnd out I", "Bq2 "):
+    for element in ("Bd ", "Bs ", "Bqi ", "Bqf ", "Bri ", "Brf ", "Bout gnd out i=", "Bq2 "):
         assert f"\n{element}" in deck, element
     assert ".subckt averaged_channel1 vbus gnd vdd chg dis out vc" in deck
     assert "\nX1 vbus 0 vdd chg1 dis1 out1 vc1 averaged_channel1" in deck
-    assert "\nVip vbus p1 0\nBdraw p1 gnd I = " in deck  # the rail draw through the sense
+    assert "\nVip vbus p1 0\nBdraw p1 gnd i=" in deck  # the rail draw through the sense
     # the cell, its capacitor and the MCU supply as at the other ngspice levels
     for element in ("XB cellp 0 lp311013", "Vcs cellp vbus", "Cbus vbus", "Xsup vbus vdd 0"):
         assert f"\n{element}" in deck, element
@@ -142,10 +142,10 @@ def test_slot_charge_mixes_isolated_and_follow_pulses() -> None:
     assert averaged.slot_charge_C(0.75, iso, fol) == pytest.approx(0.75 * iso + 0.5 * 0.3e-9)
     # and the deck's source is the same mix, smoothed at d = 1/2
     deck = averaged.build_deck(demo(), 1)
-    assert "Bs s gnd V = 0.5 * ((2 * V(d) - 1) + sqrt((2 * V(d) - 1) ^ 2 + 0.0004)) - " in deck
-    source = "Bout gnd out I = 0.00025 * (V(d) * V(qi) + V(s) * (V(qf) - V(qi)))"
+    assert "Bs s gnd v=0.5 * ((2 * V(d) - 1) + sqrt((2 * V(d) - 1) ^ 2 + 0.0004)) - " in deck
+    source = "Bout gnd out i=0.00025 * (V(d) * V(qi) + V(s) * (V(qf) - V(qi)))"
     assert f"\n{source}\n" in deck
-    assert "\nBqi qi gnd V = pwl(V(out, gnd), " in deck  # [nC] per slot, in the mean output
+    assert "\nBqi qi gnd v=pwl(V(out, gnd), " in deck  # [nC] per slot, in the mean output
 
 
 def test_burst_channels_fire_every_slot_of_their_window() -> None:
@@ -161,8 +161,8 @@ def test_burst_channels_fire_every_slot_of_their_window() -> None:
         ),
     )
     deck = averaged.build_deck(burst, 1)
-    assert "Bd d gnd V = V(chg, gnd)\n" in deck
-    assert "tanh" not in deck.split("Bd d gnd V = ")[1].splitlines()[0]
+    assert "Bd d gnd v=V(chg, gnd)\n" in deck
+    assert "tanh" not in deck.split("Bd d gnd v=")[1].splitlines()[0]
 
 
 def test_bad_input_is_refused() -> None:

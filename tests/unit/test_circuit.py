@@ -46,18 +46,18 @@ def test_timing_of_phase_offsets() -> None:
 
 def test_reference_preset_caps_the_step_from_the_pwm_period() -> None:
     demo = scene.resolve("paper-demo")
-    lines = circuit.analysis_lines(demo, 1, circuit.PRESETS["reference"])
+    lines = circuit.control(demo, 1, circuit.PRESETS["reference"]).lines()
     tran = lines[-1].split()
     assert float(tran[-1]) == pytest.approx(4e-6 / 800)
     assert "method=trap" in lines[0] and "xmu=0.5" in lines[0] and "reltol=5e-05" in lines[0]
-    halved = circuit.analysis_lines(demo, 1, circuit.PRESETS["reference"].halved())
+    halved = circuit.control(demo, 1, circuit.PRESETS["reference"].halved()).lines()
     assert float(halved[-1].split()[-1]) == pytest.approx(4e-6 / 1600)
     assert "reltol=2.5e-05" in halved[0] and "method=trap" in halved[0]
 
 
 def test_accurate_preset_is_the_damped_trapezoidal_rule_without_a_step_cap() -> None:
     demo = scene.resolve("paper-demo")
-    lines = circuit.analysis_lines(demo, 1, circuit.PRESETS["accurate"])
+    lines = circuit.control(demo, 1, circuit.PRESETS["accurate"]).lines()
     assert len(lines[-1].split()) == 3  # no TMAX of our own
     assert "method=trap" in lines[0] and f"xmu={circuit.ACCURATE_XMU:g}" in lines[0]
     assert "reltol=0.001" in lines[0] and "trtol" not in lines[0]
@@ -65,7 +65,7 @@ def test_accurate_preset_is_the_damped_trapezoidal_rule_without_a_step_cap() -> 
 
 def test_fast_preset_leaves_the_step_to_ngspice() -> None:
     demo = scene.resolve("paper-demo")
-    lines = circuit.analysis_lines(demo, 1, circuit.PRESETS["fast"])
+    lines = circuit.control(demo, 1, circuit.PRESETS["fast"]).lines()
     tran = lines[-1].split()
     assert len(tran) == 3  # .tran TSTEP TSTOP: no TMAX of our own
     assert float(tran[1]) == pytest.approx(demo.period_s / 500)
@@ -74,8 +74,8 @@ def test_fast_preset_leaves_the_step_to_ngspice() -> None:
 
 def test_naive_baseline_is_ngspice_defaults_saving_everything() -> None:
     demo = scene.resolve("paper-demo")
-    lines = circuit.analysis_lines(demo, 5, circuit.NAIVE)
-    assert lines == [".options acct", f".tran 1u {circuit.stop_time(demo, 5):.9g}"]
+    lines = circuit.control(demo, 5, circuit.NAIVE).lines()
+    assert lines == [".options acct", f".tran 1e-06 {circuit.stop_time(demo, 5):.9g}"]
     deck = circuit.build_deck(demo, 5, circuit.NAIVE, save_all=True)
     assert ".save" not in deck
 
@@ -172,8 +172,8 @@ def test_accurate_keeps_gear_for_a_scene_that_asks_for_the_energy_books() -> Non
     books = dataclasses.replace(demo, outputs=dataclasses.replace(demo.outputs, energy_audit=True))
     assert circuit.preset_of(demo) is circuit.PRESETS["accurate"]
     assert circuit.preset_of(books) is circuit.ACCURATE_BOOKS
-    assert "method=trap" in circuit.analysis_lines(demo, 1)[0]
-    options = circuit.analysis_lines(books, 1)[0]
+    assert "method=trap" in circuit.control(demo, 1).lines()[0]
+    options = circuit.control(books, 1).lines()[0]
     assert "method=gear" in options and "xmu" not in options and "reltol=0.001" in options
     # other presets are the table's whatever the outputs
     ref = dataclasses.replace(books, preset="reference")

@@ -1,0 +1,163 @@
+"""The one deck writer: how every ngspice deck of drive-sim becomes text.
+
+A deck is a PySpice :class:`~PySpice.Spice.Netlist.Circuit` (every element, subcircuits
+included, is built through PySpice), the model files of ``spice/`` it uses inlined, and the
+control cards of one analysis. :func:`render` joins them in one order::
+
+    .title ...            (PySpice)
+    * comment lines       (what the deck is, from the caller)
+    * ---- lib ----       (the inlined model files, :func:`library_block`)
+    .subckt ... .ends     (PySpice, the deck's own subcircuits)
+    elements              (PySpice)
+    .options .save        (:class:`Control`)
+    .tran | .op  .ic
+    .end
+
+Two things PySpice 1.5 cannot say are written here as text, and only here:
+
+- a PULSE with ngspice's pulse count (the eighth field, NP: the ngspice manual,
+  "Pulse"), which PySpice's ``PulseVoltageSource`` writes as XSPICE's phase instead:
+  :func:`pulse` gives the waveform, which a plain PySpice ``V`` element carries;
+- the control cards, which PySpice writes only through its simulator objects (with their
+  own number formats and a ``.end`` of their own): :class:`Control`.
+
+Values reach this module as numbers, checked scene fields or names the package makes
+(:mod:`drive.deckguard` decides what text may come from a scene).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+from PySpice.Spice.Netlist import Circuit
+
+from drive.parts import SPICE_DIR
+
+
+def library_block(files: Iterable[str]) -> str:
+    """The model files ``files`` (paths under ``spice/``) inlined, each under a banner line,
+    so that the deck runs as it is, without ``spice/`` beside it."""
+    return "\n".join(
+        f"* ---- {name} (inlined from spice/) ----\n{(SPICE_DIR / name).read_text()}"
+        for name in files
+    )
+
+
+def pulse(
+    low: float,
+    high: float,
+    delay_s: float,
+    rise_s: float,
+    fall_s: float,
+    width_s: float,
+    period_s: float,
+    count: int | None = None,
+) -> str:
+    """The waveform ``PULSE(V1 V2 TD TR TF PW PER [NP])`` of a source, to be the value of a
+    PySpice ``V`` element; ``count`` is ngspice's number of pulses (None: endless). Levels
+    and times are written with 15 significant digits, which round-trip the edges of a
+    cycle-long train of µs pulses."""
+    fields = [low, high, delay_s, rise_s, fall_s, width_s, period_s]
+    text = " ".join(f"{v:.15g}" for v in fields)
+    if count is not None:
+        text += f" {count:d}"
+    return f"PULSE({text})"
+
+
+def continued(head: str, expression: str, width: int = 100) -> str:
+    """``expression`` broken after its commas into SPICE continuation lines (``+``) so that
+    no line, counting the element's ``head`` before it, runs much past ``width``
+    characters; for the long table expressions of behavioural sources."""
+    lines = [""]
+    start = len(head)
+    for word in expression.split(", "):
+        piece = word + ", "
+        if start + len(lines[-1]) + len(piece) > width and lines[-1]:
+            lines.append("+ ")
+            start = 0
+        lines[-1] += piece
+    lines[-1] = lines[-1][:-2]
+    return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class Tran:
+    """A transient analysis: ``.tran TSTEP TSTOP [0 TMAX]`` [s] (TMAX None: ngspice's own,
+    which is TSTEP)."""
+
+    step_s: float
+    stop_s: float
+    max_step_s: float | None = None
+
+    def line(self) -> str:
+        head = f".tran {self.step_s:.6g} {self.stop_s:.9g}"
+        if self.max_step_s is None:
+            return head
+        return f"{head} 0 {self.max_step_s:.6g}"
+
+
+@dataclass(frozen=True)
+class Control:
+    """The control cards of a deck.
+
+    Attributes
+    ----------
+    analysis : Tran or ``"op"``
+        The analysis: a transient, or the operating point.
+    options : mapping of str to float or str
+        ``.options`` values (numbers written with ``%g``), in order; empty with no
+        ``flags`` writes no ``.options`` line.
+    flags : sequence of str
+        Valueless options after them (``acct``: ngspice's statistics, which the run reads).
+    save : sequence of str or None
+        The vectors to keep (``.save``); None keeps every node and branch.
+    ic : mapping of str to float
+        Initial node voltages [V] by node name (``.ic``), in order.
+    """
+
+    analysis: Tran | str
+    options: Mapping[str, float | str] = field(default_factory=dict)
+    flags: Sequence[str] = ()
+    save: Sequence[str] | None = None
+    ic: Mapping[str, float] = field(default_factory=dict)
+
+    def lines(self) -> list[str]:
+        out = []
+        if self.options or self.flags:
+            values = [
+                f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                for k, v in self.options.items()
+            ]
+            out.append(".options " + " ".join([*values, *self.flags]))
+        if self.save is not None:
+            out.append(".save " + " ".join(self.save))
+        if isinstance(self.analysis, Tran):
+            out.append(self.analysis.line())
+        elif self.analysis == "op":
+            out.append(".op")
+        else:
+            raise ValueError(f"unknown analysis {self.analysis!r}")
+        if self.ic:
+            out.append(".ic " + " ".join(f"v({n})={v:.9g}" for n, v in self.ic.items()))
+        return out
+
+
+def render(
+    circuit: Circuit,
+    control: Control,
+    *,
+    comments: Sequence[str] = (),
+    libraries: str = "",
+) -> str:
+    """The complete deck text: ``circuit``'s title, the ``comments`` (whole ``*`` lines), the
+    inlined ``libraries`` (:func:`library_block`), ``circuit``'s subcircuits and elements, the
+    ``control`` cards and ``.end``."""
+    title, *body = str(circuit).splitlines()
+    lines = [title, *comments]
+    if libraries:
+        lines.append(libraries)
+    lines += body
+    lines += control.lines()
+    lines.append(".end")
+    return "\n".join(lines) + "\n"
