@@ -1,10 +1,12 @@
 """The reduced model's core: one channel as a per-PWM-pulse map into the linear RC network.
 
 Between pulses the state (output node, V_C, sense node, rail) is linear and is stepped
-exactly with precomputed matrix exponentials; a pulse is a jump of the charge its tables
-give (:mod:`drive.levels.tables`); the discharge follows the tabulated quasi-static
-discharge through Q2. :meth:`ChannelModel.run_cycle` runs one actuation cycle; the loop to
-periodic steady state and the result are :mod:`drive.levels.reduced`'s.
+exactly with precomputed matrix exponentials (:mod:`drive.levels.network`); a pulse is a
+jump of the charge its tables give (:mod:`drive.levels.tables`); the discharge follows the
+tabulated quasi-static discharge through Q2 (:mod:`drive.levels.discharge`).
+:meth:`ChannelModel.run_cycle` runs one actuation cycle in its steps (the charge window,
+the holds with Q2 off, the discharge); the loop to periodic steady state and the result are
+:mod:`drive.levels.reduced`'s.
 """
 
 from __future__ import annotations
@@ -12,26 +14,20 @@ from __future__ import annotations
 import bisect
 import itertools
 import math
-import struct
 import threading
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
 from drive.circuit import board
 from drive.circuit import characterisation as chardecks
 from drive.circuit import deck as circuit
-from drive.levels import tables
+from drive.levels import discharge, tables
+from drive.levels.network import SAMPLE_WIDTH, Linear, State
 from drive.scene.model import Channel, Scene
 
 _LOCK = threading.Lock()
 """Guards the memo of channel set-ups."""
-
-DISCHARGE_SAMPLES = 240
-"""Samples of the discharge window in the waveforms [1]."""
-
 
 CURRENT_STEP_S = 1e-9
 """Width of the step between two PWM periods' average primary currents in the sampled
@@ -58,53 +54,6 @@ product of ~300 V is ~1e-11 V, so a margin well above that leaves every decision
 the jump would make it (a test checks the samples bit for bit); a larger one prunes less."""
 
 
-@dataclass
-class State:
-    v_out: float
-    v_c: float
-    v_sn: float
-    v_bus: float
-    enabled: bool
-
-
-class Linear:
-    """Exact stepping of (V_out, V_C, V_sn) with no pulse and Q2 off, and of the rail."""
-
-    def __init__(self, scene: Scene, chz: tables.Characterisation, c_out: float) -> None:
-        p = board.channel_params(scene)
-        r = p["r_dea"]
-        c = p["c_dea"]
-        g_off = self.off_conductance(scene, chz)
-        tau_s = p.get("tsense", 1e-06)
-        self.a = np.array(
-            [
-                [-(1 / r + g_off) / c_out, 1 / (r * c_out), 0.0],
-                [1 / (r * c), -(1 / r + 1 / p["rleak"]) / c, 0.0],
-                [1 / tau_s, 0.0, -1 / tau_s],
-            ]
-        )
-        self.tau_rail = scene.cell.internal_resistance_ohm * scene.cell.bus_capacitance_F
-        self._cache: dict[float, tuple[float, ...]] = {}
-
-    @staticmethod
-    def off_conductance(scene: Scene, chz: tables.Characterisation) -> float:
-        """Q2 off plus D1 reverse, linearised at the target voltage [S]."""
-        v = scene.target_voltage_V
-        i = float(np.interp(v, chz.vds_V, chz.i_q2_off_A)) + float(
-            np.interp(v, chz.vds_V, chz.i_d1_A)
-        )
-        return i / v
-
-    def phi(self, h: float) -> tuple[float, ...]:
-        """The 3×3 transition matrix over ``h`` (row-major) and the rail's decay factor."""
-        got = self._cache.get(h)
-        if got is None:
-            m = scipy.linalg.expm(self.a * h)
-            got = (*(float(x) for x in m.ravel()), math.exp(-h / self.tau_rail))
-            self._cache[h] = got
-        return got
-
-
 def _grid_at(x: float, top: int) -> tuple[int, float]:
     """Interval and fraction of a point on a uniform table's grid (in steps), held at the
     ends: with the table's (value, slope) rows, ``value[i] + f * slope[i]`` is the linear
@@ -115,21 +64,6 @@ def _grid_at(x: float, top: int) -> tuple[int, float]:
     if i >= top:
         return top, 0.0
     return i, x - i
-
-
-SAMPLE_FIELDS = ("t", "out", "vc", "sn", "vbus", "ip")
-"""What a sample of a reduced run holds, in order: time [s], V_out, V_C, V_sn, V_bus [V] and
-the primary current [A]. A run appends its samples to one flat list of floats, six per
-sample (one ``list +=`` per sample), and turns it into arrays once per cycle."""
-
-
-SAMPLE_WIDTH = len(SAMPLE_FIELDS)
-
-
-def sample_rows(rec: list[float]) -> np.ndarray:
-    """Flat samples (:data:`SAMPLE_FIELDS` per sample) as an array of one row per sample."""
-    # struct packs the floats about twice as fast as numpy converts a list
-    return np.frombuffer(struct.pack(f"{len(rec)}d", *rec), dtype=float).reshape(-1, SAMPLE_WIDTH)
 
 
 def _slopes(table: tuple[float, ...]) -> list[float]:
@@ -185,14 +119,15 @@ class ChannelModel:
         self.r_int = cell.internal_resistance_ohm
         self.c_bus = cell.bus_capacitance_F
         self.v_idle_charge = board.rail_idle_V(scene, discharging=False)
-        self.v_idle_dis = board.rail_idle_V(scene, discharging=True)
-        self._discharge_table()
+        self.discharge = discharge.DischargePath(
+            scene, chz, p, self.c_out, self.timing.discharge_on_s, self.lin.tau_rail
+        )
         self._slot_maps()
 
     def _slot_maps(self) -> None:
         """What every cycle reuses: the transition matrices of a PWM slot's three stretches
-        and of the quiet jumps, the pulse tables as (value, slope) rows per grid interval,
-        and the discharge window's sample times and rail decay."""
+        and of the quiet jumps, and the pulse tables as (value, slope) rows per grid
+        interval."""
         chz = self.chz
         lin = self.lin
         period = chz.pwm_period_s
@@ -242,60 +177,65 @@ class ChannelModel:
             self.rows_partial.append(
                 [tuple(x for vals, sl in cols for x in (vals[i], sl[i])) for i in range(chz.points)]
             )
-        on = self.timing.discharge_on_s
-        self.dis_tt = np.linspace(0.0, on, DISCHARGE_SAMPLES + 1)[1:]
-        self.dis_decay = np.exp(-self.dis_tt / lin.tau_rail)
-        self.dis_zero = np.zeros(self.dis_tt.size)
-
-    # discharge --------------------------------------------------------------------------
-    def _discharge_table(self) -> None:
-        """t(V_C) = ∫ C_eff dV / I over the quasi-static discharge path, tabulated."""
-        chz = self.chz
-        p = self.params
-        r = p["r_dea"]
-        c = p["c_dea"]
-        top = min(1.5 * self.scene.target_voltage_V, chz.vds_V[-1])
-        u = np.geomspace(1e-5, top, 3000)
-        i_dis = np.interp(u, chz.vds_V, chz.i_q2_on_A) + np.interp(u, chz.vds_V, chz.i_d1_A)
-        vc = u + r * i_dis
-        i_tot = i_dis + vc / p["rleak"]
-        dudv = np.gradient(u, vc)
-        integrand = (c + self.c_out * dudv) / np.maximum(i_tot, 1e-30)
-        # F(V_C) = ∫_{vc[0]}^{V_C} integrand dV, from the smallest point (10 µV at the drain)
-        f = np.concatenate([[0.0], np.cumsum(0.5 * (integrand[1:] + integrand[:-1]) * np.diff(vc))])
-        self.dis_vc = vc
-        self.dis_u = u
-        self.dis_f = f
-        self.dis_g = np.gradient(i_dis, u)
-
-    def _quasi_static(self, v_out: float, v_c: float) -> float:
-        """V_C once the output node has settled on the quasi-static path after Q2 turns on.
-
-        The output's excess over the path, V_out - u(V_C), drains from C1 in a few µs
-        through the electrode resistance (into the DEA) and through Q2 (to ground), in the
-        ratio of their conductances (Q2's is its incremental dI/dV at u): a weak Q2 leaves
-        C1's excess charge to the DEA, a strong one takes it.
-        """
-        p = self.params
-        u = float(np.interp(v_c, self.dis_vc, self.dis_u))
-        g = float(np.interp(u, self.dis_u, self.dis_g))
-        share = (1.0 / p["r_dea"]) / (1.0 / p["r_dea"] + max(g, 0.0))
-        return v_c + share * self.c_out * (v_out - u) / p["c_dea"]
+        self.dis_zero = np.zeros(self.discharge.tt.size)
 
     # one cycle ----------------------------------------------------------------------------
     def run_cycle(self, st: State, t0: float, rec: list[float]) -> tuple[State, float]:
         """Advance ``st`` from the cycle start ``t0`` to the next one, appending samples to
-        ``rec`` (flat, :data:`SAMPLE_FIELDS` per sample; a sample at or before the last one
-        replaces it). Returns the state and the rail's lowest value in the charge window.
+        ``rec`` (flat, :data:`~drive.levels.network.SAMPLE_FIELDS` per sample; a sample at
+        or before the last one replaces it). Returns the state and the rail's lowest value
+        in the charge window.
+
+        The steps in order: the charge window (:meth:`_charge_window`), the hold with Q2
+        off to its turn-on (:meth:`_hold`), the discharge (:meth:`_discharge`) and the hold
+        with Q2 off to the next cycle. The comparator is updated between them as the sense
+        node moved: after the first hold it switches off if the sense node, lagging the
+        last pulses, has passed the target; after the discharge it switches on if the sense
+        node has fallen below the lower threshold.
+        """
+        ch = self.ch
+        tm = self.timing
+        vt = self.scene.target_voltage_V
+        vlow = vt - ch.charge.hysteresis_V
+        regulate = ch.charge.mode == "regulate"
+        st, t, last_t, rail_min = self._charge_window(st, t0, rec, vt, vlow, regulate)
+        t_q2 = tm.discharge_start_s - tm.start_s + t0
+        st = self._hold(st, t, t_q2, last_t, rec)
+        if regulate and st.enabled and st.v_sn > vt:
+            st.enabled = False
+        st, last_t = self._discharge(st, t_q2, rec)
+        if regulate and st.v_sn < vlow:
+            st.enabled = True
+        st = self._hold(st, t_q2 + tm.discharge_on_s, t0 + self.scene.period_s, last_t, rec)
+        return st, rail_min
+
+    def _charge_window(
+        self, st: State, t0: float, rec: list[float], vt: float, vlow: float, regulate: bool
+    ) -> tuple[State, float, float, float]:
+        """The charge window: from the cycle start ``t0`` through every PWM slot of the
+        window, a pulse fired or not per slot, the comparator deciding under regulation
+        (``vt`` the target, ``vlow`` the lower threshold) and the pulse count in a burst.
+        Returns the state at the end of the last slot, that time, the last sample's time
+        and the rail's lowest value.
+
+        Per slot: the comparator reads the sense node at the slot's start; quiet stretches
+        go in jumps (:meth:`_quiet_jumps`). A fired pulse is a charge jump into the output
+        node at its charge centroid (``t_inj``), the charge the tables give at V_out and
+        the rail (linear in both, plus the follow-on table's excess after a pulse in the
+        previous slot: the transformer's residual ring changes the next pulse), and draws
+        its rail charge from the bus capacitor over the on-time; a pulse the comparator
+        cuts or starts inside its on-time (the sense node crossing the target or vlow,
+        linear over the on-time) is a shortened one (:meth:`_partial`). Between these
+        instants the network and the rail are linear and are stepped exactly (the rail
+        relaxing to its idle value with R_int C_bus). The primary current is recorded as
+        each fired slot's average (its rail charge over the PWM period), stepping within
+        :data:`CURRENT_STEP_S`.
 
         The hot loop: one pass per PWM slot, everything it reads held in locals, the matrices
         unpacked into scalars and each sample one ``list +=``.
         """
-        scene = self.scene
         chz = self.chz
         ch = self.ch
-        tm = self.timing
-        lin = self.lin
         period = chz.pwm_period_s
         t_inj = self.t_inj
         delta = CURRENT_STEP_S
@@ -319,15 +259,8 @@ class ChannelModel:
         a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = self.pa
         b0, b1, b2, b3, b4, b5, b6, b7, b8, b9 = self.pb
         c0, c1, c2, c3, c4, c5, c6, c7, c8, c9 = self.pc
-        p3, p4, p5 = self.skips[0][3:6]
-        skips = self.skips
-        sense_rows = self.sense_rows
-        spans = self.spans
-        vt = scene.target_voltage_V
-        vlow = vt - ch.charge.hysteresis_V
         # (the bound needs vlow > 0: a weighted mean may reach 0)
         vlow_sure = vlow - PRUNE_MARGIN_V if vlow > PRUNE_MARGIN_V else -math.inf
-        regulate = ch.charge.mode == "regulate"
         n_slots = self.slots if regulate else min(self.slots, ch.charge.burst_pulses or 0)
         if not regulate:
             en = True
@@ -355,56 +288,19 @@ class ChannelModel:
                     en = True
             # a quiet stretch: no pulse can fire until the sense node falls below vlow
             if (regulate and not en and x2 >= x0) or j >= n_slots:
-                # jumps of 2**k slots, the largest that fits first, each kept if the sense
-                # node stays at or above vlow (any jump once the pulse count is spent)
-                forced = j >= n_slots
-                room = total_slots - j
-                k = min(room.bit_length() - 1, MAX_SKIP_POWER)
-                if not forced and p3 * x0 + p4 * x1 + p5 * x2 < vlow_sure:
-                    # V_C ends even one slot below vlow, so the longest jumps must fail: the
-                    # shortest whose whole end state lies below vlow is a bound for all the
-                    # longer ones (PRUNE_MARGIN_V), which the search then starts below
-                    n = 0
-                    while n <= k:
-                        r = skips[n]
-                        if (
-                            r[0] * x0 + r[1] * x1 + r[2] * x2 < vlow_sure
-                            and r[3] * x0 + r[4] * x1 + r[5] * x2 < vlow_sure
-                            and r[6] * x0 + r[7] * x1 + r[8] * x2 < vlow_sure
-                        ):
-                            k = n - 1
-                            break
-                        n += 1
-                jumped = 0
-                while k >= 0:
-                    r6, r7, r8 = sense_rows[k]
-                    y2 = r6 * x0 + r7 * x1 + r8 * x2
-                    if forced or y2 >= vlow:
-                        if not jumped and last_ip != 0.0:
-                            if s <= last_t:
-                                del rec[-SAMPLE_WIDTH:]
-                            rec += (s, x0, x1, x2, vb, 0.0)
-                            last_t, last_ip = s, 0.0
-                        m = skips[k]
-                        x0, x1 = (
-                            m[0] * x0 + m[1] * x1 + m[2] * x2,
-                            m[3] * x0 + m[4] * x1 + m[5] * x2,
-                        )
-                        x2 = y2
-                        vb = vinf + (vb - vinf) * m[9]
-                        span = spans[k]
-                        jumped += span
-                        room -= span
-                        t = s + jumped * period
-                        if t <= last_t:
-                            del rec[-SAMPLE_WIDTH:]
-                        rec += (t, x0, x1, x2, vb, 0.0)
-                        last_t, last_ip = t, 0.0
-                        if span > room:  # the same span again only if it still fits
-                            k = room.bit_length() - 1
-                        continue
-                    k -= 1
+                jumped, x0, x1, x2, vb, last_t = self._quiet_jumps(
+                    (x0, x1, x2, vb),
+                    s,
+                    total_slots - j,
+                    j >= n_slots,
+                    vlow,
+                    vlow_sure,
+                    last_t,
+                    last_ip,
+                    rec,
+                )
                 if jumped:
+                    last_ip = 0.0  # (the jumps' samples carry no current)
                     j += jumped
                     skipped += jumped
                     skip_passes += 1
@@ -535,54 +431,131 @@ class ChannelModel:
                 del rec[-SAMPLE_WIDTH:]
             rec += (t, x0, x1, x2, vb, 0.0)
             last_t, last_ip = t, 0.0
-        t_q2 = tm.discharge_start_s - tm.start_s + t0
-        if t_q2 > t:
-            m = lin.phi(t_q2 - t)
+        return State(x0, x1, x2, vb, en), t, last_t, rail_min
+
+    def _quiet_jumps(
+        self,
+        x: tuple[float, float, float, float],
+        s: float,
+        room: int,
+        forced: bool,
+        vlow: float,
+        vlow_sure: float,
+        last_t: float,
+        last_ip: float,
+        rec: list[float],
+    ) -> tuple[int, float, float, float, float, float]:
+        """Jumps over a quiet stretch from the slot that starts at ``s``, with ``room``
+        slots left in the window and the state ``x`` (V_out, V_C, V_sn, V_bus). Returns the
+        slots jumped (0: none, nothing changed), the state after them and the last
+        sample's time; each jump's end is a sample with no primary current.
+
+        While the comparator holds (the sense node above the output, falling towards it)
+        or once a burst's pulse count is spent (``forced``) no pulse fires and the network
+        is linear, so 2**k PWM periods are one matrix product. The largest jump that fits
+        is tried first and kept if the sense node ends at or above ``vlow`` (any jump when
+        forced), the same span again while it fits, else the next shorter. When V_C ends
+        even one slot below ``vlow_sure`` the longer jumps are bounded from the shortest
+        one whose whole end state lies below it, and the search starts below that one
+        (:data:`PRUNE_MARGIN_V` says why they must fail).
+        """
+        x0, x1, x2, vb = x
+        period = self.chz.pwm_period_s
+        vinf = self.v_idle_charge
+        p3, p4, p5 = self.skips[0][3:6]
+        skips = self.skips
+        sense_rows = self.sense_rows
+        spans = self.spans
+        # jumps of 2**k slots, the largest that fits first, each kept if the sense
+        # node stays at or above vlow (any jump once the pulse count is spent)
+        k = min(room.bit_length() - 1, MAX_SKIP_POWER)
+        if not forced and p3 * x0 + p4 * x1 + p5 * x2 < vlow_sure:
+            # V_C ends even one slot below vlow, so the longest jumps must fail: the
+            # shortest whose whole end state lies below vlow is a bound for all the
+            # longer ones (PRUNE_MARGIN_V), which the search then starts below
+            n = 0
+            while n <= k:
+                r = skips[n]
+                if (
+                    r[0] * x0 + r[1] * x1 + r[2] * x2 < vlow_sure
+                    and r[3] * x0 + r[4] * x1 + r[5] * x2 < vlow_sure
+                    and r[6] * x0 + r[7] * x1 + r[8] * x2 < vlow_sure
+                ):
+                    k = n - 1
+                    break
+                n += 1
+        jumped = 0
+        while k >= 0:
+            r6, r7, r8 = sense_rows[k]
+            y2 = r6 * x0 + r7 * x1 + r8 * x2
+            if forced or y2 >= vlow:
+                if not jumped and last_ip != 0.0:
+                    if s <= last_t:
+                        del rec[-SAMPLE_WIDTH:]
+                    rec += (s, x0, x1, x2, vb, 0.0)
+                    last_t, last_ip = s, 0.0
+                m = skips[k]
+                x0, x1 = (
+                    m[0] * x0 + m[1] * x1 + m[2] * x2,
+                    m[3] * x0 + m[4] * x1 + m[5] * x2,
+                )
+                x2 = y2
+                vb = vinf + (vb - vinf) * m[9]
+                span = spans[k]
+                jumped += span
+                room -= span
+                t = s + jumped * period
+                if t <= last_t:
+                    del rec[-SAMPLE_WIDTH:]
+                rec += (t, x0, x1, x2, vb, 0.0)
+                last_t, last_ip = t, 0.0
+                if span > room:  # the same span again only if it still fits
+                    k = room.bit_length() - 1
+                continue
+            k -= 1
+        return jumped, x0, x1, x2, vb, last_t
+
+    def _hold(
+        self, st: State, t_from: float, t_to: float, last_t: float, rec: list[float]
+    ) -> State:
+        """The network from ``t_from`` to ``t_to`` with no pulse and Q2 off, and the sample
+        at ``t_to`` (replacing a last one at ``last_t`` not before it): between the charge
+        window and Q2's turn-on, and from Q2's turn-off to the next cycle's start.
+
+        With the flyback idle and Q2 off the only paths are the electrode resistance, the
+        leaks and the sense lag, all linear: one matrix exponential steps it exactly, and
+        the rail relaxes to its idle value with the cell's R_int C_bus. The comparator is
+        the caller's (``st.enabled`` is kept).
+        """
+        x0, x1, x2, vb = st.v_out, st.v_c, st.v_sn, st.v_bus
+        if t_to > t_from:
+            m = self.lin.phi(t_to - t_from)
             x0, x1, x2 = (
                 m[0] * x0 + m[1] * x1 + m[2] * x2,
                 m[3] * x0 + m[4] * x1 + m[5] * x2,
                 m[6] * x0 + m[7] * x1 + m[8] * x2,
             )
-            vinf_d = self.v_idle_charge
-            vb = vinf_d + (vb - vinf_d) * m[9]
-        if regulate and en and x2 > vt:
-            en = False
-        if t_q2 <= last_t:
+            vinf = self.v_idle_charge
+            vb = vinf + (vb - vinf) * m[9]
+        if t_to <= last_t:
             del rec[-SAMPLE_WIDTH:]
-        rec += (t_q2, x0, x1, x2, vb, 0.0)
-        # discharge: quasi-static V_out, V_C from the tabulated t(V_C)
-        on = tm.discharge_on_s
-        vq = self._quasi_static(x0, x1)
-        f_start = float(np.interp(vq, self.dis_vc, self.dis_f))
-        tt = self.dis_tt
-        vcs = np.interp(f_start - tt, self.dis_f, self.dis_vc)
-        us = np.interp(vcs, self.dis_vc, self.dis_u)
-        vinf_d = self.v_idle_dis
-        buses = vinf_d + (vb - vinf_d) * self.dis_decay
+        rec += (t_to, x0, x1, x2, vb, 0.0)
+        return State(x0, x1, x2, vb, st.enabled)
+
+    def _discharge(self, st: State, t_q2: float, rec: list[float]) -> tuple[State, float]:
+        """Q2 on from ``t_q2`` for the discharge window: the samples of the quasi-static
+        path through Q2 (:meth:`drive.levels.discharge.DischargePath.window`) appended in
+        one block. Returns the state at Q2's turn-off and the last sample's time.
+
+        The window lasts far longer than the sense lag, so the sense node is taken equal
+        to the output; no PWM pulse fires, so the primary current is zero.
+        """
+        vcs, us, buses = self.discharge.window(st.v_out, st.v_c, st.v_bus)
+        tt = self.discharge.tt
         block = np.stack((t_q2 + tt, us, vcs, us, buses, self.dis_zero), axis=1)
         rec += block.ravel().tolist()
-        last_t = rec[-SAMPLE_WIDTH]
-        x1 = float(vcs[-1])
         x0 = float(us[-1])
-        x2 = x0
-        vb = float(buses[-1])
-        if regulate and x2 < vlow:
-            en = True
-        # Q2 off to the next cycle's start
-        t_next = t0 + scene.period_s
-        t_off = t_q2 + on
-        if t_next > t_off:
-            m = lin.phi(t_next - t_off)
-            x0, x1, x2 = (
-                m[0] * x0 + m[1] * x1 + m[2] * x2,
-                m[3] * x0 + m[4] * x1 + m[5] * x2,
-                m[6] * x0 + m[7] * x1 + m[8] * x2,
-            )
-            vb = self.v_idle_charge + (vb - self.v_idle_charge) * m[9]
-        if t_next <= last_t:
-            del rec[-SAMPLE_WIDTH:]
-        rec += (t_next, x0, x1, x2, vb, 0.0)
-        return State(x0, x1, x2, vb, en), rail_min
+        return State(x0, float(vcs[-1]), x0, float(buses[-1]), st.enabled), rec[-SAMPLE_WIDTH]
 
     def _partial(self, xg: float, fraction: float) -> tuple[float, float]:
         """An isolated pulse of a shortened on-time (middle rail) [C]: linear in the on-time

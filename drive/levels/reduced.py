@@ -65,7 +65,7 @@ from drive.circuit import board
 from drive.circuit import deck as circuit
 from drive.dea import dynamics
 from drive.engine import ngspice as engine
-from drive.levels import pulse_map, tables
+from drive.levels import network, pulse_map, tables
 from drive.scene.model import Scene
 
 Progress = Callable[[str], None]
@@ -91,7 +91,7 @@ class _Run:
     channels: dict[int, pulse_map.ChannelModel]
     samples: dict[int, dict[str, np.ndarray]]
     metrics: dict[int, list[CycleMetrics]]
-    states: dict[int, pulse_map.State]
+    states: dict[int, network.State]
     steady: bool
     change: float | None
     wall_s: float
@@ -104,8 +104,8 @@ class _Run:
     ``wall_s`` and its PWM slots in the channels' ``steps``, it is not in ``metrics``)."""
 
 
-def _rest_state(model: pulse_map.ChannelModel) -> pulse_map.State:
-    return pulse_map.State(0.0, 0.0, 0.0, model.v_idle_charge, True)
+def _rest_state(model: pulse_map.ChannelModel) -> network.State:
+    return network.State(0.0, 0.0, 0.0, model.v_idle_charge, True)
 
 
 FLOOR_REACH = 0.95
@@ -115,7 +115,7 @@ lag of the target (219 V for 220 V on the paper's scene); a flyback that stops w
 of it (125 V on a 3.0 V cell) has a periodic cycle of its own, far from the guess."""
 
 
-def _floor_state(model: pulse_map.ChannelModel, target_V: float) -> pulse_map.State:
+def _floor_state(model: pulse_map.ChannelModel, target_V: float) -> network.State:
     """A guess of the periodic cycle's start of a regulated channel: V_C where the
     tabulated quasi-static discharge leaves it after the discharge window when it starts at
     the target (a regulated charge phase ends there), the output on the discharge path, the
@@ -123,8 +123,9 @@ def _floor_state(model: pulse_map.ChannelModel, target_V: float) -> pulse_map.St
 
     It is the state at Q2's turn-off taken as the state at the next cycle's start: the
     stretch with Q2 off before it, the leakage there, the charge C1 shares with the DEA as
-    Q2 turns on (:meth:`pulse_map.ChannelModel._quasi_static`) and the regulated peak's overshoot of the
-    target are left out. A guess only: the cycles run from it decide.
+    Q2 turns on (:meth:`drive.levels.discharge.DischargePath.settle`) and the regulated
+    peak's overshoot of the target are left out. A guess only: the cycles run from it
+    decide.
 
     From rest a run spends its first cycles climbing to the periodic state; from this guess
     the steady-state test holds after two or three cycles on the bench's scenes.
@@ -132,11 +133,11 @@ def _floor_state(model: pulse_map.ChannelModel, target_V: float) -> pulse_map.St
     125 V) the guess is far off: :func:`_run` sees it after one cycle and starts again from
     rest (:func:`_guess_failed`).
     """
-    f_top = float(np.interp(target_V, model.dis_vc, model.dis_f))
+    f_top = float(np.interp(target_V, model.discharge.vc, model.discharge.f))
     f_end = max(f_top - model.timing.discharge_on_s, 0.0)
-    v_c = float(np.interp(f_end, model.dis_f, model.dis_vc))
-    v_out = float(np.interp(v_c, model.dis_vc, model.dis_u))
-    return pulse_map.State(v_out, v_c, v_out, model.v_idle_charge, True)
+    v_c = float(np.interp(f_end, model.discharge.f, model.discharge.vc))
+    v_out = float(np.interp(v_c, model.discharge.vc, model.discharge.u))
+    return network.State(v_out, v_c, v_out, model.v_idle_charge, True)
 
 
 def _join(blocks: list[tuple[int, np.ndarray]]) -> dict[str, np.ndarray]:
@@ -152,7 +153,7 @@ def _join(blocks: list[tuple[int, np.ndarray]]) -> dict[str, np.ndarray]:
     pieces = [rows[: nxt - first] for (first, rows), (nxt, _) in itertools.pairwise(blocks)]
     pieces.append(blocks[-1][1])
     whole = np.concatenate(pieces).T.copy()
-    return {name: whole[r] for r, name in enumerate(pulse_map.SAMPLE_FIELDS)}
+    return {name: whole[r] for r, name in enumerate(network.SAMPLE_FIELDS)}
 
 
 def _run(
@@ -207,11 +208,11 @@ def _run(
             for k, model in models.items():
                 rec = records[k]
                 t0 = model.timing.start_s + j * period
-                first = len(rec) // pulse_map.SAMPLE_WIDTH
-                if first and rec[-pulse_map.SAMPLE_WIDTH] >= t0:
+                first = len(rec) // network.SAMPLE_WIDTH
+                if first and rec[-network.SAMPLE_WIDTH] >= t0:
                     first -= 1
                 states[k], _ = model.run_cycle(states[k], t0, rec)
-                rows = pulse_map.sample_rows(rec[first * pulse_map.SAMPLE_WIDTH :])
+                rows = network.sample_rows(rec[first * network.SAMPLE_WIDTH :])
                 blocks[k].append((first, rows))
                 # strided columns: cycle_metrics copies what it keeps (window), so its
                 # figures are those of contiguous arrays
@@ -272,16 +273,16 @@ def _start_states(
     models: dict[int, pulse_map.ChannelModel],
     initial: dict[str, float] | None,
     guess: bool,
-) -> dict[int, pulse_map.State]:
+) -> dict[int, network.State]:
     """Each channel's state at the run's start: ``initial`` when given (``vcK``, ``outK``,
     ``xK.sn`` [V]), else the floor guess, else rest."""
-    states: dict[int, pulse_map.State] = {}
+    states: dict[int, network.State] = {}
     for k, model in models.items():
         st = _floor_state(model, scene.target_voltage_V) if guess else _rest_state(model)
         if initial is not None:
             v_c = initial.get(f"vc{k}", 0.0)
             v_out = initial.get(f"out{k}", v_c)
-            st = pulse_map.State(v_out, v_c, initial.get(f"x{k}.sn", v_out), st.v_bus, True)
+            st = network.State(v_out, v_c, initial.get(f"x{k}.sn", v_out), st.v_bus, True)
             vt = scene.target_voltage_V
             st.enabled = st.v_sn < vt - model.ch.charge.hysteresis_V
         states[k] = st
@@ -292,7 +293,7 @@ def _guess_failed(
     scene: Scene,
     models: dict[int, pulse_map.ChannelModel],
     metrics: dict[int, list[CycleMetrics]],
-    states: dict[int, pulse_map.State],
+    states: dict[int, network.State],
 ) -> bool:
     """True when the first cycle from :func:`_floor_state` shows the guess does not hold
     for some channel.

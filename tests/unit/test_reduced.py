@@ -17,7 +17,7 @@ import pytest
 
 from drive.circuit import board
 from drive.circuit import characterisation as chardecks
-from drive.levels import pulse_map, reduced
+from drive.levels import network, pulse_map, reduced
 from drive.levels import tables as char_tables
 from drive.report import run as report
 from drive.scene import model as scene
@@ -135,16 +135,16 @@ def test_discharge_at_constant_current_is_a_linear_ramp(short: scene.Scene) -> N
     """A 5 uA sink (the synthetic Q2) takes V_C down at I/(C + C1) per second."""
     model = _model(short, q2_A=5e-6)
     c_total = short.load.capacitance_F + model.c_out
-    f100 = float(np.interp(100.0, model.dis_vc, model.dis_f))
-    f50 = float(np.interp(50.0, model.dis_vc, model.dis_f))
+    f100 = float(np.interp(100.0, model.discharge.vc, model.discharge.f))
+    f50 = float(np.interp(50.0, model.discharge.vc, model.discharge.f))
     assert f100 - f50 == pytest.approx(50.0 * c_total / 5e-6, rel=0.01)
 
 
 # regulation ------------------------------------------------------------------------------
 def _named(rec: list[float]) -> dict[str, np.ndarray]:
     """A run's flat sample record as one array per field."""
-    rows = pulse_map.sample_rows(rec)
-    return {name: rows[:, k] for k, name in enumerate(pulse_map.SAMPLE_FIELDS)}
+    rows = network.sample_rows(rec)
+    return {name: rows[:, k] for k, name in enumerate(network.SAMPLE_FIELDS)}
 
 
 def _cycle(sc: scene.Scene, **kw: float) -> tuple[pulse_map.ChannelModel, dict[str, np.ndarray]]:
@@ -254,7 +254,7 @@ def test_pruned_skip_searches_make_the_same_jumps(
     monkeypatch.setattr(pulse_map, "PRUNE_MARGIN_V", math.inf)
     _, full = _cycle(short)
     assert pruned["t"].size > 100
-    for name in pulse_map.SAMPLE_FIELDS:
+    for name in network.SAMPLE_FIELDS:
         assert np.array_equal(pruned[name], full[name]), name
 
 
