@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -255,9 +256,6 @@ def run(
     three-channel) or a path to a scene TOML file.
     """
     # heavy: numpy, scipy and PySpice load with these; --help needs none of them
-    import dataclasses
-
-    # heavy: numpy, scipy and PySpice load with these; --help needs none of them
     from drive.dea import dynamics
     from drive.report.run import channel_lines, header_lines
     from drive.scene import model as scene_mod
@@ -290,7 +288,8 @@ def run(
             max_raw_bytes=max_raw_mb * 1e6,
         )
         folder = None
-        target = out if out is not None else dio.default_report_folder(sc.name)
+        # --no-report writes nothing, so no report folder is looked at either
+        target = Path() if no_report else out or dio.default_report_folder(sc.name)
         # heavy: numpy, scipy and PySpice load with these; --help needs none of them
         from drive.engine import ngspice as engine
         from drive.report import run as run_report

@@ -1,4 +1,4 @@
-"""Geometry of the TS-DEA, and everything that follows from it together (issue 6, point 1).
+"""Geometry of the TS-DEA, and everything that follows from it together.
 
 A designer changes the elastomer: its active width and length (as cut, before the
 prestretch), the layer count, the layer thickness (as spin-coated) and the prestretch.

@@ -134,7 +134,7 @@ def readme_text(
         "",
         f"Scenes: {', '.join(scenes)}.",
         "",
-        "## Targets (issue 4)",
+        "## Targets",
         "",
         (
             "| target | rung | charge deficit [pp] | V_C peak [%] | stroke [%] | speed (worst scene) "

@@ -139,3 +139,20 @@ def test_dea_parameters_without_a_stiffness_exit_1_with_a_reason() -> None:
     assert code == 1
     assert "cannot hold the prestretch" in err and "Traceback" not in err
     assert out == ""
+
+
+def test_no_report_does_not_look_at_the_report_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--no-report`` writes nothing, so a ``reports/`` that leads elsewhere (which a
+    report would refuse) is no reason to fail."""
+    monkeypatch.chdir(tmp_path)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (tmp_path / "reports").symlink_to(elsewhere)
+    result = CliRunner().invoke(main, ["run", "--fidelity", "reduced", "--no-report"])
+    assert result.exit_code == 0, result.output
+    assert "effective stroke" in result.output
+    assert list(elsewhere.iterdir()) == []
+    refused = CliRunner().invoke(main, ["run", "--fidelity", "reduced"])
+    assert refused.exit_code == 2 and "reports" in refused.output
