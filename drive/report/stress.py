@@ -1,6 +1,7 @@
-"""The outputs of ``drive-sim stress``: results.csv, the heat maps and README.md.
+"""The README of ``drive-sim stress``, and :func:`write`, which writes the study's folder.
 
-:func:`write` puts them into the study's folder in one atomic swap
+:func:`write` puts results.csv (:mod:`drive.report.stress_rows`), the heat maps
+(:mod:`drive.report.stress_figures`) and README.md into the study's folder in one atomic swap
 (:func:`drive.io.atomic_directory`): an interrupted or failed write leaves the previous
 folder whole. The README is written from the rows alone: the verdict counts, every failed
 and refused point with its reason, the recovery rungs used, the parts out of rating, the
@@ -9,28 +10,18 @@ envelope in which the results are trustworthy, the fidelity block and the validi
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from collections import Counter
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt
-from matplotlib.colors import ListedColormap
-from matplotlib.patches import Patch
-
 from drive import io as dio
 from drive.analysis import validity
+from drive.report import stress_figures
+from drive.report.stress_rows import _axis_text, failure_kind, results_csv, trusted_envelope
 from drive.studies.stress import (
     AGREEMENT_TOLERANCE,
     CHARGE_TOLERANCE,
-    COLUMNS,
     ENERGY_TOLERANCE,
     REFERENCE_COST_FACTOR,
     RETRY_RUNG,
@@ -45,150 +36,10 @@ from drive.studies.stress_plan import (
     MIN_SIMULATED_S,
     POINT_BUDGET_S,
     RETRY_BUDGET_S,
-    Axis,
-    _baseline_value,
 )
 
 if TYPE_CHECKING:
     from drive.studies.stress import StressStudy
-
-
-# Outputs ----------------------------------------------------------------------------------------
-def results_csv(rows: list[dict[str, Any]]) -> str:
-    """``results.csv``: one row per point (:data:`COLUMNS`)."""
-    return dio.csv_text(rows, COLUMNS)
-
-
-TEXT = {
-    "point",
-    "groups",
-    "fidelity",
-    "preset",
-    "preset_used",
-    "mcu_supply",
-    "flags",
-    "recovery_rungs",
-    "retry",
-    "out_of_rating",
-    "compared_with",
-    "verdict",
-    "reason",
-    "message",
-}
-"""The columns of results.csv that hold words; every other one is a number."""
-
-NUMERIC = set(COLUMNS) - TEXT
-
-
-def read_results_csv(text: str) -> list[dict[str, Any]]:
-    """Rows of a ``results.csv`` back, numbers as numbers and empty cells as None."""
-    rows = []
-    for raw in csv.DictReader(io.StringIO(text)):
-        row: dict[str, Any] = {}
-        for k, v in raw.items():
-            if v == "":
-                row[k] = None
-            elif k in NUMERIC:
-                row[k] = float(v)
-            else:
-                row[k] = v
-        rows.append(row)
-    return rows
-
-
-COLOURS = {
-    "ok": "#4caf50",
-    "recovered": "#2196f3",
-    "out-of-rating": "#ff9800",
-    "refused": "#9e9e9e",
-    "failed": "#e53935",
-}
-"""Verdict colours of the heat maps."""
-
-
-def _axis_text(axis: Axis, value: Any) -> str:
-    return "none" if value is None else f"{value * axis.scale:g}"
-
-
-def heat_map_png(rows: list[dict[str, Any]], x: str, y: str) -> bytes:
-    """The verdict of each point of a map as a coloured cell, V_C peak written in it."""
-
-    ax_x, ax_y = AXES[x], AXES[y]
-    group = f"map:{x}×{y}"
-    mine = [r for r in rows if group in _groups(r)]
-    xs = [v for v in ax_x.coarse if any(_same(r.get(x), v) for r in mine)] or list(ax_x.coarse)
-    ys = [v for v in ax_y.coarse if any(_same(r.get(y), v) for r in mine)] or list(ax_y.coarse)
-    grid = [[math.nan] * len(xs) for _ in ys]
-    fig, ax = plt.subplots(figsize=(1.3 * len(xs) + 2.8, 0.9 * len(ys) + 1.8), layout="constrained")
-    cmap = ListedColormap([COLOURS[v] for v in VERDICTS])
-    for j, vy in enumerate(ys):
-        for i, vx in enumerate(xs):
-            row = next((r for r in mine if _same(r.get(x), vx) and _same(r.get(y), vy)), None)
-            if row is None:
-                continue
-            grid[j][i] = VERDICTS.index(row["verdict"])
-            peak = row.get("v_c_peak_V")
-            text = row["verdict"] if peak is None else f"{row['verdict']}\n{peak:.0f} V"
-            ax.text(i, j, text, ha="center", va="center", fontsize=7)
-    ax.imshow(grid, cmap=cmap, vmin=-0.5, vmax=len(VERDICTS) - 0.5, origin="lower", aspect="auto")
-    ax.set_xticks(range(len(xs)), [_axis_text(ax_x, v) for v in xs])
-    ax.set_yticks(range(len(ys)), [_axis_text(ax_y, v) for v in ys])
-    ax.set_xlabel(f"{ax_x.label} [{ax_x.unit}]")
-    ax.set_ylabel(f"{ax_y.label} [{ax_y.unit}]")
-    ax.set_title(
-        f"drive-sim stress: {ax_x.label} × {ax_y.label}\n(verdict, V_C peak of the last cycle)",
-        fontsize=9,
-    )
-    return _with_legend_png(fig, ax)
-
-
-def sweeps_png(rows: list[dict[str, Any]]) -> bytes:
-    """The one-at-a-time sweeps: one row of coloured cells per axis."""
-
-    axes = [a for a in AXES.values() if any(f"sweep:{a.key}" in _groups(r) for r in rows)]
-    width = max((len(a.sweep) for a in axes), default=1)
-    fig, ax = plt.subplots(
-        figsize=(1.2 * width + 3.5, 0.6 * max(len(axes), 1) + 1.5), layout="constrained"
-    )
-    for j, axis in enumerate(axes):
-        mine = [r for r in rows if f"sweep:{axis.key}" in _groups(r)]
-        for i, value in enumerate(axis.sweep):
-            row = next((r for r in mine if _same(r.get(axis.key), value)), None)
-            if row is None:
-                continue
-            ax.add_patch(
-                plt.Rectangle((i - 0.45, j - 0.4), 0.9, 0.8, color=COLOURS[row["verdict"]])
-            )
-            ax.text(i, j, _axis_text(axis, value), ha="center", va="center", fontsize=7)
-    ax.set_xlim(-0.6, width - 0.4)
-    ax.set_ylim(-0.6, len(axes) - 0.4)
-    ax.set_yticks(range(len(axes)), [f"{a.label} [{a.unit}]" for a in axes], fontsize=8)
-    ax.set_xticks([])
-    ax.set_title(
-        "drive-sim stress: one axis at a time around the baseline (verdict colour)", fontsize=9
-    )
-    return _with_legend_png(fig, ax)
-
-
-def _with_legend_png(fig: Any, ax: Any) -> bytes:
-    """The figure as PNG bytes, with the verdicts' colour legend beside ``ax`` (closed)."""
-
-    ax.legend(
-        handles=[Patch(color=COLOURS[v], label=v) for v in VERDICTS],
-        loc="upper left",
-        bbox_to_anchor=(1.01, 1.0),
-        fontsize=7,
-    )
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    return buffer.getvalue()
-
-
-def _same(a: Any, b: Any) -> bool:
-    if a is None or b is None:
-        return a is None and b is None
-    return math.isclose(float(a), float(b), rel_tol=1e-9)
 
 
 def write(out: Path, study: StressStudy) -> None:
@@ -199,57 +50,15 @@ def write(out: Path, study: StressStudy) -> None:
         dio.write_text_atomic(tmp / "results.csv", results_csv(rows))
         for x, y in MAPS:
             if any(f"map:{x}×{y}" in _groups(r) for r in rows):
-                dio.write_bytes_atomic(tmp / f"map-{x}-{y}.png", heat_map_png(rows, x, y))
+                dio.write_bytes_atomic(
+                    tmp / f"map-{x}-{y}.png", stress_figures.heat_map_png(rows, x, y)
+                )
         if any(g.startswith("sweep:") for r in rows for g in _groups(r)):
-            dio.write_bytes_atomic(tmp / "sweeps.png", sweeps_png(rows))
+            dio.write_bytes_atomic(tmp / "sweeps.png", stress_figures.sweeps_png(rows))
         dio.write_text_atomic(tmp / "README.md", readme_text(study))
 
 
 # README ---------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class TrustedEnvelope:
-    """The trustworthy range of one sweep axis."""
-
-    trusted: bool
-    """False when the baseline point itself is not trusted (then there is no range)."""
-    low: Any
-    high: Any
-    """The lowest and highest value of the unbroken run of trusted verdicts that holds the
-    baseline (None: the field absent, e.g. no leakage)."""
-    outside: list[str]
-    """The values outside that run, with their verdicts."""
-
-
-def trusted_envelope(rows: list[dict[str, Any]]) -> dict[str, TrustedEnvelope]:
-    """Per sweep axis, its :class:`TrustedEnvelope` (axes without a sweep are left out)."""
-    out: dict[str, TrustedEnvelope] = {}
-    for axis in AXES.values():
-        mine = [r for r in rows if f"sweep:{axis.key}" in _groups(r)]
-        if not mine:
-            continue
-        base = _baseline_value(axis)
-        values = list(axis.sweep)
-        verdicts = [
-            next((r["verdict"] for r in mine if _same(r.get(axis.key), v)), None) for v in values
-        ]
-        if base not in values:
-            continue
-        k = values.index(base)
-        lo = hi = k
-        while lo > 0 and verdicts[lo - 1] in TRUSTED:
-            lo -= 1
-        while hi < len(values) - 1 and verdicts[hi + 1] in TRUSTED:
-            hi += 1
-        outside = [
-            f"{_axis_text(axis, v)} {axis.unit}: {verdicts[i]}"
-            for i, v in enumerate(values)
-            if not lo <= i <= hi and verdicts[i] is not None
-        ]
-        trusted = verdicts[k] in TRUSTED
-        out[axis.key] = TrustedEnvelope(trusted, values[lo], values[hi], outside)
-    return out
-
-
 EXPLANATIONS = {
     "time budget": (
         "ngspice was still running when the point's wall-time budget ran out, and was ended "
@@ -292,30 +101,6 @@ EXPLANATIONS = {
     "worker": "the worker process running the point died (e.g. out of memory).",
 }
 """What each kind of failure means, for the README."""
-
-
-def failure_kind(reason: str) -> str:
-    """Which :data:`EXPLANATIONS` entry a failed point's reason falls under (the first
-    check named decides, in the order of :data:`EXPLANATIONS`)."""
-    if reason.startswith("time budget") or "retry at reference failed: time budget" in reason:
-        return "time budget"
-    if reason.startswith("disagrees"):
-        return "disagrees with the device models"
-    if reason.startswith("internal error"):
-        return "internal"
-    if reason.startswith("the worker"):
-        return "worker"
-    found = {
-        "skipped pulses": reason.find("regulation: "),
-        "energy balance": reason.find("energy balance"),
-        "charge conservation": reason.find("charge conservation"),
-    }
-    found = {k: v for k, v in found.items() if v >= 0}
-    if "energy: " in reason and "energy balance" not in found:
-        found["energy balance"] = reason.find("energy: ")
-    if found:
-        return min(found, key=lambda k: found[k])
-    return "ngspice"
 
 
 def _fmt(value: Any, spec: str = ".4g", scale: float = 1.0) -> str:

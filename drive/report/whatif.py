@@ -1,7 +1,7 @@
-"""The report of ``drive-sim whatif capacitance``: summary.md and the plots (PNG bytes).
+"""The report of ``drive-sim whatif capacitance``: summary.md, results.csv and the headline.
 
-Pure functions of a finished :class:`drive.studies.whatif.WhatifStudy`; :func:`write` writes
-what they return, atomically.
+Pure functions of a finished :class:`drive.studies.whatif.WhatifStudy`; the plots are
+:mod:`drive.report.whatif_plots`. :func:`write` writes what they all return, atomically.
 """
 
 from __future__ import annotations
@@ -12,143 +12,23 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt
-
 from drive import io as dio
 from drive.dea import geometry as geo
+from drive.report import whatif_plots
+from drive.report.whatif_plots import PLOTS, POLICY_TEXT, _level
 from drive.studies.whatif import CHECK_ERRORS, benchmarked_error
 
 if TYPE_CHECKING:
     from drive.studies.whatif import Policy, WhatifStudy
-
-POLICY_TEXT = {"fixed": "fixed 86 Hz", "resonance": "tracking the resonance"}
-STYLE = {"fixed": ("tab:blue", "-", "o"), "resonance": ("tab:orange", "--", "s")}
-
-PLOTS: tuple[tuple[str, str, float, str, bool], ...] = (
-    # row key, axis label, scale, file, depends on the policy
-    ("capacitance_F", "DEA capacitance C [nF]", 1e9, "capacitance.png", False),
-    ("charge_deficit", "charge deficit [% of 220 V]", 100.0, "charge-deficit.png", True),
-    (
-        "discharge_residual",
-        "discharge residual [% of 220 V]",
-        100.0,
-        "discharge-residual.png",
-        True,
-    ),
-    ("stroke_pp_m", "effective stroke [µm pp]", 1e6, "stroke.png", True),
-    ("reference_stroke_pp_m", "stroke, reference drive [µm pp]", 1e6, "reference-stroke.png", True),
-    ("stroke_ratio", "effective / reference stroke [%]", 100.0, "stroke-ratio.png", True),
-    (
-        "stroke_x_frequency_m_per_s",
-        "stroke × frequency [mm/s]",
-        1e3,
-        "stroke-x-frequency.png",
-        True,
-    ),
-    ("blocking_force_N", "blocking force at 220 V [mN]", 1e3, "blocking-force.png", False),
-    ("natural_frequency_Hz", "natural frequency f_n [Hz]", 1.0, "natural-frequency.png", False),
-    ("cell_energy_per_cycle_J", "energy per cycle from the cell [µJ]", 1e6, "energy.png", True),
-)
-"""What is plotted against the active area, one PNG each (and all in overview.png)."""
-
-AREA_LABEL = "active area, all layers as bonded [mm²]"
 
 NEAR_OPTIMUM = 0.10
 """The answer names the largest area whose stroke is within this fraction of the maximum
 [1]: where a plateau starts, and the blocking force kept there."""
 
 
-def _level(study: WhatifStudy) -> str:
-    spec = study.spec
-    return spec.fidelity if spec.fidelity == "reduced" else f"{spec.fidelity}/{spec.preset}"
-
-
 def _where(row: dict[str, Any]) -> str:
     fraction = row["area_fraction"]
     return "the paper's own area" if fraction == 1.0 else f"{fraction:g} of the area"
-
-
-def _png(fig: Any) -> bytes:
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    return buffer.getvalue()
-
-
-def _area_mm2(row: dict[str, Any]) -> float:
-    return float(row["total_area_m2"]) * 1e6
-
-
-def _panel(
-    ax: Any, study: WhatifStudy, key: str, label: str, scale: float, per_policy: bool
-) -> None:
-    spec = study.spec
-    policies = spec.policies if per_policy else spec.policies[:1]
-    for policy in policies:
-        rows = [r for r in study.of(policy) if r.get(key) is not None]
-        if not rows:
-            continue
-        colour, line, marker = STYLE[policy] if per_policy else ("tab:gray", "-", "o")
-        name = POLICY_TEXT[policy] if per_policy else "geometry only (both policies)"
-        ax.plot(
-            [_area_mm2(r) for r in rows],
-            [r[key] * scale for r in rows],
-            line,
-            marker=marker,
-            color=colour,
-            label=name,
-            markersize=4,
-        )
-        if per_policy and key in ("stroke_pp_m", "stroke_x_frequency_m_per_s"):
-            best = study.optimum(policy, key)
-            if best is not None:
-                ax.plot(
-                    [_area_mm2(best)],
-                    [best[key] * scale],
-                    "*",
-                    color=colour,
-                    markersize=14,
-                    label=f"maximum, {POLICY_TEXT[policy]}",
-                )
-    paper = study.paper(spec.policies[0])
-    ax.axvline(_area_mm2(paper), color="tab:red", linestyle=":", label="paper's design")
-    ax.set_xlabel(AREA_LABEL)
-    ax.set_ylabel(label)
-    ax.grid(True, alpha=0.3)
-    top = ax.secondary_xaxis(
-        "top",
-        functions=(
-            lambda a: a / _area_mm2(paper),
-            lambda f: f * _area_mm2(paper),
-        ),
-    )
-    top.set_xlabel("fraction of the paper's area [1]")
-
-
-def plots(study: WhatifStudy) -> dict[str, bytes]:
-    """One PNG per metric of :data:`PLOTS` and ``overview.png`` with all of them."""
-    out: dict[str, bytes] = {}
-    for key, label, scale, name, per_policy in PLOTS:
-        fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
-        _panel(ax, study, key, label, scale, per_policy)
-        ax.set_title(label.split(" [")[0])
-        ax.legend(fontsize=8)
-        out[name] = _png(fig)
-    fig, axes = plt.subplots(2, 5, figsize=(24, 9), constrained_layout=True)
-    for ax, (key, label, scale, _name, per_policy) in zip(axes.flat, PLOTS, strict=True):
-        _panel(ax, study, key, label, scale, per_policy)
-    axes.flat[0].legend(fontsize=8)
-    axes.flat[3].legend(fontsize=8)
-    fig.suptitle(
-        "TS-DEA area under the onboard driver (drive-sim whatif capacitance); "
-        f"{_level(study)} level, Q = {study.spec.quality_factor:g}"
-    )
-    out["overview.png"] = _png(fig)
-    return out
 
 
 # summary.md -----------------------------------------------------------------------------------
@@ -579,7 +459,7 @@ def write(out: Path, study: WhatifStudy) -> Path:
         dio.write_text_atomic(tmp / "results.csv", results_csv(study.rows))
         if study.checks:
             dio.write_text_atomic(tmp / "spot-check.csv", results_csv(study.checks))
-        for name, png in plots(study).items():
+        for name, png in whatif_plots.plots(study).items():
             dio.write_bytes_atomic(tmp / name, png)
         dio.write_text_atomic(tmp / "summary.md", summary_text(study))
     return out

@@ -24,6 +24,7 @@ from drive.engine import ngspice as engine
 from drive.errors import InputError
 from drive.levels import tables as char_tables
 from drive.report import stress as stress_report
+from drive.report import stress_figures, stress_rows
 from drive.studies import stress, stress_plan
 
 
@@ -354,7 +355,7 @@ def test_a_point_over_its_time_budget_fails_with_the_reason(
     late = engine.NgspiceTimeout("ngspice ran past its time budget of 1 s and was ended")
     row = play(monkeypatch, {"accurate": late}, stress_plan.StressPoint(()))
     assert row["verdict"] == "failed" and row["reason"].startswith("time budget")
-    assert stress_report.failure_kind(row["reason"]) == "time budget"
+    assert stress_rows.failure_kind(row["reason"]) == "time budget"
 
 
 def test_physics_failing_at_accurate_is_retried_at_reference(
@@ -446,7 +447,7 @@ def test_the_envelope_is_the_unbroken_trusted_run_through_the_baseline() -> None
         {"groups": "sweep:on_time_s", "on_time_s": v, "verdict": k}
         for v, k in zip(axis.sweep, verdicts, strict=True)
     ]
-    env = stress_report.trusted_envelope(rows)["on_time_s"]
+    env = stress_rows.trusted_envelope(rows)["on_time_s"]
     assert env.trusted and (env.low, env.high) == (0.2e-6, 1.6e-6)
     assert env.outside == ["0.1 us: failed", "2.4 us: refused", "3.2 us: ok", "3.9 us: ok"]
     # no leakage is the baseline: its range starts at none
@@ -454,12 +455,12 @@ def test_the_envelope_is_the_unbroken_trusted_run_through_the_baseline() -> None
         {"groups": "sweep:leakage_ohm", "leakage_ohm": v, "verdict": "ok"}
         for v in stress_plan.AXES["leakage_ohm"].sweep
     ]
-    env = stress_report.trusted_envelope(leak)["leakage_ohm"]
+    env = stress_rows.trusted_envelope(leak)["leakage_ohm"]
     assert env.trusted and (env.low, env.high) == (None, 10e6)
 
 
 def test_failure_kinds_follow_the_first_check_named() -> None:
-    kind = stress_report.failure_kind
+    kind = stress_rows.failure_kind
     assert (
         kind("at preset accurate: regulation: V(out) stayed below ...; charge conservation")
         == "skipped pulses"
@@ -508,7 +509,7 @@ def sample_rows() -> list[dict[str, Any]]:
 
 
 def test_results_csv_has_the_inputs_the_figures_and_the_verdict() -> None:
-    text = stress_report.results_csv(sample_rows())
+    text = stress_rows.results_csv(sample_rows())
     header = text.splitlines()[0].split(",")
     assert header == stress.COLUMNS
     for needed in (
@@ -522,7 +523,7 @@ def test_results_csv_has_the_inputs_the_figures_and_the_verdict() -> None:
         "reason",
     ):
         assert needed in header
-    back = stress_report.read_results_csv(text)
+    back = stress_rows.read_results_csv(text)
     assert [r["verdict"] for r in back] == ["ok", "failed", "refused", "out-of-rating", "recovered"]
     assert back[0]["capacitance_F"] == pytest.approx(1e-9) and back[0]["leakage_ohm"] is None
 
@@ -560,7 +561,7 @@ def test_an_error_mid_write_leaves_the_previous_folder(
     def broken(*_: Any) -> bytes:
         raise RuntimeError("plotting failed")
 
-    monkeypatch.setattr(stress_report, "heat_map_png", broken)
+    monkeypatch.setattr(stress_figures, "heat_map_png", broken)
     with pytest.raises(RuntimeError):
         stress_report.write(out, study(sample_rows()))
     assert sorted(p.name for p in out.iterdir()) == ["README.md", "results.csv"]

@@ -17,6 +17,7 @@ from drive.cli import main
 from drive.dea import geometry as geo
 from drive.errors import InputError
 from drive.report import whatif as whatif_report
+from drive.report import whatif_plots
 from drive.scene.model import Scene
 from drive.studies import whatif
 
@@ -329,7 +330,7 @@ def test_report_is_written_whole(tmp_path: Path) -> None:
     whatif_report.write(out, study)
     names = {p.name for p in out.iterdir()}
     assert {"summary.md", "results.csv", "spot-check.csv", "overview.png", "stroke.png"} <= names
-    assert {p[3] for p in whatif_report.PLOTS} <= names
+    assert {p[3] for p in whatif_plots.PLOTS} <= names
     rows = list(csv.DictReader(io.StringIO((out / "results.csv").read_text())))
     assert len(rows) == len(study.rows) == 8
     assert {"capacitance_F", "stroke_pp_m", "blocking_force_N", "cell_energy_per_cycle_J"} <= set(
@@ -358,7 +359,7 @@ def test_failed_write_leaves_the_previous_report(
     def broken(_study: Any) -> dict[str, bytes]:
         raise RuntimeError("disk full while plotting")
 
-    monkeypatch.setattr(whatif_report, "plots", broken)
+    monkeypatch.setattr(whatif_plots, "plots", broken)
     with pytest.raises(RuntimeError):
         whatif_report.write(out, study)
     assert [p.name for p in out.iterdir()] == ["summary.md"]
@@ -394,7 +395,7 @@ def test_cli_runs_the_study_and_writes_the_report(
     # no ngspice in unit tests: the machine's details without asking ngspice its version
     monkeypatch.setattr("drive.provenance.machine", lambda *_a: {"commit": "test"})
     # the plots are tested once, above; here a stand-in keeps the test short
-    monkeypatch.setattr(whatif_report, "plots", lambda _s: {"overview.png": b"png"})
+    monkeypatch.setattr(whatif_plots, "plots", lambda _s: {"overview.png": b"png"})
     out = tmp_path / "out"
     result = CliRunner().invoke(
         main, ["whatif", "capacitance", "--min-fraction", "0.4", "--points", "4", "--out", str(out)]
