@@ -13,15 +13,9 @@ from typing import Any
 from drive import io as dio
 from drive.circuit import deck as circuit
 from drive.report import plots
-from drive.studies.bench import (
-    COLUMNS,
-    ERROR_COLUMNS,
-    NUDGE_V,
-    STROKE_FULL_SCALE_FRACTION,
-    TWIN_CYCLES,
-    BenchRun,
-    find_row,
-)
+from drive.studies.bench import COLUMNS, BenchRun
+from drive.studies.bench_plan import NUDGE_V, TWIN_CYCLES
+from drive.studies.bench_score import ERROR_COLUMNS, STROKE_FULL_SCALE_FRACTION, find_row
 
 
 def results_csv(rows: list[dict[str, Any]]) -> str:

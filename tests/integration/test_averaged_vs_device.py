@@ -2,7 +2,7 @@
 
 The scene is the quick bench's short-250Hz (paper-demo at 250 Hz with a 0.5 nF DEA), run
 to periodic steady state from the reduced model's warm start at both levels. Budgets are
-the fastest ngspice level's (drive.studies.bench.BUDGETS["fastest ngspice"]): charge deficit within
+the fastest ngspice level's (drive.studies.bench_score.BUDGETS["fastest ngspice"]): charge deficit within
 1 percentage point, V_C peak within 1 %, stroke within 2 % of the device models at preset
 accurate. The characterisation of that scene's parts (~35 s of device-level ngspice) goes
 to the user's cache, where the quick bench that ``make test`` runs next finds it.
@@ -25,7 +25,7 @@ from drive.engine import ngspice as engine
 from drive.levels import averaged, ladder, reduced, tables
 from drive.scene.model import Scene
 from drive.simulation import Simulation
-from drive.studies import bench
+from drive.studies import bench_plan
 
 pytestmark = pytest.mark.ngspice
 
@@ -34,7 +34,7 @@ REPORTS = Path(__file__).resolve().parents[2] / "reports"
 
 @pytest.fixture(scope="module")
 def short() -> Scene:
-    return bench._steady(ladder.bench_scenes(True)["short-250Hz"])
+    return bench_plan.steady(ladder.bench_scenes(True)["short-250Hz"])
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ import pytest
 
 from drive.levels import ladder, tables
 from drive.report import bench as bench_report
-from drive.studies import bench
+from drive.studies import bench_plan, bench_score, startup
 
 
 def row(
@@ -60,7 +60,7 @@ def grid() -> list[dict[str, object]]:
 
 def test_errors_are_taken_against_the_scenes_reference() -> None:
     rows = grid()
-    bench.fill_errors(rows)
+    bench_score.fill_errors(rows)
     acc_b = next(r for r in rows if r["scene"] == "b" and r["preset"] == "accurate")
     assert acc_b["err_charge_deficit_pp"] == pytest.approx(0.135)
     assert acc_b["err_v_c_peak_rel"] == pytest.approx(0.3 / 220)
@@ -74,8 +74,8 @@ def test_errors_are_taken_against_the_scenes_reference() -> None:
 
 def test_rungs_keep_the_worst_error_and_the_median_speed() -> None:
     rows = grid()
-    bench.fill_errors(rows)
-    rungs = {(r["fidelity"], r["preset"]): r for r in bench.rungs(rows)}
+    bench_score.fill_errors(rows)
+    rungs = {(r["fidelity"], r["preset"]): r for r in bench_score.rungs(rows)}
     assert set(rungs) == {("device", "accurate"), ("switch", "fast"), ("reduced", "-")}
     acc = rungs[("device", "accurate")]
     assert acc["errors"]["err_charge_deficit_pp"] == pytest.approx(0.135)  # scene b, the worse
@@ -86,8 +86,8 @@ def test_rungs_keep_the_worst_error_and_the_median_speed() -> None:
 
 def test_targets_table_flags_what_is_missed() -> None:
     rows = grid()
-    bench.fill_errors(rows)
-    table = {t["target"]: t for t in bench.targets(rows, bench.rungs(rows))}
+    bench_score.fill_errors(rows)
+    table = {t["target"]: t for t in bench_score.targets(rows, bench_score.rungs(rows))}
     assert table["accurate"]["speed_worst"] == pytest.approx(6.0) and table["accurate"]["speed_ok"]
     assert all(table["accurate"]["errors_ok"].values())
     assert table["fastest ngspice"]["rung"] == "switch/fast"
@@ -101,15 +101,15 @@ def test_a_failed_run_makes_its_rung_infinitely_wrong() -> None:
     rows = grid()
     failed = next(r for r in rows if r["scene"] == "b" and r["fidelity"] == "switch")
     failed["error"] = "ConvergenceError: timestep too small"
-    bench.fill_errors(rows)
-    switch = next(r for r in bench.rungs(rows) if r["fidelity"] == "switch")
+    bench_score.fill_errors(rows)
+    switch = next(r for r in bench_score.rungs(rows) if r["fidelity"] == "switch")
     assert math.isinf(switch["errors"]["err_v_c_peak_rel"]) and switch["failed"] == 1
 
 
 def test_convergence_compares_the_halved_reference_with_a_tenth_of_the_budgets() -> None:
     rows = grid()
-    bench.fill_errors(rows)
-    conv = bench.convergence(rows)
+    bench_score.fill_errors(rows)
+    conv = bench_score.convergence(rows)
     assert [c["scene"] for c in conv] == ["a", "b"]
     # 0.0045 pp <= 0.02, 0.01/220 = 0.0045 % <= 0.03 %, 0.01 % <= 0.05 %
     assert all(c["ok"] for c in conv)
@@ -121,20 +121,20 @@ def test_the_reference_is_the_mean_of_its_nudged_runs_and_their_spread_is_the_di
     rows = grid()
     plain = next(r for r in rows if r["scene"] == "a" and r["preset"] == "reference")
     plain["v_c_peak_V"] = 220.3  # the plain run off centre: mean (220.3 + 220.2 + 219.8)/3
-    bench.fill_errors(rows)
-    ref = bench.reference_values(rows, "a")
+    bench_score.fill_errors(rows)
+    ref = bench_score.reference_values(rows, "a")
     assert ref is not None and ref["members"] == 3
     assert ref["v_c_peak_V"] == pytest.approx(660.3 / 3)
     acc = next(r for r in rows if r["scene"] == "a" and r["preset"] == "accurate")
     assert acc["err_v_c_peak_rel"] == pytest.approx(abs(219.8 / (660.3 / 3) - 1))
-    spread = bench.dither(rows, "a")
+    spread = bench_score.dither(rows, "a")
     assert spread is not None
     assert spread["err_v_c_peak_rel"] == pytest.approx(0.25 / (660.3 / 3))  # half of 0.5 V
     assert spread["err_charge_deficit_pp"] == pytest.approx(0.09)
     # a scene with one reference run has no dither, and the run is its own reference
     lone = [r for r in grid() if r["scene"] == "b" and "1mV" not in str(r["preset"])]
-    assert bench.dither(lone, "b") is None
-    assert bench.reference_values(lone, "b")["members"] == 1  # type: ignore[index]
+    assert bench_score.dither(lone, "b") is None
+    assert bench_score.reference_values(lone, "b")["members"] == 1  # type: ignore[index]
 
 
 def test_halving_within_the_dither_is_converged_within_dither_not_converged() -> None:
@@ -142,13 +142,13 @@ def test_halving_within_the_dither_is_converged_within_dither_not_converged() ->
     half = next(r for r in rows if r["scene"] == "a" and r["preset"] == "reference/2")
     half["v_c_peak_V"] = 220.3  # 0.14 %: over a tenth of 0.3 %, within the 0.18 % range
     half["charge_deficit_pp"] = -0.14
-    bench.fill_errors(rows)
-    conv = {c["scene"]: c for c in bench.convergence(rows)}
+    bench_score.fill_errors(rows)
+    conv = {c["scene"]: c for c in bench_score.convergence(rows)}
     assert conv["a"]["verdict"] == "within dither" and not conv["a"]["ok"]
     half["v_c_peak_V"] = 220.5  # 0.23 %: more than the dither
     half["charge_deficit_pp"] = -0.23
-    bench.fill_errors(rows)
-    conv = {c["scene"]: c for c in bench.convergence(rows)}
+    bench_score.fill_errors(rows)
+    conv = {c["scene"]: c for c in bench_score.convergence(rows)}
     assert conv["a"]["verdict"] == "NO"
 
 
@@ -157,7 +157,7 @@ def test_a_stalled_stroke_is_scored_against_one_percent_of_full_scale() -> None:
     for r in rows:
         if r["scene"] == "a":
             r["stroke_um"] = 0.10 if str(r["preset"]).startswith("reference") else 0.12
-    bench.fill_errors(rows)
+    bench_score.fill_errors(rows)
     acc = next(r for r in rows if r["scene"] == "a" and r["preset"] == "accurate")
     assert acc["err_stroke_rel"] == pytest.approx(0.2)  # 20 % of a 0.1 µm ripple
     assert acc["err_stroke_um"] == pytest.approx(0.02)
@@ -168,7 +168,7 @@ def test_a_stalled_stroke_is_scored_against_one_percent_of_full_scale() -> None:
 
 def test_results_csv_has_the_required_columns_and_one_row_per_run() -> None:
     rows = grid()
-    bench.fill_errors(rows)
+    bench_score.fill_errors(rows)
     parsed = list(csv.DictReader(io.StringIO(bench_report.results_csv(rows))))
     assert len(parsed) == len(rows)
     for column in (
@@ -191,8 +191,8 @@ def test_ladder_json_round_trips_into_rungs_for_auto() -> None:
     from drive.levels import ladder
 
     rows = grid()
-    bench.fill_errors(rows)
-    text = bench_report.ladder_json(bench.rungs(rows), {"commit": "x"}, quick=False)
+    bench_score.fill_errors(rows)
+    text = bench_report.ladder_json(bench_score.rungs(rows), {"commit": "x"}, quick=False)
     rungs = ladder.load_rungs(json.loads(text))
     assert [r.fidelity for r in rungs] == ["reduced", "switch", "device"]  # fastest first
     assert rungs[0].errors["err_charge_deficit_pp"] == pytest.approx(1.36)
@@ -208,7 +208,7 @@ def test_bench_scenes_are_valid_variants_of_the_default_scene() -> None:
     assert scenes["mcu-on-regulator"].mcu.supply == "regulator"
     for sc in scenes.values():
         assert not sc.outputs.stress and sc.outputs.stroke
-    _, cases = bench.plan(quick=True)
+    _, cases = bench_plan.plan(quick=True)
     presets = {(c.fidelity, c.preset) for c in cases if c.group == "grid"}
     assert {
         ("device", "naive"),
@@ -223,19 +223,23 @@ def test_the_open_loop_twin_delivers_the_regulated_charge_in_one_burst() -> None
     # the reduced model on the shipped tables of the paper's scene: no ngspice run
 
     sc = ladder.bench_scenes(False)["paper-demo"]
-    n = bench.twin_pulses(sc)
-    twin = bench.burst_twin(sc, n)
+    n = bench_plan.twin_pulses(sc)
+    twin = bench_plan.burst_twin(sc, n)
     ch = twin.active_channels[0]
     assert ch.charge.mode == "burst" and ch.charge.burst_pulses == n
     # same parts and drive: the twin reads the regulated scene's tables
     assert tables.cache_name(twin, ch) == tables.cache_name(sc, sc.active_channels[0])
-    goal = bench._reduced_peak(sc)
+    goal = bench_plan._reduced_peak(sc)
     # the fewest pulses that reach the regulated peak: one fewer falls short
-    assert bench._reduced_peak(twin) >= goal > bench._reduced_peak(bench.burst_twin(sc, n - 1))
+    assert (
+        bench_plan._reduced_peak(twin)
+        >= goal
+        > bench_plan._reduced_peak(bench_plan.burst_twin(sc, n - 1))
+    )
     # the cycle starts from 0 V (Q2 empties the DEA at the cell's 3.7 V gate); the pulses
     # bring ~9 nC each at 0 V, falling to under 1 nC near 220 V (the flyback's energy per
     # pulse is about fixed): some 500 pulses, a third of the window's 1453
-    assert 400 < n < 700 < bench._most_pulses(sc) == 1453
+    assert 400 < n < 700 < bench_plan._most_pulses(sc) == 1453
 
 
 @pytest.mark.ngspice  # cell-3.0V's reduced tables are not shipped: a fresh cache makes them
@@ -243,17 +247,19 @@ def test_twins_are_skipped_where_the_regulation_cuts_no_pulse_and_in_quick() -> 
     scenes = ladder.bench_scenes(False)
     flat = {"cell-3.0V": scenes["cell-3.0V"]}  # V_C stalls near 125 V: every pulse fires
     said: list[str] = []
-    assert bench.twin_cases(flat, said.append) == []
+    assert bench_plan.twin_cases(flat, said.append) == []
     assert "cuts no pulse" in said[0]
-    assert bench.twin_cases({"paper-demo": scenes["paper-demo"]}, said.append, quick=True) == []
-    cases = bench.twin_cases({"paper-demo": scenes["paper-demo"]}, said.append)
+    assert (
+        bench_plan.twin_cases({"paper-demo": scenes["paper-demo"]}, said.append, quick=True) == []
+    )
+    cases = bench_plan.twin_cases({"paper-demo": scenes["paper-demo"]}, said.append)
     assert [c.preset for c in cases] == ["reference", "reference/2"]
-    assert all(c.group == bench.TWIN_GROUP and c.scene.duration.max_cycles == 1 for c in cases)
+    assert all(c.group == bench_plan.TWIN_GROUP and c.scene.duration.max_cycles == 1 for c in cases)
 
 
 def twin_row(preset: str, peak: float, deficit_pp: float, stroke: float) -> dict[str, object]:
     r = row("a", "device", preset, 30.0, peak, deficit_pp, stroke)
-    r["group"] = bench.TWIN_GROUP
+    r["group"] = bench_plan.TWIN_GROUP
     r["variant"] = "open loop, bursts of 9 pulses"
     return r
 
@@ -263,17 +269,17 @@ def test_twin_convergence_holds_the_halving_to_a_tenth_of_the_budgets() -> None:
         twin_row("reference", 220.0, 0.0, 100.0),
         twin_row("reference/2", 220.05, -0.02, 100.04),
     ]
-    (entry,) = bench.twin_convergence(rows)
+    (entry,) = bench_score.twin_convergence(rows)
     assert entry["values"]["err_v_c_peak_rel"] == pytest.approx(0.05 / 220)  # 0.023 % <= 0.03 %
     assert entry["values"]["err_stroke_floored"] == pytest.approx(0.0004)
     assert entry["ok"] is True
     rows[1]["charge_deficit_pp"] = -0.03  # 0.03 pp > 0.02 pp
-    assert bench.twin_convergence(rows)[0]["ok"] is False
+    assert bench_score.twin_convergence(rows)[0]["ok"] is False
     rows[1]["error"] = "NgspiceTimeout: over 1800 s"
-    assert bench.twin_convergence(rows)[0]["ok"] is None
+    assert bench_score.twin_convergence(rows)[0]["ok"] is None
     # the twins' rows are no grid runs: no errors are filled into them, no rung is made
-    bench.fill_errors(rows)
-    assert "err_v_c_peak_rel" not in rows[0] and bench.rungs(rows) == []
+    bench_score.fill_errors(rows)
+    assert "err_v_c_peak_rel" not in rows[0] and bench_score.rungs(rows) == []
 
 
 def test_the_reduced_models_first_runs_are_reported_against_accurate() -> None:
@@ -293,8 +299,8 @@ def test_the_reduced_models_first_runs_are_reported_against_accurate() -> None:
 def test_startup_times_run_the_cli_as_whole_processes() -> None:
     """One run of each start-up command: real processes of the CLI, times positive and
     ordered, the target judged on the minimum (no timing is asserted: that is the bench's)."""
-    rows = bench.startup_times(runs=1)
-    assert [r["command"] for r in rows] == list(bench.STARTUP_COMMANDS)
+    rows = startup.startup_times(runs=1)
+    assert [r["command"] for r in rows] == list(startup.STARTUP_COMMANDS)
     for r in rows:
         assert 0 < r["wall_min_s"] <= r["wall_median_s"] <= r["wall_max_s"]
         assert r["cpu_min_s"] > 0
