@@ -33,7 +33,8 @@ def default_cache_dir() -> Path:
 
 
 DEFAULT_CACHE: Any = object()
-"""Marker of :func:`run_scenes`'s default ``cache_dir`` (:func:`default_cache_dir`)."""
+"""Marker of :func:`drive.studies.study_run.run_scenes`'s default ``cache_dir``
+(:func:`default_cache_dir`)."""
 
 
 def point_key(scene: Scene, quality_factor: float) -> str:

@@ -12,8 +12,8 @@ discharge residual of ``paper-demo`` (the MCU on the cell, the paper's text) and
 at the reduced level (its own ngspice characterisation per point); then Q2's subthreshold
 swing (VDMOS ksubthres 0.08-0.14 V, about 100-165 mV/decade, estimate) at the model's
 threshold; then device-level spot checks of a few grid points, whose difference from the
-reduced level is the grid's own error. Every point is a row of a sweep (:mod:`drive.studies.study`,
-cached: a rerun reads the finished points back).
+reduced level is the grid's own error. Every point is a row of a study
+(:func:`drive.studies.study_run.run_scenes`, cached: a rerun reads the finished points back).
 
 Files: ``summary.md`` (the tables and what they say), ``sensitivity.csv`` (every point),
 ``stroke_map.png`` (the stroke ratio over threshold × cell voltage, one panel per supply).
@@ -31,7 +31,7 @@ from drive import parts, provenance
 from drive.analysis.verdict import Q2_VTO_OFFSET_V
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
-from drive.studies import study
+from drive.studies import study, study_run
 
 THRESHOLDS_V = (3.0, 3.25, 3.5, 3.75, 4.0, 4.5)
 """Q2 thresholds of the grid [V]: the datasheet's 3.0-4.5 V, finer near the gate voltages."""
@@ -134,7 +134,7 @@ def run(
         for supply, vth, cell in SPOT_CHECKS:
             labels.append({"part": "spot", "supply": supply, "q2_vth_V": vth, "cell_V": cell})
             scenes.append(study.with_level(_scene(supply, vth, cell), "device", "accurate"))
-    rows = study.run_scenes(scenes, jobs=jobs, progress=progress, label="findings")
+    rows = study_run.run_scenes(scenes, jobs=jobs, progress=progress, label="findings")
     points = []
     for lab, sc, row in zip(labels, scenes, rows, strict=True):
         points.append(

@@ -17,8 +17,8 @@ Two drive policies (:data:`POLICIES`): ``fixed``, the paper's 86 Hz whatever the
 study finds the area that maximises the effective stroke, and stroke × frequency (a speed
 proxy: the stride per cycle times the cycles per second), under each.
 
-How the points run: through :func:`drive.studies.study.run_scenes` (a local process pool, or Dask;
-finished points cached under a content hash), one scene per (policy, area), all the
+How the points run: through :func:`drive.studies.study_run.run_scenes` (a local process pool,
+or Dask; finished points cached under a content hash), one scene per (policy, area), all the
 ``fixed`` points first so that two workers never build the same reduced-model tables at
 once (the ``resonance`` points of an area reuse them: the actuation frequency is not in the
 characterisation decks). The level is ``averaged`` at preset ``fast`` by default
@@ -58,7 +58,7 @@ from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
 from drive.studies import cache as study_cache
-from drive.studies import study
+from drive.studies import study_run
 
 Progress = Callable[[str], None]
 PointRunner = Callable[[Sequence[Scene], str], list[dict[str, Any]]]
@@ -407,13 +407,13 @@ def study_runner(
     progress: Progress | None = None,
     quality_factor: float | None = None,
 ) -> PointRunner:
-    """The default :data:`PointRunner`: :func:`drive.studies.study.run_scenes` (a local process pool
-    or nothing but this process with ``jobs = 1``; finished points cached in ``cache_dir``,
-    whose default is the study cache and None is no cache), the stroke at ``quality_factor``
-    [1] (None: the model's default)."""
+    """The default :data:`PointRunner`: :func:`drive.studies.study_run.run_scenes` (a local
+    process pool or nothing but this process with ``jobs = 1``; finished points cached in
+    ``cache_dir``, whose default is the study cache and None is no cache), the stroke at
+    ``quality_factor`` [1] (None: the model's default)."""
 
     def run(scenes: Sequence[Scene], label: str) -> list[dict[str, Any]]:
-        return study.run_scenes(
+        return study_run.run_scenes(
             scenes,
             jobs=jobs,
             cache_dir=cache_dir,
@@ -486,7 +486,7 @@ def _si(value: Any, scale: float) -> Any:
 def row_of(point: WhatifPoint, run: dict[str, Any]) -> dict[str, Any]:
     """A point's row, SI units (the unit ends each name; ``charge_deficit``,
     ``discharge_residual`` and ``stroke_ratio`` are fractions): its geometry's figures and
-    its run's (``run`` is a row of :func:`drive.studies.study.run_point`, in pp and µm)."""
+    its run's (``run`` is a row of :func:`drive.studies.study_point.run_point`, in pp and µm)."""
     d = point.derived
     sc = point.scene
     stroke = _si(run.get("stroke_um"), 1e-6)

@@ -18,7 +18,7 @@ from drive.cli import main
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
 from drive.studies import row as row_mod
-from drive.studies import study
+from drive.studies import study, study_run
 
 distributed = pytest.importorskip("distributed")  # in the test extra; skipped without it
 
@@ -51,8 +51,8 @@ def metrics(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def test_dask_gives_the_local_pools_rows_bit_for_bit(scheduler: str) -> None:
     scenes = points()
-    local = study.run_scenes(scenes, jobs=2, cache_dir=None)
-    remote = study.run_scenes(scenes, scheduler=scheduler, cache_dir=None)
+    local = study_run.run_scenes(scenes, jobs=2, cache_dir=None)
+    remote = study_run.run_scenes(scenes, scheduler=scheduler, cache_dir=None)
     assert not [r["error"] for r in local if r["error"]]
     assert metrics(remote) == metrics(local)  # floats compared with ==
     assert [r["fidelity"] for r in local] == ["reduced"] * 3 + ["averaged"] * 3 + ["reduced"]
@@ -63,13 +63,13 @@ def test_dask_gives_the_local_pools_rows_bit_for_bit(scheduler: str) -> None:
 
 def test_one_cache_serves_dask_and_the_pool(scheduler: str, tmp_path: Path) -> None:
     scenes = points()
-    remote = study.run_scenes(scenes[:4], scheduler=scheduler, cache_dir=tmp_path)
+    remote = study_run.run_scenes(scenes[:4], scheduler=scheduler, cache_dir=tmp_path)
     lines: list[str] = []
-    local = study.run_scenes(scenes, jobs=2, cache_dir=tmp_path, progress=lines.append)
+    local = study_run.run_scenes(scenes, jobs=2, cache_dir=tmp_path, progress=lines.append)
     assert [r["cached"] for r in local] == [True] * 4 + [False] * 3
     assert metrics(local[:4]) == metrics(remote)
     assert "4 from the cache, 3 to run" in lines[0]
-    again = study.run_scenes(scenes, scheduler=scheduler, cache_dir=tmp_path)
+    again = study_run.run_scenes(scenes, scheduler=scheduler, cache_dir=tmp_path)
     assert all(r["cached"] for r in again)
     assert metrics(again) == metrics(local)
 

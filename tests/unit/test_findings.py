@@ -1,5 +1,5 @@
 """The findings' tables, threshold crossing and files from hand-made points (no ngspice: the
-points themselves are sweeps of drive.studies.study, tested there)."""
+points themselves are rows of drive.studies.study_run.run_scenes, tested in test_study.py)."""
 
 from __future__ import annotations
 

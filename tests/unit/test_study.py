@@ -17,12 +17,13 @@ from click.testing import CliRunner
 from drive import provenance
 from drive.analysis import result as result_mod
 from drive.cli import main
+from drive.errors import DriveError, InputError
 from drive.report import study as study_report
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
 from drive.studies import cache as study_cache
 from drive.studies import row as row_mod
-from drive.studies import study
+from drive.studies import study, study_backends, study_point, study_run
 from drive.studies import sweep as sweepspec
 from drive.studies import tolerances as tol_mod
 
@@ -33,7 +34,7 @@ STOP_AFTER: list[int] = []
 
 def fake_row(scene: Any, wall_s: float = 0.01) -> dict[str, Any]:
     """A row whose figures are functions of the scene, so mix-ups show."""
-    row = study.empty_row(scene)
+    row = study_point.empty_row(scene)
     f = scene.actuation_frequency_Hz
     row.update(
         v_c_peak_V=200.0 + f / 7.0,
@@ -55,7 +56,7 @@ def counting(scene: Any, q: float, timeout_s: float) -> dict[str, Any]:
         raise KeyboardInterrupt
     CALLS.append(scene.actuation_frequency_Hz)
     if scene.actuation_frequency_Hz == 66.0:
-        row = study.empty_row(scene, "NgspiceError: timestep too small")
+        row = study_point.empty_row(scene, "NgspiceError: timestep too small")
         row["wall_s"] = 0.01
         return row
     return fake_row(scene)
@@ -90,10 +91,10 @@ def _fresh() -> None:
 # cache keys ---------------------------------------------------------------------------
 def test_the_key_changes_with_every_field_and_not_with_the_label() -> None:
     q = 5.0
-    key = study_cache.point_key(study.resolve(BASE), q)
-    assert study_cache.point_key(study.resolve(BASE), q) == key
+    key = study_cache.point_key(study_point.resolve(BASE), q)
+    assert study_cache.point_key(study_point.resolve(BASE), q) == key
     renamed = dataclasses.replace(BASE, name="other", description="words")
-    assert study_cache.point_key(study.resolve(renamed), q) == key
+    assert study_cache.point_key(study_point.resolve(renamed), q) == key
     for path, value in [
         ("load.capacitance_F", 1.7e-9),
         ("channels.1.active", True),
@@ -103,8 +104,8 @@ def test_the_key_changes_with_every_field_and_not_with_the_label() -> None:
         ("fidelity", "averaged"),
     ]:
         changed = scenepath.with_changes(BASE, {path: value})
-        assert study_cache.point_key(study.resolve(changed), q) != key, path
-    assert study_cache.point_key(study.resolve(BASE), 5.5) != key
+        assert study_cache.point_key(study_point.resolve(changed), q) != key, path
+    assert study_cache.point_key(study_point.resolve(BASE), 5.5) != key
 
 
 def test_the_key_follows_the_device_models_and_the_code(
@@ -125,22 +126,22 @@ def test_the_key_follows_the_device_models_and_the_code(
 
 def test_auto_is_resolved_before_the_key() -> None:
     auto = dataclasses.replace(BASE, fidelity="auto")
-    resolved = study.resolve(auto)
+    resolved = study_point.resolve(auto)
     assert resolved.fidelity != "auto"
     assert study_cache.point_key(resolved, 5.0) == study_cache.point_key(
-        study.resolve(resolved), 5.0
+        study_point.resolve(resolved), 5.0
     )
 
 
 # hits, errors, resume -------------------------------------------------------------------
 def test_a_repeated_study_costs_nothing(tmp_path: Path) -> None:
     points = scenes(60.0, 70.0, 80.0)
-    first = study.run_scenes(points, jobs=1, cache_dir=tmp_path, runner=counting)
+    first = study_run.run_scenes(points, jobs=1, cache_dir=tmp_path, runner=counting)
     assert CALLS == [60.0, 70.0, 80.0]
     assert [r["cached"] for r in first] == [False] * 3
     CALLS.clear()
     lines: list[str] = []
-    again = study.run_scenes(
+    again = study_run.run_scenes(
         points, jobs=1, cache_dir=tmp_path, runner=counting, progress=lines.append
     )
     assert CALLS == []
@@ -150,18 +151,18 @@ def test_a_repeated_study_costs_nothing(tmp_path: Path) -> None:
     assert "3 from the cache, 0 to run" in lines[0]
     # no cache: every point runs again
     CALLS.clear()
-    study.run_scenes(points, jobs=1, cache_dir=None, runner=counting)
+    study_run.run_scenes(points, jobs=1, cache_dir=None, runner=counting)
     assert CALLS == [60.0, 70.0, 80.0]
 
 
 def test_a_failed_point_keeps_its_error_and_is_not_cached(tmp_path: Path) -> None:
     points = scenes(60.0, 66.0, 70.0)
-    rows = study.run_scenes(points, jobs=1, cache_dir=tmp_path, runner=counting)
+    rows = study_run.run_scenes(points, jobs=1, cache_dir=tmp_path, runner=counting)
     assert rows[1]["error"] == "NgspiceError: timestep too small"
     assert rows[1]["v_c_peak_V"] is None
     assert len(list(tmp_path.rglob("*.json"))) == 2
     CALLS.clear()
-    again = study.run_scenes(points, jobs=1, cache_dir=tmp_path, runner=counting)
+    again = study_run.run_scenes(points, jobs=1, cache_dir=tmp_path, runner=counting)
     assert CALLS == [66.0]  # only the failed point runs again
     assert again[1]["error"] and not again[1]["cached"]
 
@@ -170,37 +171,39 @@ def test_an_interrupted_study_resumes_with_only_the_rest(tmp_path: Path) -> None
     freqs = [50.0, 60.0, 70.0, 80.0, 90.0, 100.0]
     STOP_AFTER.append(2)
     with pytest.raises(KeyboardInterrupt):
-        study.run_scenes(scenes(*freqs), jobs=1, cache_dir=tmp_path, runner=counting)
+        study_run.run_scenes(scenes(*freqs), jobs=1, cache_dir=tmp_path, runner=counting)
     assert CALLS == [50.0, 60.0]
     assert len(list(tmp_path.rglob("*.json"))) == 2
     assert not [p for p in tmp_path.rglob("*") if p.name.endswith(".tmp")]
     STOP_AFTER.clear()
     CALLS.clear()
-    rows = study.run_scenes(scenes(*freqs), jobs=1, cache_dir=tmp_path, runner=counting)
+    rows = study_run.run_scenes(scenes(*freqs), jobs=1, cache_dir=tmp_path, runner=counting)
     assert CALLS == [70.0, 80.0, 90.0, 100.0]
     assert [r["cached"] for r in rows] == [True, True, False, False, False, False]
-    fresh = study.run_scenes(scenes(*freqs), jobs=1, cache_dir=None, runner=counting)
+    fresh = study_run.run_scenes(scenes(*freqs), jobs=1, cache_dir=None, runner=counting)
     assert [metrics(r) for r in rows] == [metrics(r) for r in fresh]
 
 
 def test_a_half_written_or_foreign_entry_is_a_miss(tmp_path: Path) -> None:
     (point,) = scenes(60.0)
-    study.run_scenes([point], jobs=1, cache_dir=tmp_path, runner=counting)
+    study_run.run_scenes([point], jobs=1, cache_dir=tmp_path, runner=counting)
     (entry,) = tmp_path.rglob("*.json")
     entry.write_text('{"format": 1, "key": "')  # what a non-atomic write could leave
     CALLS.clear()
-    study.run_scenes([point], jobs=1, cache_dir=tmp_path, runner=counting)
+    study_run.run_scenes([point], jobs=1, cache_dir=tmp_path, runner=counting)
     assert CALLS == [60.0]
     data = json.loads(entry.read_text())
     data["key"] = "0" * 64
     entry.write_text(json.dumps(data))
     CALLS.clear()
-    study.run_scenes([point], jobs=1, cache_dir=tmp_path, runner=counting)
+    study_run.run_scenes([point], jobs=1, cache_dir=tmp_path, runner=counting)
     assert CALLS == [60.0]
 
 
 def test_identical_scenes_run_once() -> None:
-    rows = study.run_scenes(scenes(60.0, 70.0, 60.0, 60.0), jobs=1, cache_dir=None, runner=counting)
+    rows = study_run.run_scenes(
+        scenes(60.0, 70.0, 60.0, 60.0), jobs=1, cache_dir=None, runner=counting
+    )
     assert CALLS == [60.0, 70.0]
     assert [r["v_c_peak_V"] for r in rows] == [200.0 + f / 7.0 for f in (60.0, 70.0, 60.0, 60.0)]
 
@@ -215,14 +218,14 @@ def test_the_pool_keeps_the_input_order_and_resumes(
     cache = tmp_path / "cache"
     monkeypatch.setenv("STUDY_TEST_INTERRUPT", "1")
     with pytest.raises(KeyboardInterrupt):
-        study.run_scenes(scenes(*freqs), jobs=2, cache_dir=cache, runner=marking)
+        study_run.run_scenes(scenes(*freqs), jobs=2, cache_dir=cache, runner=marking)
     done = len(list(cache.rglob("*.json")))
     assert done < len(freqs)
     assert not [p for p in cache.rglob("*") if p.name.endswith(".tmp")]
     monkeypatch.delenv("STUDY_TEST_INTERRUPT")
     for p in calls.iterdir():
         p.unlink()
-    rows = study.run_scenes(scenes(*freqs), jobs=2, cache_dir=cache, runner=marking)
+    rows = study_run.run_scenes(scenes(*freqs), jobs=2, cache_dir=cache, runner=marking)
     ran = len(list(calls.iterdir()))
     assert ran == len(freqs) - done
     assert sum(r["cached"] for r in rows) == done
@@ -232,27 +235,27 @@ def test_the_pool_keeps_the_input_order_and_resumes(
 
 
 def test_bad_execution_options_are_refused() -> None:
-    with pytest.raises(study.InputError, match="--jobs"):
-        study.run_scenes(scenes(60.0), jobs=0, cache_dir=None, runner=counting)
-    with pytest.raises(study.InputError, match="tcp://"):
-        study.run_scenes(scenes(60.0), scheduler="localhost", cache_dir=None, runner=counting)
-    with pytest.raises(study.InputError, match="quality_factor"):
-        study.run_scenes(scenes(60.0), quality_factor=0.1, cache_dir=None, runner=counting)
+    with pytest.raises(InputError, match="--jobs"):
+        study_run.run_scenes(scenes(60.0), jobs=0, cache_dir=None, runner=counting)
+    with pytest.raises(InputError, match="tcp://"):
+        study_run.run_scenes(scenes(60.0), scheduler="localhost", cache_dir=None, runner=counting)
+    with pytest.raises(InputError, match="quality_factor"):
+        study_run.run_scenes(scenes(60.0), quality_factor=0.1, cache_dir=None, runner=counting)
     assert CALLS == []
 
 
 def test_an_unreachable_scheduler_is_a_drive_error(monkeypatch: pytest.MonkeyPatch) -> None:
     pytest.importorskip("distributed")
-    monkeypatch.setattr(study, "DASK_CONNECT_TIMEOUT_S", 1.0)
-    with pytest.raises(study.DriveError, match="cannot reach the Dask scheduler"):
-        study.run_scenes(
+    monkeypatch.setattr(study_backends, "DASK_CONNECT_TIMEOUT_S", 1.0)
+    with pytest.raises(DriveError, match="cannot reach the Dask scheduler"):
+        study_run.run_scenes(
             scenes(60.0), scheduler="tcp://127.0.0.1:9", cache_dir=None, runner=counting
         )
 
 
 def test_progress_lines_count_done_cached_rate_and_time_left() -> None:
     lines: list[str] = []
-    meter = study.Meter(10, 4, lines.append, "sweep")
+    meter = study_run.Meter(10, 4, lines.append, "sweep")
     meter.start -= 10.0  # ten seconds in
     row = {"error": ""}
     meter.step(row)
@@ -301,7 +304,7 @@ def _study(rows: list[dict[str, Any]], require: list[str]) -> study.SweepStudy:
 def test_yield_counts_failed_points_as_not_meeting() -> None:
     rows = []
     for k in range(10):
-        row = study.empty_row(BASE, "NgspiceError" if k == 9 else "")
+        row = study_point.empty_row(BASE, "NgspiceError" if k == 9 else "")
         row.update(charge_deficit_pp=float(k), stroke_um=10.0 * k)
         rows.append(row)
     s = _study(rows, ["charge_deficit_pp<=5", "stroke_um>=30"])
@@ -364,7 +367,7 @@ def test_relative_tolerances_scale_the_scene_or_the_model_default() -> None:
 def test_montecarlo_is_reproducible_and_writes_its_files(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(study, "run_point", counting)
+    monkeypatch.setattr(study_point, "run_point", counting)
     kwargs: dict[str, Any] = {
         "samples": 12,
         "seed": 5,
@@ -394,7 +397,7 @@ def test_montecarlo_is_reproducible_and_writes_its_files(
 
 
 def test_cli_sweep_runs_caches_and_reports(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(study, "run_point", counting)
+    monkeypatch.setattr(study_point, "run_point", counting)
     out = tmp_path / "out"
     args = [
         "sweep",
@@ -428,7 +431,7 @@ def test_cli_sweep_runs_caches_and_reports(tmp_path: Path, monkeypatch: pytest.M
 def test_cli_ctrl_c_exits_130_and_writes_nothing(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(study, "run_point", counting)
+    monkeypatch.setattr(study_point, "run_point", counting)
     STOP_AFTER.append(2)
     out = tmp_path / "out"
     result = CliRunner().invoke(
@@ -491,8 +494,8 @@ class _FakeSimulation:
 def test_a_points_row_in_pp_and_um_with_every_channel(monkeypatch: pytest.MonkeyPatch) -> None:
     from drive.errors import DriveError
 
-    monkeypatch.setattr(study, "Simulation", _FakeSimulation)
-    row = study.run_point(BASE, 5.0)
+    monkeypatch.setattr(study_point, "Simulation", _FakeSimulation)
+    row = study_point.run_point(BASE, 5.0)
     assert row["channel"] == 1
     assert row["v_c_peak_V"] == 209.0
     assert row["charge_deficit_pp"] == pytest.approx(100 * (1 - 209 / 220))
@@ -506,10 +509,10 @@ def test_a_points_row_in_pp_and_um_with_every_channel(monkeypatch: pytest.Monkey
     assert (row["fidelity"], row["preset"], row["error"]) == ("reduced", "-", "")
     assert row["wall_s"] == 0.25
     monkeypatch.setattr(_FakeSimulation, "fail", DriveError("no convergence"))
-    failed = study.run_point(BASE, 5.0)
+    failed = study_point.run_point(BASE, 5.0)
     assert failed["error"] == "DriveError: no convergence" and failed["v_c_peak_V"] is None
     monkeypatch.setattr(_FakeSimulation, "fail", ZeroDivisionError("oops"))
-    crashed = study.run_point(BASE, 5.0)
+    crashed = study_point.run_point(BASE, 5.0)
     assert crashed["error"].startswith("internal error ZeroDivisionError")
 
 
@@ -521,12 +524,12 @@ def test_tables_shared_by_several_points_are_built_first_once(
     same_parts = [
         scenepath.with_changes(other, {"actuation_frequency_Hz": f}) for f in (60.0, 70.0, 80.0)
     ]
-    wanted = study.shared_tables(same_parts)
+    wanted = study_backends.shared_tables(same_parts)
     assert len(wanted) == 1 and wanted[0][1].id == 1
     # paper-demo's own tables ship with the package; a set used by one point is its own
-    assert study.shared_tables(scenes(60.0, 70.0)) == []
+    assert study_backends.shared_tables(scenes(60.0, 70.0)) == []
     own = [scenepath.with_changes(BASE, {"parts.q2_vto_V": v}) for v in (3.3, 3.4)]
-    assert study.shared_tables(own) == []
+    assert study_backends.shared_tables(own) == []
     # a fixed run from rest at device level reads no tables
     rest = [
         scenepath.with_changes(
@@ -535,9 +538,9 @@ def test_tables_shared_by_several_points_are_built_first_once(
         )
         for s in same_parts
     ]
-    assert study.shared_tables(rest) == []
+    assert study_backends.shared_tables(rest) == []
     warm = [scenepath.with_changes(s, {"fidelity": "device"}) for s in same_parts]
-    assert len(study.shared_tables(warm)) == 1
+    assert len(study_backends.shared_tables(warm)) == 1
 
 
 def test_without_dask_the_scheduler_option_says_how_to_install_it(
@@ -546,8 +549,8 @@ def test_without_dask_the_scheduler_option_says_how_to_install_it(
     import sys
 
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed fails
-    with pytest.raises(study.DriveError, match=r"pip install 'drive-sim\[dask\]'"):
-        study.run_scenes(
+    with pytest.raises(DriveError, match=r"pip install 'drive-sim\[dask\]'"):
+        study_run.run_scenes(
             scenes(60.0), scheduler="tcp://127.0.0.1:8786", cache_dir=None, runner=counting
         )
     assert CALLS == []

@@ -13,7 +13,7 @@ from drive.cli import main
 from drive.errors import InputError
 from drive.scene import model as scene_mod
 from drive.scene import paths as scenepath
-from drive.studies import study
+from drive.studies import study, study_point
 from drive.studies import sweep as sweepspec
 
 BASE = scene_mod.resolve("paper-demo")
@@ -265,7 +265,7 @@ def test_a_requirement_is_not_met_by_a_failed_point_or_a_missing_figure() -> Non
 def test_bad_input_exits_2_before_any_run_and_writes_nothing(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, args: list[str], says: str
 ) -> None:
-    monkeypatch.setattr(study, "run_point", never_run)
+    monkeypatch.setattr(study_point, "run_point", never_run)
     CALLS.clear()
     out = tmp_path / "out"
     cache = tmp_path / "cache"
@@ -313,11 +313,11 @@ def test_cli_vary_draws_only_the_users_field(
 
     def record(scene: Any, q: float, timeout_s: float) -> dict[str, Any]:
         seen.append(scene)
-        row = study.empty_row(scene)
+        row = study_point.empty_row(scene)
         row.update(charge_deficit_pp=0.3, cycles=1)
         return row
 
-    monkeypatch.setattr(study, "run_point", record)
+    monkeypatch.setattr(study_point, "run_point", record)
     result = CliRunner().invoke(
         main,
         [

@@ -24,7 +24,7 @@ C0 = 1.69e-9
 
 
 def _row(stroke_um: float, sc: Scene, **extra: Any) -> dict[str, Any]:
-    """A run row as drive.studies.study.run_point gives it (pp and µm)."""
+    """A run row as drive.studies.study_point.run_point gives it (pp and µm)."""
     row = {
         "v_c_peak_V": 219.0,
         "charge_deficit_pp": 0.4,
@@ -439,7 +439,7 @@ def test_the_default_runner_runs_the_points_at_the_specs_quality_factor(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     # the report states Q; the stroke must be computed at it, and the cache keyed by it
-    from drive.studies import study
+    from drive.studies import study_run
 
     seen: list[Any] = []
 
@@ -447,7 +447,7 @@ def test_the_default_runner_runs_the_points_at_the_specs_quality_factor(
         seen.append(kwargs.get("quality_factor"))
         return []
 
-    monkeypatch.setattr(study, "run_scenes", fake_run_scenes)
+    monkeypatch.setattr(study_run, "run_scenes", fake_run_scenes)
     spec = whatif.make_spec(quality_factor=12.0)
     assert spec.quality_factor == 12.0
     runner = whatif.study_runner(jobs=1, cache_dir=None, quality_factor=spec.quality_factor)
