@@ -51,13 +51,22 @@ from drive.studies import cache as study_cache
     is_flag=True,
     help="Exit 1 when a target of the targets table is missed (not only when a run fails).",
 )
-def bench(quick: bool, out: Path | None, jobs: int, strict: bool) -> None:
+@click.option(
+    "--startup-only",
+    is_flag=True,
+    help="Measure only the start-up of whole drive-sim processes (about 10 s) and replace "
+    "that section of the bench report already in --out; its other files stay as they are.",
+)
+def bench(quick: bool, out: Path | None, jobs: int, strict: bool, startup_only: bool) -> None:
     """Run time against error for every fidelity level and preset (reports/bench/)."""
     # heavy: numpy, scipy and PySpice load with these; --help needs none of them
     from drive.report import bench as bench_report
     from drive.studies import bench as bench_mod
 
     out = out if out is not None else _default_folder("bench", quick)
+    if startup_only:
+        _startup_only(out, strict)
+        return
 
     try:
         done = bench_mod.run_bench(quick=quick, jobs=jobs, progress=_to_stderr)
@@ -300,6 +309,27 @@ def _cache_choice(cache_dir: Path | None, no_cache: bool) -> Any:
 def _to_stderr(message: str) -> None:
     """A study's progress line, on stderr (stdout keeps the results)."""
     click.echo(message, err=True)
+
+
+def _startup_only(out: Path, strict: bool) -> None:
+    """``bench --startup-only``: the start-up rows measured now, into the report in ``out``."""
+    # heavy: the report module loads numpy and matplotlib; --help needs neither
+    from drive import provenance
+    from drive.report import bench as bench_report
+    from drive.studies import startup
+
+    try:
+        rows = startup.startup_times(progress=_to_stderr)
+        readme = bench_report.write_startup(out, rows, provenance.machine())
+    except DriveError as err:
+        fail(err)
+        return
+    for r in rows:
+        shown = r.get("error") or f"{r['wall_min_s']:.3f} s (target {r['target_s']:g} s)"
+        click.echo(f"{r['command']}: {shown}")
+    click.echo(f"wrote the start-up section of {readme}")
+    if strict and not all(r["met"] for r in rows):
+        fail(DriveError("a start-up target was missed (--strict)"))
 
 
 def _default_folder(name: str, quick: bool) -> Path:

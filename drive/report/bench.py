@@ -12,6 +12,7 @@ from typing import Any
 
 from drive import io as dio
 from drive.circuit import deck as circuit
+from drive.errors import DriveError
 from drive.report import plots
 from drive.studies.bench import COLUMNS, BenchRun
 from drive.studies.bench_plan import NUDGE_V, TWIN_CYCLES
@@ -378,18 +379,36 @@ def write(out: Path, run: BenchRun) -> None:
         dio.write_text_atomic(tmp / "ladder.json", ladder_json(run.rungs, run.info, run.quick))
 
 
-def startup_section(rows: list[dict[str, Any]]) -> str:
-    """The README's section on whole-process start-up times ("" without measurements)."""
+STARTUP_HEADING = "## Start-up: whole processes"
+"""The heading of the README's start-up section (:func:`startup_section`)."""
+
+
+def startup_section(rows: list[dict[str, Any]], separately: dict[str, str] | None = None) -> str:
+    """The README's section on whole-process start-up times ("" without measurements).
+
+    ``separately``: the :func:`drive.provenance.machine` record of a measurement made on
+    its own (``drive-sim bench --startup-only``), not before this report's grid; the
+    section then says when, where and at which commit."""
     if not rows:
         return ""
-    lines = [
-        "",
-        "## Start-up: whole processes",
-        "",
-        (
+    if separately is None:
+        how = (
             "Each command run as a user starts it, one at a time before the grid (nothing "
             "else on the cores); the minimum wall time is the figure, against its target."
-        ),
+        )
+    else:
+        how = (
+            "Each command run as a user starts it, one at a time, by `drive-sim bench "
+            f"--startup-only` on its own: commit {separately.get('commit', '?')}, "
+            f"{separately.get('date', '?')}, {separately.get('cpu', '?')} "
+            f"({separately.get('cores', '?')} cores), Python {separately.get('python', '?')}; "
+            "not with the grid above. The minimum wall time is the figure, against its target."
+        )
+    lines = [
+        "",
+        STARTUP_HEADING,
+        "",
+        how,
         "",
         "| command | runs | wall min [s] | median [s] | max [s] | CPU min [s] | target [s] | |",
         "|---|---|---|---|---|---|---|---|",
@@ -407,3 +426,30 @@ def startup_section(rows: list[dict[str, Any]]) -> str:
             f"{'met' if r['met'] else 'MISSED'} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def with_startup_section(readme: str, section: str) -> str:
+    """``readme`` with its start-up section (from :data:`STARTUP_HEADING` to the next
+    heading of its level, or the end) replaced by ``section``, or ``section`` appended where
+    it has none."""
+    start = readme.find("\n" + STARTUP_HEADING + "\n")
+    if start < 0:
+        return readme.rstrip("\n") + "\n" + section
+    end = readme.find("\n## ", start + 1)
+    rest = "" if end < 0 else readme[end:]
+    return readme[:start].rstrip("\n") + "\n" + section + rest
+
+
+def write_startup(out: Path, rows: list[dict[str, Any]], info: dict[str, str]) -> Path:
+    """Replace the start-up section of the bench report in ``out`` (its README.md, which
+    must exist) by ``rows`` measured on their own (``info``: where and when); every other
+    file and section is left as it is. Returns the README's path."""
+    readme = out / "README.md"
+    if not readme.is_file():
+        raise DriveError(
+            f"no bench report in {out} (no README.md): run drive-sim bench first, or give "
+            "--out the folder of one"
+        )
+    text = dio.read_input_text(readme, "--out")
+    dio.write_text_atomic(readme, with_startup_section(text, startup_section(rows, info)))
+    return readme

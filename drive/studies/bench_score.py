@@ -32,7 +32,7 @@ BUDGETS: dict[str, dict[str, float]] = {
         "err_stroke_floored": 2e-2,
     },
 }
-"""Error budgets of issue 4's targets table (deficit in pp, the others relative)."""
+"""Error budgets of the targets table (deficit in pp, the others relative)."""
 
 SPEED_TARGETS = {
     "accurate": ("naive", 5.0),

@@ -7,9 +7,11 @@ import csv
 import io
 import json
 import math
+from pathlib import Path
 
 import pytest
 
+from drive.errors import DriveError
 from drive.levels import ladder, tables
 from drive.report import bench as bench_report
 from drive.studies import bench_plan, bench_score, startup
@@ -334,3 +336,52 @@ def test_startup_section_shows_each_command_against_its_target() -> None:
     assert "| `drive-sim --help` | 5 | 0.210 |" in text and "| met |" in text
     assert "| MISSED |" in text
     assert bench_report.startup_section([]) == ""
+
+
+def _startup_rows(wall: float) -> list[dict[str, object]]:
+    return [
+        {
+            "command": "drive-sim --help",
+            "runs": 5,
+            "error": "",
+            "target_s": 0.3,
+            "wall_min_s": wall,
+            "wall_median_s": wall,
+            "wall_max_s": wall,
+            "cpu_min_s": wall,
+            "met": wall <= 0.3,
+        }
+    ]
+
+
+def test_startup_only_replaces_its_section_and_nothing_else(tmp_path: Path) -> None:
+    head = "# Bench\n\n## Targets\n\n| a |\n"
+    tail = "\n## Files\n\n- results.csv\n"
+    info = {"commit": "abc1234", "date": "2026-12-18 18:00 UTC", "cpu": "x", "cores": "2"}
+    first = bench_report.with_startup_section(
+        head + tail, bench_report.startup_section(_startup_rows(0.2))
+    )
+    assert first.startswith(head.rstrip("\n")) and first.count("## Start-up") == 1
+    again = bench_report.with_startup_section(
+        first, bench_report.startup_section(_startup_rows(0.5), info)
+    )
+    assert again.count("## Start-up") == 1 and "| 0.500 |" in again and "| 0.200 |" not in again
+    assert "MISSED" in again and "commit abc1234" in again
+    assert again.startswith(head.rstrip("\n")) and "## Files" in again.split("## Start-up")[0]
+    # a section in the middle is replaced in place, the sections after it kept
+    middle = head + bench_report.startup_section(_startup_rows(0.2)) + tail
+    replaced = bench_report.with_startup_section(
+        middle, bench_report.startup_section(_startup_rows(0.25))
+    )
+    assert replaced.endswith(tail) and "| 0.250 |" in replaced and "| 0.200 |" not in replaced
+    (tmp_path / "README.md").write_text(middle)
+    (tmp_path / "results.csv").write_text("kept\n")
+    bench_report.write_startup(tmp_path, _startup_rows(0.1), info)
+    assert (tmp_path / "results.csv").read_text() == "kept\n"
+    assert "| 0.100 |" in (tmp_path / "README.md").read_text()
+
+
+def test_startup_only_needs_a_bench_report(tmp_path: Path) -> None:
+    with pytest.raises(DriveError, match="no bench report"):
+        bench_report.write_startup(tmp_path, _startup_rows(0.1), {})
+    assert list(tmp_path.iterdir()) == []
