@@ -91,14 +91,22 @@ def process_pool(
 
 
 def longest_first(
-    fn: Callable[[T], R], items: Sequence[T], jobs: int, costs: Sequence[float]
+    fn: Callable[[T], R],
+    items: Sequence[T],
+    jobs: int,
+    costs: Sequence[float],
+    before: Callable[[cf.ProcessPoolExecutor], None] | None = None,
 ) -> Generator[tuple[int, R | None, Exception | None], None, None]:
     """Run ``fn`` on every item in a :func:`process_pool` of ``jobs`` workers, the costliest
-    (by ``costs``) first, and yield ``(index, result, None)`` as each finishes, or
-    ``(index, None, error)`` when its worker raised or died: a crashed worker takes its item
-    down, never the study."""
+    (by ``costs``; equal costs in the order given) first, and yield ``(index, result, None)``
+    as each finishes, or ``(index, None, error)`` when its worker raised or died: a crashed
+    worker takes its item down, never the study. ``before``, when given, is called with the
+    pool before any item is submitted: work the items need done first, on the same
+    workers."""
     order = sorted(range(len(items)), key=lambda i: -costs[i])
     with process_pool(jobs) as pool:
+        if before is not None:
+            before(pool)
         futures = {pool.submit(fn, items[i]): i for i in order}
         for fut in cf.as_completed(futures):
             i = futures[fut]

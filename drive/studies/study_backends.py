@@ -10,10 +10,12 @@ pool's default size (:func:`machine_jobs`) and the check of a scheduler's addres
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
+import functools
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any
+from typing import Any, cast
 
 from drive.errors import DriveError, InputError
 from drive.levels import tables
@@ -97,6 +99,11 @@ def _prebuild(
         progress(f"  tables built in {time.perf_counter() - start:.1f} s{how}")
 
 
+def _run_one(runner: Runner, q: float, timeout_s: float, scene: Scene) -> dict[str, Any]:
+    """``runner`` on one scene (in a worker process): the one-argument call of the pool."""
+    return runner(scene, q, timeout_s)
+
+
 def run_local(
     todo: list[tuple[int, Scene]],
     jobs: int,
@@ -105,26 +112,38 @@ def run_local(
     timeout_s: float,
     progress: Progress | None = None,
 ) -> Iterator[tuple[int, dict[str, Any]]]:
+    """Run ``todo`` ((index, scene) pairs) in a :func:`drive.studies.pool.longest_first` pool
+    of up to ``jobs`` workers, in the order given (no cost guesses), and yield ``(index, row)``
+    as each finishes; with one job or one point, in this process, one after another. Before
+    :func:`drive.studies.study_point.run_point`'s points, the tables several of them share
+    are built on the same workers (:func:`shared_tables`)."""
     if jobs == 1 or len(todo) == 1:  # in this process: no pool to start
         for i, sc in todo:
             yield i, runner(sc, q, timeout_s)
         return
-    with workers.process_pool(min(jobs, len(todo))) as pool:
-        if runner is study_point.run_point:
-            _prebuild(pool, todo, progress)
-        futures = {pool.submit(runner, sc, q, timeout_s): (i, sc) for i, sc in todo}
-        for fut in cf.as_completed(futures):
-            i, sc = futures[fut]
-            try:
-                row = fut.result()
-            except Exception as err:  # noqa: BLE001 (a crashed worker takes one point down)
+    prebuild = (
+        functools.partial(_prebuild, todo=todo, progress=progress)
+        if runner is study_point.run_point
+        else None
+    )
+    task = functools.partial(_run_one, runner, q, timeout_s)
+    scenes = [sc for _, sc in todo]
+    costs = [0.0] * len(todo)  # all equal: submitted in the order given
+    runs = workers.longest_first(task, scenes, min(jobs, len(todo)), costs, before=prebuild)
+    with contextlib.closing(runs) as done:
+        for k, row, err in done:
+            i, sc = todo[k]
+            if err is not None:  # a crashed worker takes one point down
                 row = study_point.empty_row(sc, f"worker failed: {type(err).__name__}: {err}")
-            yield i, row
+            yield i, cast("dict[str, Any]", row)
 
 
 def run_dask(
     todo: list[tuple[int, Scene]], scheduler: str, runner: Runner, q: float, timeout_s: float
 ) -> Iterator[tuple[int, dict[str, Any]]]:
+    """Run ``todo`` ((index, scene) pairs) on the Dask cluster at ``scheduler`` and yield
+    ``(index, row)`` as each finishes. Raises :class:`drive.errors.DriveError` when Dask is
+    not installed or the scheduler cannot be reached."""
     try:
         # heavy: optional, the dask extra
         from distributed import Client, as_completed
