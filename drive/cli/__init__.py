@@ -7,7 +7,7 @@ its failure handling are :mod:`.app`'s; each command module registers its comman
 
 from __future__ import annotations
 
-from drive.cli import check, run, studies
+from drive.cli import bench, check, run, studies
 from drive.cli.app import main
 
-__all__ = ["check", "main", "run", "studies"]
+__all__ = ["bench", "check", "main", "run", "studies"]
