@@ -134,7 +134,7 @@ def dea(
     quality_factor: float | None,
     out: Path | None,
 ) -> None:
-    """The TS-DEA model (paper eq. 1-11) beside the paper's measurements."""
+    """The TS-DEA model (the paper's equations 1-11) beside the paper's measurements."""
     # heavy: numpy, scipy and PySpice load with these; --help needs none of them
     from drive.dea import dynamics
     from drive.dea.compare import compare_with_paper, voltage_sweep
