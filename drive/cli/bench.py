@@ -4,13 +4,26 @@ each runs its study, then writes its report."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import click
 
 from drive import io as dio
-from drive.cli.app import OUT_FOLDER, fail, interrupted, main
+from drive.cli.app import OUT_FOLDER, F, fail, interrupted, main
 from drive.errors import DriveError
+
+
+def _jobs(unit: str) -> Callable[[F], F]:
+    """The ``--jobs`` option of a study over a fixed plan: ``unit`` at once, 2 by default
+    (the machine the committed reports ran on has 2 cores; the wall times count on it)."""
+    return click.option(
+        "--jobs",
+        type=click.IntRange(1, 64),
+        default=2,
+        show_default=True,
+        help=f"{unit} at once, each in its own process.",
+    )
 
 
 # bench ---------------------------------------------------------------------------
@@ -28,13 +41,7 @@ from drive.errors import DriveError
     "[default: reports/bench, or build/bench-quick with --quick, so a quick run never "
     "replaces the committed full results].",
 )
-@click.option(
-    "--jobs",
-    type=click.IntRange(1, 64),
-    default=2,
-    show_default=True,
-    help="Runs at once, each in its own process.",
-)
+@_jobs("Runs")
 @click.option(
     "--strict",
     is_flag=True,
@@ -99,13 +106,7 @@ def bench(quick: bool, out: Path | None, jobs: int, strict: bool, startup_only: 
     "[default: reports/stress, or build/stress-quick with --quick, so a quick run never "
     "replaces the committed full results].",
 )
-@click.option(
-    "--jobs",
-    type=click.IntRange(1, 64),
-    default=2,
-    show_default=True,
-    help="Points at once, each in its own process.",
-)
+@_jobs("Points")
 def stress(quick: bool, out: Path | None, jobs: int) -> None:
     """A verdict at every corner of the envelope (reports/stress/).
 
@@ -126,12 +127,6 @@ def stress(quick: bool, out: Path | None, jobs: int) -> None:
         if dio.swapped_in(out):
             interrupted(f"after the study was written: {out} is complete")
         interrupted(f"nothing written; {out} is as it was before")
-    except DriveError as err:
-        fail(err)
-        return
-    except OSError as err:
-        fail(DriveError(f"cannot write {out}: {err}"))
-        return
     counts = ", ".join(f"{n} {v}" for v, n in study.counts.items())
     click.echo(f"{len(study.rows)} points in {study.wall_s / 60:.1f} min: {counts}")
     click.echo(f"wrote {out}/README.md, results.csv and the heat maps")

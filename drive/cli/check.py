@@ -9,10 +9,8 @@ import click
 
 from drive.cli.app import (
     OUT_FOLDER,
-    fail,
     main,
 )
-from drive.errors import DriveError
 
 
 # check ---------------------------------------------------------------------------
@@ -53,15 +51,9 @@ def check(cases: tuple[str, ...], update: bool, junit: Path | None, out: Path) -
     def progress(message: str) -> None:
         click.echo(message, err=True)
 
-    try:
-        done = checkrun.run_checks(cases, update=update, echo=click.echo, progress=progress)
-        check_report.write(done, out=out, junit=junit)
-    except DriveError as err:
-        fail(err)
-        return
-    except OSError as err:
-        fail(DriveError(f"cannot write the check's output: {err}"))
-        return
+    # a DriveError or a file system error ends the command through the group (drive.cli.app)
+    done = checkrun.run_checks(cases, update=update, echo=click.echo, progress=progress)
+    check_report.write(done, out=out, junit=junit)
     for path in done.written:
         if path.name in ("summary.txt",) or path.suffix == ".xml" or path == junit:
             click.echo(f"wrote {path}", err=True)

@@ -131,26 +131,20 @@ def _run_study(kind: str, out: Path | None, make: Callable[[Any], Any], cache: A
     from drive.report import study as study_report
 
     target: Path | None = None
+    # a DriveError or a file system error ends the command through the group
     try:
-        try:
-            result = make(cache)
-            target = out if out is not None else dio.default_report_folder(kind, result.base.name)
-            folder = study_report.write(result, target)
-        except KeyboardInterrupt:
-            where = (
-                "nothing is cached (--no-cache)"
-                if cache is None
-                else ("the points that finished are cached; rerun the same command to resume")
-            )
-            if target is not None and dio.swapped_in(target):
-                interrupted(f"after the study was written: {target} is complete")
-            interrupted(f"{where}; nothing written")
-    except DriveError as err:
-        fail(err)
-        return
-    except OSError as err:
-        fail(DriveError(f"cannot write the study: {err}"))
-        return
+        result = make(cache)
+        target = out if out is not None else dio.default_report_folder(kind, result.base.name)
+        folder = study_report.write(result, target)
+    except KeyboardInterrupt:
+        where = (
+            "nothing is cached (--no-cache)"
+            if cache is None
+            else ("the points that finished are cached; rerun the same command to resume")
+        )
+        if target is not None and dio.swapped_in(target):
+            interrupted(f"after the study was written: {target} is complete")
+        interrupted(f"{where}; nothing written")
     failed = len(result.failed)
     click.echo(
         f"{len(result.rows)} points in {result.wall_s:.1f} s: {result.cache_hits} from the "
@@ -473,38 +467,32 @@ def whatif_capacitance(
     from drive.report import whatif as whatif_report
     from drive.studies import whatif as whatif_mod
 
+    # a DriveError or a file system error ends the command through the group
     try:
-        try:
-            with model_failures(overrides):
-                spec = whatif_mod.make_spec(
-                    areas=None if areas is None else whatif_mod.parse_fractions(areas),
-                    min_fraction=min_fraction,
-                    points=points,
-                    by=by,
-                    policy=policy,
-                    fidelity=fidelity,
-                    preset=preset,
-                    scene=scene_name,
-                    changes=parse_overrides(overrides),
-                    quality_factor=quality_factor,
-                    check=not no_check,
-                    tensioner=tensioner,
-                )
-            cache = _cache_choice(cache_dir, no_cache)
-            study = whatif_mod.run(spec, progress=_study_progress, jobs=jobs, cache_dir=cache)
-            folder = whatif_report.write(out, study)
-        except KeyboardInterrupt:
-            if dio.swapped_in(out):
-                interrupted(f"after the study was written: {out} is complete")
-            interrupted(
-                f"nothing written, {out} is as it was; the points that finished are cached "
-                "(rerun to resume)"
+        with model_failures(overrides):
+            spec = whatif_mod.make_spec(
+                areas=None if areas is None else whatif_mod.parse_fractions(areas),
+                min_fraction=min_fraction,
+                points=points,
+                by=by,
+                policy=policy,
+                fidelity=fidelity,
+                preset=preset,
+                scene=scene_name,
+                changes=parse_overrides(overrides),
+                quality_factor=quality_factor,
+                check=not no_check,
+                tensioner=tensioner,
             )
-    except DriveError as err:
-        fail(err)
-        return
-    except OSError as err:
-        fail(DriveError(f"cannot write {out}: {err}"))
-        return
+        cache = _cache_choice(cache_dir, no_cache)
+        study = whatif_mod.run(spec, progress=_study_progress, jobs=jobs, cache_dir=cache)
+        folder = whatif_report.write(out, study)
+    except KeyboardInterrupt:
+        if dio.swapped_in(out):
+            interrupted(f"after the study was written: {out} is complete")
+        interrupted(
+            f"nothing written, {out} is as it was; the points that finished are cached "
+            "(rerun to resume)"
+        )
     click.echo("\n".join(whatif_report.headline(study)))
     click.echo(f"wrote {folder}/summary.md, results.csv and the plots")
