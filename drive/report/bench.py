@@ -16,7 +16,12 @@ from drive.errors import DriveError
 from drive.report import plots
 from drive.studies.bench import COLUMNS, BenchRun
 from drive.studies.bench_plan import NUDGE_V, TWIN_CYCLES
-from drive.studies.bench_score import ERROR_COLUMNS, STROKE_FULL_SCALE_FRACTION, find_row
+from drive.studies.bench_score import (
+    ERROR_COLUMNS,
+    STRESS_COLUMNS,
+    STROKE_FULL_SCALE_FRACTION,
+    find_row,
+)
 
 
 def results_csv(rows: list[dict[str, Any]]) -> str:
@@ -55,7 +60,14 @@ def ladder_json(rung_list: list[dict[str, Any]], info: dict[str, str], quick: bo
                 "source": "drive-sim bench" + (" --quick" if quick else ""),
                 "machine": info,
                 "rungs": [
-                    {**r, "errors": {k: _json_float(v) for k, v in r["errors"].items()}}
+                    {
+                        **r,
+                        "errors": {k: _json_float(v) for k, v in r["errors"].items()},
+                        "stress_errors": {
+                            k: None if v is None else _json_float(v)
+                            for k, v in r.get("stress_errors", {}).items()
+                        },
+                    }
                     for r in rung_list
                 ],
             },
@@ -63,6 +75,59 @@ def ladder_json(rung_list: list[dict[str, Any]], info: dict[str, str], quick: bo
         )
         + "\n"
     )
+
+
+STRESS_HEADS = (
+    "energy per cycle [%]",
+    "Q1 peak current [%]",
+    "D1 peak reverse voltage [%]",
+    "Q1 peak drain voltage [%]",
+)
+"""Column heads of :data:`drive.studies.bench_score.STRESS_COLUMNS`, in order."""
+
+
+def _stress_targets(target_rows: list[dict[str, Any]]) -> list[str]:
+    """The targets' stress and energy errors against their budgets (targets with none)."""
+    with_budget = [t for t in target_rows if t.get("stress_budget")]
+    if not with_budget:
+        return []
+    lines = [
+        "",
+        ("Stress and energy, worst scene, against the reference (the verdict above counts them):"),
+        "",
+        "| target | rung | " + " | ".join(STRESS_HEADS) + " |",
+        "|---|---|" + "---|" * len(STRESS_HEADS),
+    ]
+    for t in with_budget:
+        cells = []
+        for c in STRESS_COLUMNS:
+            value, limit = t["stress_errors"].get(c), t["stress_budget"][c]
+            shown = "not measured" if value is None else _pct(value, 100.0, ".2f")
+            cells.append(f"{shown} (≤ {limit * 100:g})")
+        lines.append(f"| {t['target']} | {t['rung']} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _stress_rungs(rung_list: list[dict[str, Any]]) -> list[str]:
+    """Every rung's worst stress and energy errors ("" for levels without the nodes)."""
+    scored = [r for r in rung_list if r.get("stress_errors")]
+    if not scored:
+        return []
+    lines = [
+        "",
+        (
+            "Stress and energy errors of each rung (worst scene; empty: the level has no "
+            "drain or diode node, so it gives no stress figure):"
+        ),
+        "",
+        "| fidelity | preset | " + " | ".join(STRESS_HEADS) + " |",
+        "|---|---|" + "---|" * len(STRESS_HEADS),
+    ]
+    for r in sorted(scored, key=lambda r: -r["speedup_vs_accurate"]):
+        e = r["stress_errors"]
+        cells = ["" if e.get(c) is None else _pct(e[c], 100.0, ".2f") for c in STRESS_COLUMNS]
+        lines.append(f"| {r['fidelity']} | {r['preset']} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def _json_float(v: float) -> float | str:
@@ -153,6 +218,7 @@ def readme_text(
             missed.append("speed")
         verdict = "met" if not missed else "MISSED: " + ", ".join(missed)
         lines.append(f"| {t['target']} | {t['rung']} | " + " | ".join(cells) + f" | {verdict} |")
+    lines += _stress_targets(target_rows)
     lines += ["", _first_runs(rows)]
     lines += [
         "",
@@ -171,6 +237,7 @@ def readme_text(
             f"{_pct(e['err_v_c_peak_rel'])} | {_pct(e['err_stroke_floored'])} | "
             f"{r['speedup_vs_accurate']:.1f}x | {r['scenes']} | {r['failed']} |"
         )
+    lines += _stress_rungs(rung_list)
     ref_preset = circuit.PRESETS["reference"]
     lines += [
         "",
@@ -280,6 +347,7 @@ def readme_text(
             "stroke_um",
             *ERROR_COLUMNS,
             "err_stroke_rel",
+            *STRESS_COLUMNS,
             "speedup_vs_accurate",
         ],
     )

@@ -23,7 +23,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from drive import provenance
+from drive import parts, provenance
+from drive.analysis.result import ChannelResult
 from drive.circuit import deck as circuit
 from drive.errors import DriveError
 from drive.levels import tables
@@ -33,6 +34,7 @@ from drive.studies import pool as workers
 from drive.studies.bench_plan import ENSEMBLE, TWIN_GROUP, BenchCase, plan, steady, twin_cases
 from drive.studies.bench_score import (
     ERROR_COLUMNS,
+    STRESS_COLUMNS,
     convergence,
     fill_errors,
     rungs,
@@ -66,9 +68,14 @@ COLUMNS = [
     "charge_deficit_pp",
     "stroke_um",
     "reference_stroke_um",
+    "energy_per_cycle_J",
+    "primary_peak_A",
+    "d1_reverse_peak_V",
+    "q1_vds_peak_V",
     *ERROR_COLUMNS,
     "err_stroke_rel",
     "err_stroke_um",
+    *STRESS_COLUMNS,
     "speedup_vs_accurate",
     "speedup_vs_naive",
     "error",
@@ -88,6 +95,9 @@ def run_case(case: BenchCase) -> dict[str, Any]:
     preset: circuit.AccuracyPreset | None = None
     nudge = 0.0
     sc = dataclasses.replace(case.scene, fidelity=case.fidelity)  # type: ignore[arg-type]
+    if case.fidelity in STRESS_LEVELS:
+        # the stress lines' nodes (saved vectors only: the solution is the same)
+        sc = dataclasses.replace(sc, outputs=dataclasses.replace(sc.outputs, stress=True))
     if case.preset == "naive":
         preset = circuit.NAIVE
         options = {"save_all": True, **case.options}
@@ -139,9 +149,31 @@ def run_case(case: BenchCase) -> dict[str, Any]:
         reference_stroke_um=(
             None if ch.reference_stroke_pp_m is None else ch.reference_stroke_pp_m * 1e6
         ),
+        energy_per_cycle_J=ch.energy_per_cycle_J,
+        **stress_peaks(ch),
         error="",
     )
     return row
+
+
+STRESS_LEVELS = ("device", "switch")
+"""The levels whose runs carry the stress lines in the bench: the others have no drain or
+diode node to read them from."""
+
+STRESS_PEAKS = {
+    "primary_peak_A": parts.Q1_ID_PULSED,
+    "d1_reverse_peak_V": parts.D1_VRRM,
+    "q1_vds_peak_V": parts.Q1_VDS_MAX,
+}
+"""The stress peaks a bench row carries, by the rating whose stress line holds them."""
+
+
+def stress_peaks(ch: ChannelResult) -> dict[str, float | None]:
+    """Q1's peak current, D1's peak reverse voltage and Q1's peak drain voltage of the
+    channel's last cycle, from its stress lines [A], [V]; None where the level has no such
+    node (the table levels) or the scene asked for no stress."""
+    found = {c.name: c.value for c in ch.stress}
+    return {key: found.get(rating.name) for key, rating in STRESS_PEAKS.items()}
 
 
 def _characterise(sc: Scene) -> tuple[float, bool]:

@@ -56,6 +56,38 @@ beside it; for every stroke above 1 % of full scale all three agree."""
 ERROR_COLUMNS = ("err_charge_deficit_pp", "err_v_c_peak_rel", "err_stroke_floored")
 """The scored errors: budgets, verdicts, the ladder and the Pareto plot use these."""
 
+STRESS_COLUMNS = (
+    "err_energy_per_cycle_rel",
+    "err_primary_peak_rel",
+    "err_d1_reverse_peak_rel",
+    "err_q1_vds_peak_rel",
+)
+"""The errors of the energy per cycle and the part-stress peaks against the reference
+(relative): the cell's energy into the flyback per cycle, Q1's (the primary's) peak current,
+D1's peak reverse voltage and Q1's peak drain voltage, which the stress lines judge against
+the 2N7002K's 800 mA pulsed drain current and 60 V, and the CMSD2004S's 300 V VRRM. Only
+the ngspice levels with device or switch models have the nodes; the table levels' cells
+stay empty and are not scored."""
+
+STRESS_BUDGETS: dict[str, dict[str, float]] = {
+    "accurate": {
+        "err_energy_per_cycle_rel": 2e-2,
+        "err_primary_peak_rel": 3e-2,
+        "err_d1_reverse_peak_rel": 3e-2,
+        "err_q1_vds_peak_rel": 3e-2,
+    },
+}
+"""Budgets of :data:`STRESS_COLUMNS` in the targets table, by target (relative): 2 % on
+energy, 3 % on peak currents and voltages, for the preset a stress answer runs at."""
+
+STRESS_METRICS = {
+    "err_energy_per_cycle_rel": "energy_per_cycle_J",
+    "err_primary_peak_rel": "primary_peak_A",
+    "err_d1_reverse_peak_rel": "d1_reverse_peak_V",
+    "err_q1_vds_peak_rel": "q1_vds_peak_V",
+}
+"""The row figure each stress error compares."""
+
 
 def find_row(rows: list[dict[str, Any]], **match: str) -> dict[str, Any] | None:
     for row in rows:
@@ -64,7 +96,13 @@ def find_row(rows: list[dict[str, Any]], **match: str) -> dict[str, Any] | None:
     return None
 
 
-REFERENCE_METRICS = ("charge_deficit_pp", "v_c_peak_V", "stroke_um", "reference_stroke_um")
+REFERENCE_METRICS = (
+    "charge_deficit_pp",
+    "v_c_peak_V",
+    "stroke_um",
+    "reference_stroke_um",
+    *STRESS_METRICS.values(),
+)
 
 
 def _members(rows: list[dict[str, Any]], scene: str) -> list[dict[str, Any]]:
@@ -103,6 +141,9 @@ def _errors(row: dict[str, Any], ref: dict[str, float]) -> dict[str, float]:
         full = ref.get("reference_stroke_um") or 0.0
         floor = STROKE_FULL_SCALE_FRACTION * abs(full)
         out["err_stroke_floored"] = diff / max(abs(ref["stroke_um"]), floor)
+    for col, metric in STRESS_METRICS.items():
+        if row.get(metric) is not None and ref.get(metric):
+            out[col] = abs(row[metric] / ref[metric] - 1.0)
     return out
 
 
@@ -164,11 +205,21 @@ def rungs(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 else math.inf
             )
         speed = sorted(r["speedup_vs_accurate"] for r in ok if r.get("speedup_vs_accurate"))
+        stress: dict[str, float | None] = {}
+        for col in STRESS_COLUMNS:
+            values = [r.get(col) for r in ok]
+            if ok and all(v is None for v in values):
+                stress[col] = None  # a level without the nodes: not scored
+            elif ok and all(v is not None for v in values) and len(ok) == len(scenes):
+                stress[col] = max(v for v in values if v is not None)
+            else:
+                stress[col] = math.inf
         out.append(
             {
                 "fidelity": fidelity,
                 "preset": preset,
                 "errors": errors,
+                "stress_errors": stress,
                 "speedup_vs_accurate": speed[len(speed) // 2] if speed else 0.0,
                 "min_speedup_vs_accurate": speed[0] if speed else 0.0,
                 "scenes": len(ok),
@@ -206,12 +257,19 @@ def targets(rows: list[dict[str, Any]], rung_list: list[dict[str, Any]]) -> list
         worst_speed = min(speeds) if speeds else 0.0
         budget = BUDGETS[name]
         err_ok = {c: rung["errors"][c] <= budget[c] for c in ERROR_COLUMNS}
+        stress_budget = STRESS_BUDGETS.get(name, {})
+        stress = rung.get("stress_errors", {})
+        for c, limit in stress_budget.items():
+            value = stress.get(c)
+            err_ok[c] = value is not None and value <= limit
         out.append(
             {
                 "target": name,
                 "rung": f"{rung['fidelity']}/{rung['preset']}",
                 "errors": rung["errors"],
                 "budget": budget,
+                "stress_errors": {c: stress.get(c) for c in stress_budget},
+                "stress_budget": stress_budget,
                 "errors_ok": err_ok,
                 "speed_versus": versus,
                 "speed_least": least,

@@ -25,8 +25,17 @@ def row(
     peak: float,
     deficit_pp: float,
     stroke: float,
+    stress: tuple[float, float, float, float] | None = (1e-4, 0.43, 271.0, 40.0),
 ) -> dict[str, object]:
+    """A grid row; ``stress``: energy per cycle [J], Q1 peak current [A], D1 peak reverse
+    voltage [V], Q1 peak drain voltage [V] (None: a level without those nodes)."""
+    figures = dict.fromkeys(
+        ("energy_per_cycle_J", "primary_peak_A", "d1_reverse_peak_V", "q1_vds_peak_V")
+    )
+    if stress is not None:
+        figures = dict(zip(figures, stress, strict=True))
     return {
+        **figures,
         "group": "grid",
         "scene": scene,
         "fidelity": fidelity,
@@ -52,10 +61,18 @@ def grid() -> list[dict[str, object]]:
             row(scene, "device", "reference/2", 200.0, 220.01, -0.0045, 100.01),
             row(scene, "device", "naive", 60.0, 219.0, 0.45, 99.0),
             row(
-                scene, "device", "accurate", 10.0, 219.8 - shift * 0.1, 0.09 + shift * 0.045, 100.2
+                scene,
+                "device",
+                "accurate",
+                10.0,
+                219.8 - shift * 0.1,
+                0.09 + shift * 0.045,
+                100.2,
+                # energy 1.5 % high, peak current 2.3 % low (scene b: 4.7 %, past 3 %)
+                (1.015e-4, 0.42 - shift * 0.01, 272.0, 40.4),
             ),
-            row(scene, "switch", "fast", 0.4, 218.0, 0.9, 98.5),
-            row(scene, "reduced", "-", 0.01 + shift * 0.01, 217.0, 1.36, 101.0),
+            row(scene, "switch", "fast", 0.4, 218.0, 0.9, 98.5, (1.1e-4, 0.40, 265.0, 39.0)),
+            row(scene, "reduced", "-", 0.01 + shift * 0.01, 217.0, 1.36, 101.0, None),
         ]
     return rows
 
@@ -91,7 +108,13 @@ def test_targets_table_flags_what_is_missed() -> None:
     bench_score.fill_errors(rows)
     table = {t["target"]: t for t in bench_score.targets(rows, bench_score.rungs(rows))}
     assert table["accurate"]["speed_worst"] == pytest.approx(6.0) and table["accurate"]["speed_ok"]
-    assert all(table["accurate"]["errors_ok"].values())
+    ok = table["accurate"]["errors_ok"]
+    assert all(ok[c] for c in bench_score.ERROR_COLUMNS)
+    # stress: scene b's peak current 0.41 A against 0.43 A is 4.7 % off, past the 3 %
+    assert not ok["err_primary_peak_rel"]
+    assert ok["err_energy_per_cycle_rel"] and ok["err_d1_reverse_peak_rel"]
+    assert table["accurate"]["stress_errors"]["err_primary_peak_rel"] == pytest.approx(0.02 / 0.43)
+    assert "err_primary_peak_rel" not in table["reduced"]["errors_ok"]  # no budget there
     assert table["fastest ngspice"]["rung"] == "switch/fast"
     assert table["fastest ngspice"]["speed_worst"] == pytest.approx(25.0)
     # reduced: 1.36 pp deficit error > 1 pp budget, V_C peak 1.36 % <= 2 %
@@ -385,3 +408,26 @@ def test_startup_only_needs_a_bench_report(tmp_path: Path) -> None:
     with pytest.raises(DriveError, match="no bench report"):
         bench_report.write_startup(tmp_path, _startup_rows(0.1), {})
     assert list(tmp_path.iterdir()) == []
+
+
+def test_stress_errors_are_relative_and_absent_where_a_level_has_no_nodes() -> None:
+    rows = grid()
+    bench_score.fill_errors(rows)
+    acc_a = next(r for r in rows if r["scene"] == "a" and r["preset"] == "accurate")
+    assert acc_a["err_energy_per_cycle_rel"] == pytest.approx(0.015)
+    assert acc_a["err_primary_peak_rel"] == pytest.approx(0.01 / 0.43)
+    assert acc_a["err_d1_reverse_peak_rel"] == pytest.approx(1.0 / 271.0)
+    assert acc_a["err_q1_vds_peak_rel"] == pytest.approx(0.01)
+    red = next(r for r in rows if r["fidelity"] == "reduced")
+    assert not any(c in red for c in bench_score.STRESS_COLUMNS)
+    by = {(r["fidelity"], r["preset"]): r for r in bench_score.rungs(rows)}
+    assert by[("reduced", "-")]["stress_errors"] == dict.fromkeys(bench_score.STRESS_COLUMNS)
+    switch = by[("switch", "fast")]["stress_errors"]
+    assert switch["err_energy_per_cycle_rel"] == pytest.approx(0.1)
+    # a device run without its stress figures (its scene asked for none) is unscored: inf
+    missing = next(r for r in rows if r["scene"] == "b" and r["preset"] == "accurate")
+    missing["primary_peak_A"] = None
+    bench_score.fill_errors(rows)
+    missing.pop("err_primary_peak_rel", None)
+    again = {(r["fidelity"], r["preset"]): r for r in bench_score.rungs(rows)}
+    assert math.isinf(again[("device", "accurate")]["stress_errors"]["err_primary_peak_rel"])
