@@ -176,8 +176,8 @@ def pulse_deck(
     assert preset.max_step_per_pwm is not None
     tmax = period * preset.max_step_per_pwm
     stop = 2 * period + offset
-    options = {k: v for k, v in circuit.options_of(preset).items()}
-    cards = netlist.Control(netlist.Tran(tmax, stop, tmax), options, save=saves, ic=ic)
+    tran = netlist.Tran(tmax, stop, tmax)
+    cards = netlist.Control(tran, circuit.options_of(preset), save=saves, ic=ic)
     libraries = netlist.library_block(
         circuit.LIBRARIES[k] for k in ("q1", "q2", "t1", "d1", "mcu", "dea", "channel")
     )

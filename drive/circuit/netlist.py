@@ -13,7 +13,9 @@ control cards of one analysis. :func:`render` joins them in one order::
     .tran | .op  .ic
     .end
 
-Two things PySpice 1.5 cannot say are written here as text, and only here:
+:func:`amend` is the one edit of a deck already written: the convergence recovery's extra
+``.options`` and step cap on a retry (:mod:`drive.engine.recovery`). Two things PySpice 1.5
+cannot say are written here as text, and only here:
 
 - a PULSE with ngspice's pulse count (the eighth field, NP: the ngspice manual,
   "Pulse"), which PySpice's ``PulseVoltageSource`` writes as XSPICE's phase instead:
@@ -27,12 +29,13 @@ Values reach this module as numbers, checked scene fields or names the package m
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from PySpice.Spice.Netlist import Circuit
 
-from drive.parts import SPICE_DIR
+from drive.parts import SPICE_DIR, spice_number
 
 
 def library_block(files: Iterable[str]) -> str:
@@ -161,3 +164,50 @@ def render(
     lines += control.lines()
     lines.append(".end")
     return "\n".join(lines) + "\n"
+
+
+_TRAN = re.compile(r"^\s*\.tran\s+(.*)$", re.IGNORECASE | re.MULTILINE)
+_OPTIONS = re.compile(r"^\s*\.options\b.*$", re.IGNORECASE | re.MULTILINE)
+_END = re.compile(r"^\s*\.end\s*$", re.IGNORECASE | re.MULTILINE)
+
+
+def _scaled_tran(line_args: str, factor: float) -> str:
+    """``.tran`` arguments with the maximum step scaled by ``factor`` (ngspice's own TMAX,
+    min(TSTEP, span/50), where the deck sets none)."""
+    tokens = line_args.split()
+    flags = [t for t in tokens if t.lower() == "uic"]
+    numbers = [t for t in tokens if t.lower() != "uic"]
+    if len(numbers) < 2:
+        raise ValueError(f".tran needs a step and a stop time: '.tran {line_args}'")
+    tstep, tstop = spice_number(numbers[0]), spice_number(numbers[1])
+    tstart = spice_number(numbers[2]) if len(numbers) > 2 else 0.0
+    tmax = spice_number(numbers[3]) if len(numbers) > 3 else min(tstep, (tstop - tstart) / 50)
+    new = tmax * factor
+    return " ".join([f"{min(tstep, new):.6g}", numbers[1], f"{tstart:.9g}", f"{new:.6g}", *flags])
+
+
+def amend(deck: str, options: Sequence[str], max_step_factor: float = 1.0, note: str = "") -> str:
+    """``deck`` with ``options`` (``name=value`` or flags) in one more ``.options`` line after
+    its last (later settings win in ngspice), ``note`` as its ``$`` comment, and the
+    ``.tran`` line's TMAX times ``max_step_factor``; the rest of the text as it was."""
+    out = deck
+    if max_step_factor != 1.0:
+        match = _TRAN.search(out)
+        if match is None:
+            raise ValueError("the deck has no .tran line to scale the step of")
+        scaled = _scaled_tran(match.group(1), max_step_factor)
+        out = out[: match.start(1)] + scaled + out[match.end(1) :]
+    if options:
+        line = ".options " + " ".join(options) + (f"  $ {note}" if note else "")
+        last = None
+        for last in _OPTIONS.finditer(out):
+            pass
+        end = _END.search(out)
+        if last is not None:
+            at = last.end()
+        elif end is not None:
+            at = end.start() - 1
+        else:
+            raise ValueError("the deck has no .end line")
+        out = out[:at] + "\n" + line + out[at:]
+    return out

@@ -144,12 +144,9 @@ def _startup_only(out: Path, strict: bool) -> None:
     from drive.report import bench as bench_report
     from drive.studies import startup
 
-    try:
-        rows = startup.startup_times(progress=_to_stderr)
-        readme = bench_report.write_startup(out, rows, provenance.machine())
-    except DriveError as err:
-        fail(err)
-        return
+    bench_report.startup_readme(out)  # a wrong --out is said before ten runs, not after
+    rows = startup.startup_times(progress=_to_stderr)
+    readme = bench_report.write_startup(out, rows, provenance.machine())
     for r in rows:
         shown = r.get("error") or f"{r['wall_min_s']:.3f} s (target {r['target_s']:g} s)"
         click.echo(f"{r['command']}: {shown}")

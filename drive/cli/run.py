@@ -92,7 +92,7 @@ def _jsonable(data: dict[str, Any]) -> dict[str, Any]:
     return clean(data)
 
 
-@main.command()
+@main.command(short_help="The TS-DEA model alone, beside the paper's measurements.")
 @click.option(
     "--voltage",
     "voltage",

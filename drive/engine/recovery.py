@@ -20,11 +20,11 @@ corner of the stress grid, nor on decks made fragile on purpose, so no deck here
 
 from __future__ import annotations
 
-import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from drive.circuit import netlist
 from drive.engine import ngspice as engine
 from drive.engine.ngspice import ConvergenceError, RunOutput
 
@@ -134,74 +134,19 @@ def _shown(t: Try) -> str:
     return f"{what}: {t.error}" if t.error else what
 
 
-_TRAN = re.compile(r"^\s*\.tran\s+(.*)$", re.IGNORECASE | re.MULTILINE)
-_OPTIONS = re.compile(r"^\s*\.options\b.*$", re.IGNORECASE | re.MULTILINE)
-_END = re.compile(r"^\s*\.end\s*$", re.IGNORECASE | re.MULTILINE)
-
-
-def _number(token: str) -> float:
-    """A SPICE number with an optional scale suffix (``1u``, ``2.5meg``, ``10n``) [SI]."""
-    scales = {"t": 1e12, "g": 1e9, "meg": 1e6, "k": 1e3, "m": 1e-3, "u": 1e-6, "n": 1e-9}
-    scales |= {"p": 1e-12, "f": 1e-15}
-    match = re.fullmatch(r"([-+]?[0-9.]+(?:e[-+]?[0-9]+)?)([a-z]*)", token.strip().lower())
-    if match is None:
-        raise ValueError(f"not a SPICE number: {token!r}")
-    value, suffix = float(match.group(1)), match.group(2)
-    for name in ("meg", *scales):
-        if suffix.startswith(name):
-            return value * scales[name]
-    return value
-
-
-def _scaled_tran(line_args: str, factor: float) -> str:
-    """``.tran`` arguments with the maximum step scaled by ``factor``."""
-    tokens = line_args.split()
-    flags = [t for t in tokens if t.lower() == "uic"]
-    numbers = [t for t in tokens if t.lower() != "uic"]
-    if len(numbers) < 2:
-        raise ValueError(f".tran needs a step and a stop time: '.tran {line_args}'")
-    tstep, tstop = _number(numbers[0]), _number(numbers[1])
-    tstart = _number(numbers[2]) if len(numbers) > 2 else 0.0
-    tmax = _number(numbers[3]) if len(numbers) > 3 else min(tstep, (tstop - tstart) / 50)
-    new = tmax * factor
-    return " ".join([f"{min(tstep, new):.6g}", numbers[1], f"{tstart:.9g}", f"{new:.6g}", *flags])
-
-
 def apply(deck: str, rungs: tuple[Remedy, ...]) -> str:
-    """The deck with ``rungs`` applied: their ``.options`` after the deck's own (later
-    settings win in ngspice), their step factors multiplied into the ``.tran`` line."""
+    """The deck with ``rungs`` applied (:func:`drive.circuit.netlist.amend`): their
+    ``.options`` after the deck's own, their step factors multiplied into the ``.tran``
+    line."""
     if not rungs:
         return deck
-    options = [o for r in rungs for o in r.options]
     factor = 1.0
     for r in rungs:
         if r.max_step_factor is not None:
             factor *= r.max_step_factor
-    out = deck
-    if factor != 1.0:
-        match = _TRAN.search(out)
-        if match is None:
-            raise ValueError("the deck has no .tran line to scale the step of")
-        out = out[: match.start(1)] + _scaled_tran(match.group(1), factor) + out[match.end(1) :]
-    if options:
-        line = (
-            ".options "
-            + " ".join(options)
-            + "  $ drive-sim recovery: "
-            + "+".join(r.name for r in rungs)
-        )
-        last = None
-        for last in _OPTIONS.finditer(out):
-            pass
-        end = _END.search(out)
-        if last is not None:
-            at = last.end()
-        elif end is not None:
-            at = end.start() - 1
-        else:
-            raise ValueError("the deck has no .end line")
-        out = out[:at] + "\n" + line + out[at:]
-    return out
+    options = [o for r in rungs for o in r.options]
+    note = "drive-sim recovery: " + "+".join(r.name for r in rungs)
+    return netlist.amend(deck, options, factor, note)
 
 
 def run(

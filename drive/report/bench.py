@@ -12,7 +12,7 @@ from typing import Any
 
 from drive import io as dio
 from drive.circuit import deck as circuit
-from drive.errors import DriveError
+from drive.errors import DriveError, InputError
 from drive.report import plots
 from drive.studies.bench import COLUMNS, BenchRun
 from drive.studies.bench_plan import NUDGE_V, TWIN_CYCLES
@@ -508,16 +508,26 @@ def with_startup_section(readme: str, section: str) -> str:
     return readme[:start].rstrip("\n") + "\n" + section + rest
 
 
-def write_startup(out: Path, rows: list[dict[str, Any]], info: dict[str, str]) -> Path:
-    """Replace the start-up section of the bench report in ``out`` (its README.md, which
-    must exist) by ``rows`` measured on their own (``info``: where and when); every other
-    file and section is left as it is. Returns the README's path."""
+def startup_readme(out: Path) -> Path:
+    """The README.md of the bench report in ``out`` that ``--startup-only`` rewrites, or an
+    :class:`~drive.errors.InputError` naming ``--out`` when there is none (checked before
+    anything is measured)."""
     readme = out / "README.md"
     if not readme.is_file():
-        raise DriveError(
-            f"no bench report in {out} (no README.md): run drive-sim bench first, or give "
-            "--out the folder of one"
-        )
+        raise InputError("--out", str(out), "a folder holding a bench report (its README.md)")
+    return readme
+
+
+def write_startup(out: Path, rows: list[dict[str, Any]], info: dict[str, str]) -> Path:
+    """Replace the start-up section of the bench report in ``out`` by ``rows`` measured on
+    their own (``info``: where and when); every other file and section is left as it is. A
+    failed measurement writes nothing (a :class:`~drive.errors.DriveError`): the section
+    already there stays. Returns the README's path."""
+    readme = startup_readme(out)
+    failed = [r for r in rows if r.get("error")]
+    if failed:
+        shown = "; ".join(f"{r['command']}: {r['error']}" for r in failed)
+        raise DriveError(f"a start-up measurement failed, {readme} left as it was: {shown}")
     text = dio.read_input_text(readme, "--out")
     dio.write_text_atomic(readme, with_startup_section(text, startup_section(rows, info)))
     return readme

@@ -70,7 +70,7 @@ def startup_times(
                 after = resource.getrusage(resource.RUSAGE_CHILDREN)
                 cpus.append((after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
                 if done.returncode != 0:
-                    error = f"exit {done.returncode}: {done.stderr.strip()[-200:]}"
+                    error = f"exit {done.returncode}: {_last_line(done.stderr)}"
                     break
             row: dict[str, Any] = {"command": label, "runs": len(walls), "error": error}
             row["target_s"] = STARTUP_TARGETS_S[label]
@@ -89,3 +89,10 @@ def startup_times(
                 shown = f"{row['wall_min_s']:.3f} s (min of {runs})" if not error else error
                 progress(f"start-up: {label}: {shown}")
     return out
+
+
+def _last_line(text: str) -> str:
+    """The last non-empty line of a command's stderr (its error; the lines before are its
+    progress), at most 200 characters, with no ``|`` to break a Markdown table."""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    return (lines[-1] if lines else "no message")[-200:].replace("|", "/")

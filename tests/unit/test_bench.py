@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from drive.errors import DriveError
+from drive.errors import DriveError, InputError
 from drive.levels import ladder, tables
 from drive.report import bench as bench_report
 from drive.studies import bench_plan, bench_score, startup
@@ -405,9 +405,27 @@ def test_startup_only_replaces_its_section_and_nothing_else(tmp_path: Path) -> N
 
 
 def test_startup_only_needs_a_bench_report(tmp_path: Path) -> None:
-    with pytest.raises(DriveError, match="no bench report"):
+    with pytest.raises(InputError, match="a folder holding a bench report"):
+        bench_report.startup_readme(tmp_path)
+    with pytest.raises(InputError, match="--out"):
         bench_report.write_startup(tmp_path, _startup_rows(0.1), {})
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_startup_measurement_leaves_the_section_there(tmp_path: Path) -> None:
+    before = "# Bench\n" + bench_report.startup_section(_startup_rows(0.2))
+    (tmp_path / "README.md").write_text(before)
+    failed = [{**_startup_rows(0.2)[0], "error": "exit 1: ngspice not found", "met": False}]
+    with pytest.raises(DriveError, match="left as it was: drive-sim --help: exit 1"):
+        bench_report.write_startup(tmp_path, failed, {})
+    assert (tmp_path / "README.md").read_text() == before
+
+
+def test_a_failed_command_is_named_by_its_last_line_without_table_bars() -> None:
+    assert startup._last_line("progress 1\nprogress 2\ndrive-sim: error: a | b\n\n") == (
+        "drive-sim: error: a / b"
+    )
+    assert startup._last_line("") == "no message"
 
 
 def test_stress_errors_are_relative_and_absent_where_a_level_has_no_nodes() -> None:

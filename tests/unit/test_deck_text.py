@@ -26,6 +26,16 @@ from drive.levels import averaged, tables
 from drive.parts import SPICE_DIR
 from drive.scene import model as scene
 
+
+@pytest.fixture(autouse=True)
+def _shipped_tables_only(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The averaged decks carry the tables' numbers: read them from the package's shipped
+    characterisation, never from this user's cache (which another ngspice build may have
+    written) nor from what this process read before."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "empty-cache"))
+    monkeypatch.setattr(tables, "_MEMO", {})
+
+
 STORED = Path(__file__).resolve().parents[1] / "data" / "decks"
 UPDATE = os.environ.get("DRIVE_UPDATE_DECKS") == "1"
 BANNER = re.compile(r"^\* ---- (\S+) \(inlined from spice/\) ----$", re.MULTILINE)
@@ -142,6 +152,9 @@ DECKS: dict[str, Callable[[], str]] = {
     "three-channel-unskipped": lambda: circuit.build_deck(
         scene.resolve("three-channel"), 1, idle_channels=True, mcu_clock=True
     ),
+    "three-channel-averaged": lambda: averaged.build_deck(
+        _shipped(_fidelity("three-channel", "averaged")), 1
+    ),
     "regulated-averaged": lambda: averaged.build_deck(
         _shipped(_fidelity("paper-demo-regulated", "averaged")), 1
     ),
@@ -157,8 +170,11 @@ def test_deck_text_is_the_stored_one(name: str) -> None:
     text = _elided(DECKS[name]())
     stored = STORED / f"{name}.cir"
     if UPDATE:
-        stored.parent.mkdir(parents=True, exist_ok=True)
-        stored.write_text(text)
+        if not stored.exists() or stored.read_text() != text:
+            stored.parent.mkdir(parents=True, exist_ok=True)
+            stored.write_text(text)
+            pytest.fail(f"rewrote {stored}: read its diff, then rerun without DRIVE_UPDATE_DECKS")
+        pytest.skip("DRIVE_UPDATE_DECKS=1: the stored deck is already this text")
     assert stored.exists(), f"no stored deck {stored}: run with DRIVE_UPDATE_DECKS=1"
     expected = stored.read_text()
     if text != expected:
@@ -183,9 +199,18 @@ def test_every_deck_ends_once_and_inlines_what_it_instantiates() -> None:
         assert lines[0].startswith(".title drive-sim"), name
         assert lines[-1] == ".end" and lines.count(".end") == 1, name
         assert not re.search(r"^\.(include|lib)\b", text, re.MULTILINE | re.IGNORECASE), name
-        defined = set(re.findall(r"^\.subckt (\S+)", text, re.MULTILINE))
-        used = set()
+        pins = {}
+        for line in lines:
+            if line.lower().startswith(".subckt "):
+                name, *rest = line.split()[1:]
+                ends = [i for i, w in enumerate(rest) if w.lower() == "params:" or "=" in w]
+                pins[name] = ends[0] if ends else len(rest)
+        used = 0
         for line in lines:
             if line.startswith("X"):
-                used.add([t for t in line.split() if "=" not in t][-1])
-        assert used and used <= defined, (name, used - defined)
+                words = [t for t in line.split() if "=" not in t]
+                name, nets = words[-1], words[1:-1]
+                assert name in pins, (name, line[:80])
+                assert len(nets) == pins[name], (name, len(nets), pins[name], line[:80])
+                used += 1
+        assert used, name

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 
+from drive import parts
 from drive.engine import ngspice as engine
 from drive.engine import recovery
 from drive.engine.ngspice import ConvergenceError, NgspiceError, NgspiceTimeout
@@ -48,12 +49,13 @@ def test_an_explicit_tmax_and_uic_are_kept_and_scaled() -> None:
 
 
 def test_spice_numbers_with_suffixes() -> None:
-    assert recovery._number("2.5meg") == pytest.approx(2.5e6)
-    assert recovery._number("10n") == pytest.approx(1e-8)
-    assert recovery._number("1e-3") == pytest.approx(1e-3)
-    assert recovery._number("3ms") == pytest.approx(3e-3)  # SPICE ignores a trailing unit
+    """What the ``.tran`` amendment reads (:func:`drive.parts.spice_number`)."""
+    assert parts.spice_number("2.5meg") == pytest.approx(2.5e6)
+    assert parts.spice_number("10n") == pytest.approx(1e-8)
+    assert parts.spice_number("1e-3") == pytest.approx(1e-3)
+    assert parts.spice_number("3ms") == pytest.approx(3e-3)  # SPICE ignores a trailing unit
     with pytest.raises(ValueError):
-        recovery._number("abc")
+        parts.spice_number("abc")
 
 
 class FakeRunner:
