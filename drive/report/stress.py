@@ -19,16 +19,6 @@ from drive import io as dio
 from drive.analysis import validity
 from drive.report import stress_figures
 from drive.report.stress_rows import _axis_text, failure_kind, results_csv, trusted_envelope
-from drive.studies.stress import (
-    AGREEMENT_TOLERANCE,
-    CHARGE_TOLERANCE,
-    ENERGY_TOLERANCE,
-    REFERENCE_COST_FACTOR,
-    RETRY_RUNG,
-    TRUSTED,
-    VERDICTS,
-    _groups,
-)
 from drive.studies.stress_plan import (
     AXES,
     CORNERS,
@@ -36,6 +26,16 @@ from drive.studies.stress_plan import (
     MIN_SIMULATED_S,
     POINT_BUDGET_S,
     RETRY_BUDGET_S,
+)
+from drive.studies.stress_point import REFERENCE_COST_FACTOR
+from drive.studies.stress_verdict import (
+    AGREEMENT_TOLERANCE,
+    CHARGE_TOLERANCE,
+    ENERGY_TOLERANCE,
+    RETRY_RUNG,
+    TRUSTED,
+    VERDICTS,
+    _groups,
 )
 
 if TYPE_CHECKING:
@@ -164,7 +164,7 @@ def readme_text(study: StressStudy) -> str:
             "guards must pass (energy gained by the DEA at most what the flyback drew, no negative "
             "DEA charge, no numerical ringing, no NaN), and no PWM pulse may be skipped by the "
             "solver (the output below the comparator's lower threshold for more than three PWM "
-            "periods with no pulse: `drive.studies.stress.skipped_pulses`). The `switch` level has the "
+            "periods with no pulse: `drive.studies.stress_verdict.skipped_pulses`). The `switch` level has the "
             "guards and the skipped-pulse check, the `averaged` and `reduced` levels the guards "
             "only (no device branches to audit, no carrier); in the fidelity block each level's "
             "V_C peak is also compared with the most accurate trusted device-level run on the "
@@ -207,7 +207,7 @@ def readme_text(study: StressStudy) -> str:
         "## Files",
         "",
         (
-            "- `results.csv`: one row per point; the columns are described in `drive/studies/stress.py` "
+            "- `results.csv`: one row per point; the columns are described in `drive/studies/stress_point.py` "
             "(`COLUMNS`), SI units, the verdict and its reason in the last columns."
         ),
         (

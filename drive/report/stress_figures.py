@@ -20,8 +20,8 @@ from matplotlib.colors import ListedColormap
 from matplotlib.patches import Patch
 
 from drive.report.stress_rows import _axis_text, _same
-from drive.studies.stress import VERDICTS, _groups
 from drive.studies.stress_plan import AXES
+from drive.studies.stress_verdict import VERDICTS, _groups
 
 COLOURS = {
     "ok": "#4caf50",

@@ -16,8 +16,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from drive import io as dio
-from drive.studies.stress import COLUMNS, TRUSTED, _groups
 from drive.studies.stress_plan import AXES, Axis, _baseline_value
+from drive.studies.stress_point import COLUMNS
+from drive.studies.stress_verdict import TRUSTED, _groups
 
 
 # results.csv ------------------------------------------------------------------------------------

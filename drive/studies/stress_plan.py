@@ -1,7 +1,8 @@
 """The stress grid's plan: the axes a user may push (each with its range and why), the maps of
 two axes, the corners, and the points they make (:func:`plan`), each a scene
-(:func:`scene_for`) with its fidelity, preset and time budget. Running and judging them is
-:mod:`drive.studies.stress`'s."""
+(:func:`scene_for`) with its fidelity, preset and time budget. Running them is
+:mod:`drive.studies.stress`'s and :mod:`drive.studies.stress_point`'s, judging them
+:mod:`drive.studies.stress_verdict`'s."""
 
 from __future__ import annotations
 
@@ -29,7 +30,8 @@ run over it is ``failed`` with the reason "time budget"."""
 
 RETRY_BUDGET_S = 300.0
 """Budget of the retry at preset ``reference`` when a device-level point fails its physics
-checks at a coarser preset [s]; the retry runs only when :func:`drive.studies.stress.retry_estimate_s` fits."""
+checks at a coarser preset [s]; the retry runs only when
+:func:`drive.studies.stress_point.retry_estimate_s` fits."""
 
 
 LEVELS = ("device", "switch", "averaged", "reduced")
@@ -232,7 +234,7 @@ class StressPoint:
     """A fidelity-block point at ``accurate`` or ``fast`` leaves its physics retry to its
     corner's device/reference point, the same scene at ``reference`` (the same deck: ngspice
     is deterministic, tests/integration/test_determinism.py), instead of running it twice
-    (:func:`drive.studies.stress.resolve_corners`)."""
+    (:func:`drive.studies.stress_verdict.resolve_corners`)."""
 
     @property
     def key(self) -> tuple[Any, ...]:

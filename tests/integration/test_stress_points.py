@@ -10,13 +10,13 @@ from typing import Any
 import pytest
 
 from drive.analysis import validity
-from drive.studies import stress, stress_plan
+from drive.studies import stress_plan, stress_point, stress_verdict
 
 pytestmark = pytest.mark.ngspice
 
 
 def run(*changes: tuple[str, Any], cycles: int | None = None) -> dict[str, Any]:
-    return stress.run_point(stress_plan.StressPoint(tuple(changes), cycles=cycles))
+    return stress_point.run_point(stress_plan.StressPoint(tuple(changes), cycles=cycles))
 
 
 @pytest.fixture(scope="module")
@@ -89,13 +89,13 @@ def test_a_point_that_needs_the_reference_retry_is_recovered_by_it() -> None:
     point = stress_plan.StressPoint(
         (("channels.0.charge.on_time_s", 0.1e-6), ("actuation_frequency_Hz", 1000.0)), cycles=2
     )
-    row = stress.run_point(point)
+    row = stress_point.run_point(point)
     assert row["verdict"] == "recovered", row["reason"]
-    assert row["recovery_rungs"] == stress.RETRY_RUNG
+    assert row["recovery_rungs"] == stress_verdict.RETRY_RUNG
     assert "at accurate" in row["retry"]
     sc = stress_plan.scene_for(point)
     first = Simulation(sc).run()
-    problems = stress.physics_problems(first)
+    problems = stress_verdict.physics_problems(first)
     assert problems and all(("balance" in p or "conservation" in p) for p in problems), problems
     ch = first.channels[0]
     budget = sc.tolerance

@@ -25,7 +25,7 @@ from drive.errors import InputError
 from drive.levels import tables as char_tables
 from drive.report import stress as stress_report
 from drive.report import stress_figures, stress_rows
-from drive.studies import stress, stress_plan
+from drive.studies import stress, stress_plan, stress_point, stress_verdict
 
 
 # Hand-made results ----------------------------------------------------------------------------
@@ -73,48 +73,50 @@ def check(name: str, value: float, limit: float) -> StressCheck:
 
 # Verdicts -------------------------------------------------------------------------------------
 def test_each_verdict_is_reachable_and_says_why() -> None:
-    assert stress.verdict() == ("ok", "")
-    assert stress.verdict(rungs=["gear2"]) == ("recovered", "needed gear2")
-    kind, why = stress.verdict(over=["D1 reverse voltage 301 V (limit 300 V)"])
+    assert stress_verdict.verdict() == ("ok", "")
+    assert stress_verdict.verdict(rungs=["gear2"]) == ("recovered", "needed gear2")
+    kind, why = stress_verdict.verdict(over=["D1 reverse voltage 301 V (limit 300 V)"])
     assert kind == "out-of-rating" and "D1 reverse voltage" in why
-    assert stress.verdict(refused="channels[0].charge.on_time_s = 2e-06 ...") == (
+    assert stress_verdict.verdict(refused="channels[0].charge.on_time_s = 2e-06 ...") == (
         "refused",
         "channels[0].charge.on_time_s = 2e-06 ...",
     )
-    assert stress.verdict(left_validity="primary current 1.5 A")[0] == "refused"
-    kind, why = stress.verdict(error="ConvergenceError: timestep too small")
+    assert stress_verdict.verdict(left_validity="primary current 1.5 A")[0] == "refused"
+    kind, why = stress_verdict.verdict(error="ConvergenceError: timestep too small")
     assert (kind, why) == ("failed", "ConvergenceError: timestep too small")
-    kind, why = stress.verdict(problems=["energy balance: +3.00 %"])
+    kind, why = stress_verdict.verdict(problems=["energy balance: +3.00 %"])
     assert kind == "failed" and "energy balance" in why
 
 
 def test_verdict_precedence() -> None:
     # a refusal before the run beats everything; a run error beats what the run did not give
-    assert stress.verdict(refused="x", error="y", over=["z"])[0] == "refused"
-    assert stress.verdict(error="y", problems=["p"], over=["z"])[0] == "failed"
+    assert stress_verdict.verdict(refused="x", error="y", over=["z"])[0] == "refused"
+    assert stress_verdict.verdict(error="y", problems=["p"], over=["z"])[0] == "failed"
     # leaving the models' validity beats the physics checks and the ratings
-    assert stress.verdict(left_validity="x", problems=["p"], over=["z"])[0] == "refused"
+    assert stress_verdict.verdict(left_validity="x", problems=["p"], over=["z"])[0] == "refused"
     # a trustworthy answer out of rating that needed a retry says both
-    kind, why = stress.verdict(over=["Q1 Vds 70 V (limit 60 V)"], rungs=["preset reference"])
+    kind, why = stress_verdict.verdict(
+        over=["Q1 Vds 70 V (limit 60 V)"], rungs=["preset reference"]
+    )
     assert kind == "out-of-rating" and "needed preset reference" in why
 
 
 def test_physics_checks_name_the_audit_error_and_the_guards() -> None:
     clean = result(audit_=audit(0.015, -0.019))
-    assert stress.physics_problems(clean) == []  # 1.5 % and 1.9 % are within 2 %
-    off = stress.physics_problems(result(audit_=audit(0.031, -0.027)))
+    assert stress_verdict.physics_problems(clean) == []  # 1.5 % and 1.9 % are within 2 %
+    off = stress_verdict.physics_problems(result(audit_=audit(0.031, -0.027)))
     assert any("energy balance: +3.10 %" in p for p in off)
     assert any("charge conservation: -2.70 %" in p for p in off)
     flagged = result(flags=[guards.Flag("negative-charge", "V_C falls to -3 V")])
-    assert stress.physics_problems(flagged) == ["negative-charge: V_C falls to -3 V"]
+    assert stress_verdict.physics_problems(flagged) == ["negative-charge: V_C falls to -3 V"]
     # no steady state is sought: not-periodic is not a physics failure
     periodic = result(flags=[guards.Flag("not-periodic", "no periodic steady state")])
-    assert stress.physics_problems(periodic) == []
+    assert stress_verdict.physics_problems(periodic) == []
 
 
 def test_an_audit_with_no_charge_through_d1_fails_instead_of_dividing_by_zero() -> None:
     empty = analysis.Audit({"Q1": 0.0}, 1e-6, 0.0, 0.0)
-    problems = stress.physics_problems(result(audit_=empty))
+    problems = stress_verdict.physics_problems(result(audit_=empty))
     assert any("charge conservation" in p for p in problems)
 
 
@@ -124,16 +126,16 @@ def test_out_of_rating_names_each_part_over_its_rating() -> None:
     checks.append(StressCheck.of(parts.D1_AVALANCHE, 0.015))
     # the MCU's operating range is not a stress rating (the cell-powered board is past it)
     checks.append(StressCheck.of(parts.MCU_VDD_OPERATING, 3.7))
-    over = stress.over_rating(result(checks=checks))
+    over = stress_verdict.over_rating(result(checks=checks))
     assert over == ["D1 reverse voltage 300.4 V (absolute maximum 300 V)"]
     # a level without device models reports no ratings
     switch = result(stress_plan.StressPoint((), fidelity="switch"), checks=checks)
-    assert stress.over_rating(switch) == []
+    assert stress_verdict.over_rating(switch) == []
 
 
 def test_mean_dissipation_counts_against_the_package_rating() -> None:
     # 5 mJ a cycle in Q1 at 86 Hz is 0.43 W, over the 2N7002K's 0.35 W
-    over = stress.over_rating(result(audit_=audit(q1_J=5e-3)))
+    over = stress_verdict.over_rating(result(audit_=audit(q1_J=5e-3)))
     assert len(over) == 1 and over[0].startswith("Q1 mean dissipation 0.43 W")
 
 
@@ -162,12 +164,12 @@ def hold_wave(pulse_every_s: float | None, sag_V: float = 5.0) -> Waveforms:
 
 def test_a_hold_with_no_pulse_below_the_threshold_is_skipped_pulses() -> None:
     at_1_hz = stress_plan.StressPoint((("actuation_frequency_Hz", 1.0),))
-    why = stress.skipped_pulses(result(at_1_hz, wave=hold_wave(None)))
+    why = stress_verdict.skipped_pulses(result(at_1_hz, wave=hold_wave(None)))
     assert why.startswith("regulation: V(out) stayed below the comparator's lower threshold")
     # pulses keep firing while the output is low: the regulation works, however coarse
-    assert stress.skipped_pulses(result(at_1_hz, wave=hold_wave(1e-3))) == ""
+    assert stress_verdict.skipped_pulses(result(at_1_hz, wave=hold_wave(1e-3))) == ""
     # an output held within the hysteresis band needs no pulse at all
-    assert stress.skipped_pulses(result(at_1_hz, wave=hold_wave(None, sag_V=0.8))) == ""
+    assert stress_verdict.skipped_pulses(result(at_1_hz, wave=hold_wave(None, sag_V=0.8))) == ""
 
 
 # Validity limits --------------------------------------------------------------------------------
@@ -225,7 +227,7 @@ ISSUE_RANGES = {
 
 
 def test_the_full_grid_spans_the_issues_envelope() -> None:
-    rows = [stress.inputs_of(p) for p in stress_plan.plan(quick=False)]
+    rows = [stress_point.inputs_of(p) for p in stress_plan.plan(quick=False)]
     for key, (low, high) in ISSUE_RANGES.items():
         values = [r[key] for r in rows]
         assert min(values) == pytest.approx(low) and max(values) == pytest.approx(high), key
@@ -246,7 +248,9 @@ def test_the_full_grid_runs_every_level_and_preset_and_the_maps_are_complete() -
     assert ("reduced", "-") in pairs
     for x, y in stress_plan.MAPS:
         group = f"map:{x}×{y}"
-        cells = {(r[x], r[y]) for r in (stress.inputs_of(p) for p in points if group in p.groups)}
+        cells = {
+            (r[x], r[y]) for r in (stress_point.inputs_of(p) for p in points if group in p.groups)
+        }
         assert len(cells) == len(stress_plan.AXES[x].coarse) * len(stress_plan.AXES[y].coarse)
     # duplicates run once, in every group they belong to
     keys = [p.key for p in points]
@@ -268,7 +272,7 @@ def test_the_quick_grid_needs_no_reduced_model_tables_but_the_shipped_ones() -> 
                 char_tables.SHIPPED_DIR / char_tables.cache_name(sc, sc.active_channels[0])
             ).exists()
     kinds = {g.split(":", 1)[1] for p in points for g in p.groups if g.startswith("quick:")}
-    for verdict in stress.VERDICTS:
+    for verdict in stress_verdict.VERDICTS:
         assert any(k.startswith(verdict) for k in kinds), verdict
 
 
@@ -296,13 +300,15 @@ def test_the_retry_estimate_follows_the_reference_step_cap() -> None:
     base = stress_plan.scene_for(stress_plan.StressPoint(()))
     cap = 4e-6 * circuit.PRESETS["reference"].max_step_per_pwm  # type: ignore[operator]
     # 6 x a 30 s first run beats the 2.3 M step caps of 5 ns in 11.6 ms (103 s at 45 k points/s)
-    assert stress.retry_estimate_s(base, 30.0) == pytest.approx(180.0)
+    assert stress_point.retry_estimate_s(base, 30.0) == pytest.approx(180.0)
     # a 1 s first run: the caps' points
     steps = circuit.stop_time(base, base.duration.cycles) / cap
-    assert stress.retry_estimate_s(base, 1.0) == pytest.approx(2 * steps / 45e3, rel=1e-3)
+    assert stress_point.retry_estimate_s(base, 1.0) == pytest.approx(2 * steps / 45e3, rel=1e-3)
     slow = stress_plan.scene_for(stress_plan.StressPoint((("actuation_frequency_Hz", 1.0),)))
     # one 1 s cycle: 200 M step caps of 5 ns, 2 points each at 45 k/s
-    assert stress.retry_estimate_s(slow, 13.0) == pytest.approx(2 * 1.0 / cap / 45e3, rel=1e-3)
+    assert stress_point.retry_estimate_s(slow, 13.0) == pytest.approx(
+        2 * 1.0 / cap / 45e3, rel=1e-3
+    )
 
 
 # run_point with a stand-in for the pipeline -------------------------------------------------------
@@ -327,9 +333,9 @@ class FakeSimulation:
 def play(
     monkeypatch: pytest.MonkeyPatch, script: dict[str, Any], point: stress_plan.StressPoint
 ) -> dict[str, Any]:
-    monkeypatch.setattr(stress, "Simulation", FakeSimulation)
+    monkeypatch.setattr(stress_point, "Simulation", FakeSimulation)
     FakeSimulation.script, FakeSimulation.runs = script, []
-    return stress.run_point(point)
+    return stress_point.run_point(point)
 
 
 def made(audit_: analysis.Audit, checks: list[StressCheck] | None = None) -> Any:
@@ -364,7 +370,7 @@ def test_physics_failing_at_accurate_is_retried_at_reference(
     script = {"accurate": made(audit(0.036)), "reference": made(audit(0.004))}
     row = play(monkeypatch, script, stress_plan.StressPoint(()))
     assert FakeSimulation.runs == ["accurate", "reference"]
-    assert row["verdict"] == "recovered" and row["recovery_rungs"] == stress.RETRY_RUNG
+    assert row["verdict"] == "recovered" and row["recovery_rungs"] == stress_verdict.RETRY_RUNG
     assert row["preset_used"] == "reference" and row["energy_error"] == pytest.approx(0.004)
     assert "energy balance: +3.60 %" in row["retry"]
 
@@ -426,7 +432,7 @@ def test_lower_levels_are_compared_with_the_best_trusted_device_run() -> None:
         row("reduced", "-", 180.0),  # 20 V = 9.1 % of 220 V off: over the 5 %
         row("averaged", "accurate", 208.0),  # 3.6 %
     ]
-    stress.resolve_corners(rows)
+    stress_verdict.resolve_corners(rows)
     assert rows[2]["verdict"] == "failed" and "device/reference" in rows[2]["reason"]
     assert rows[3]["verdict"] == "ok"
     assert rows[3]["vs_device_v_c_peak"] == pytest.approx(8.0 / 220.0)
@@ -436,7 +442,7 @@ def test_lower_levels_are_compared_with_the_best_trusted_device_run() -> None:
         row("device", "accurate", 200.0),
         row("switch", "fast", 199.0),
     ]
-    stress.resolve_corners(rows)
+    stress_verdict.resolve_corners(rows)
     assert rows[2]["compared_with"] == "device/accurate"
 
 
@@ -491,13 +497,16 @@ def sample_rows() -> list[dict[str, Any]]:
             "out-of-rating",
             {"out_of_rating": "D1 reverse voltage 301 V (limit 300 V)", "reason": "exceeds"},
         ),
-        ("recovered", {"recovery_rungs": stress.RETRY_RUNG, "retry": "run after, at accurate: x"}),
+        (
+            "recovered",
+            {"recovery_rungs": stress_verdict.RETRY_RUNG, "retry": "run after, at accurate: x"},
+        ),
     ):
         p = stress_plan.StressPoint(
             (("load.capacitance_F", 1e-9),), groups=("map:capacitance_F×resistance_ohm",)
         )
         r = {
-            **stress.inputs_of(p),
+            **stress_point.inputs_of(p),
             "point": p.label,
             "groups": "; ".join(p.groups),
             "fidelity": "device",
@@ -511,7 +520,7 @@ def sample_rows() -> list[dict[str, Any]]:
 def test_results_csv_has_the_inputs_the_figures_and_the_verdict() -> None:
     text = stress_rows.results_csv(sample_rows())
     header = text.splitlines()[0].split(",")
-    assert header == stress.COLUMNS
+    assert header == stress_point.COLUMNS
     for needed in (
         "capacitance_F",
         "on_time_s",
@@ -536,7 +545,7 @@ def test_the_readme_counts_every_verdict_and_explains_every_failed_point(tmp_pat
     rows = sample_rows()
     stress_report.write(tmp_path / "out", study(rows))
     text = (tmp_path / "out" / "README.md").read_text()
-    for v in stress.VERDICTS:
+    for v in stress_verdict.VERDICTS:
         assert f"| {v} | 1 |" in text
     assert "**time budget** (1)" in text and "ngspice ran past its time budget" in text
     assert "| D1 reverse voltage | 1 |" in text
@@ -591,7 +600,7 @@ def test_a_fidelity_point_leaves_its_retry_to_the_corners_reference_run(
     deferred = stress_plan.StressPoint((), groups=("fidelity:c",), defer_retry=True)
     row = play(monkeypatch, {"accurate": made(audit(0.036))}, deferred)
     assert FakeSimulation.runs == ["accurate"]  # no second run here
-    assert row["retry"].startswith(stress.DEFERRED) and "energy balance" in row["_first"]
+    assert row["retry"].startswith(stress_point.DEFERRED) and "energy balance" in row["_first"]
     ref = {
         **row,
         "preset": "reference",
@@ -605,14 +614,16 @@ def test_a_fidelity_point_leaves_its_retry_to_the_corners_reference_run(
     }
     ref.pop("_first")
     rows = [ref, dict(row)]
-    stress.resolve_corners(rows)
+    stress_verdict.resolve_corners(rows)
     settled = rows[1]
     assert settled["verdict"] == "out-of-rating" and "needed preset reference" in settled["reason"]
-    assert settled["recovery_rungs"] == stress.RETRY_RUNG and settled["energy_error"] == 0.004
+    assert (
+        settled["recovery_rungs"] == stress_verdict.RETRY_RUNG and settled["energy_error"] == 0.004
+    )
     assert "_first" not in settled
     # a corner whose reference run is not trusted leaves the point failed, saying why
     rows = [{**ref, "verdict": "failed", "reason": "time budget: ..."}, dict(row)]
-    stress.resolve_corners(rows)
+    stress_verdict.resolve_corners(rows)
     assert (
         rows[1]["verdict"] == "failed"
         and "the corner's device/reference run: failed" in rows[1]["reason"]
