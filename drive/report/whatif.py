@@ -1,6 +1,6 @@
 """The report of ``drive-sim whatif capacitance``: summary.md, results.csv and the headline.
 
-Pure functions of a finished :class:`drive.studies.whatif.WhatifStudy`; the plots are
+Pure functions of a finished :class:`drive.studies.whatif_rows.WhatifStudy`; the plots are
 :mod:`drive.report.whatif_plots`. :func:`write` writes what they all return, atomically.
 """
 
@@ -16,10 +16,11 @@ from drive import io as dio
 from drive.dea import geometry as geo
 from drive.report import whatif_plots
 from drive.report.whatif_plots import PLOTS, POLICY_TEXT, _level
-from drive.studies.whatif import CHECK_ERRORS, benchmarked_error
+from drive.studies.whatif_check import CHECK_ERRORS, benchmarked_error
 
 if TYPE_CHECKING:
-    from drive.studies.whatif import Policy, WhatifStudy
+    from drive.studies.whatif_plan import Policy
+    from drive.studies.whatif_rows import WhatifStudy
 
 NEAR_OPTIMUM = 0.10
 """The answer names the largest area whose stroke is within this fraction of the maximum

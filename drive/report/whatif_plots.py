@@ -1,8 +1,8 @@
 """The plots of ``drive-sim whatif capacitance``: each metric against the active area.
 
 One PNG per metric of :data:`PLOTS` and ``overview.png`` with all of them (matplotlib, Agg
-backend), pure functions of a finished :class:`drive.studies.whatif.WhatifStudy`. The policy
-names and the level's label live here because both the plots and summary.md
+backend), pure functions of a finished :class:`drive.studies.whatif_rows.WhatifStudy`. The
+policy names and the level's label live here because both the plots and summary.md
 (:mod:`drive.report.whatif`, which writes these PNGs) use them.
 """
 
@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 if TYPE_CHECKING:
-    from drive.studies.whatif import WhatifStudy
+    from drive.studies.whatif_rows import WhatifStudy
 
 POLICY_TEXT = {"fixed": "fixed 86 Hz", "resonance": "tracking the resonance"}
 STYLE = {"fixed": ("tab:blue", "-", "o"), "resonance": ("tab:orange", "--", "s")}

@@ -15,7 +15,7 @@ import pytest
 
 from drive.dea import geometry as geo
 from drive.report import whatif as whatif_report
-from drive.studies import whatif
+from drive.studies import whatif, whatif_rows
 
 pytestmark = [pytest.mark.ngspice, pytest.mark.slow]
 
@@ -23,12 +23,12 @@ REPORTS = Path(__file__).resolve().parents[2] / "reports"
 
 
 @pytest.fixture(scope="module")
-def study(ngspice: object) -> whatif.WhatifStudy:  # ngspice: fails early with the install hint
+def study(ngspice: object) -> whatif_rows.WhatifStudy:  # ngspice: fails early with the install hint
     spec = whatif.make_spec(areas=[0.5], policy="fixed")
     return whatif.run(spec, jobs=1, cache_dir=None)
 
 
-def test_both_points_ran_at_periodic_steady_state(study: whatif.WhatifStudy) -> None:
+def test_both_points_ran_at_periodic_steady_state(study: whatif_rows.WhatifStudy) -> None:
     assert [r["area_fraction"] for r in study.rows] == [1.0, 0.5]
     for r in study.rows:
         assert r["error"] == "", r["error"]
@@ -37,7 +37,7 @@ def test_both_points_ran_at_periodic_steady_state(study: whatif.WhatifStudy) -> 
         assert r["flags"] == ""
 
 
-def test_the_papers_point_is_paper_demo(study: whatif.WhatifStudy) -> None:
+def test_the_papers_point_is_paper_demo(study: whatif_rows.WhatifStudy) -> None:
     paper = study.paper("fixed")
     assert paper["capacitance_F"] == pytest.approx(1.69e-9, rel=1e-12)
     # paper-demo at device/accurate (the committed reference report); 2 % covers the
@@ -48,7 +48,7 @@ def test_the_papers_point_is_paper_demo(study: whatif.WhatifStudy) -> None:
     assert paper["v_c_peak_V"] == pytest.approx(ref["v_c_peak_V"], abs=1.0)
 
 
-def test_half_the_area_follows_its_geometry(study: whatif.WhatifStudy) -> None:
+def test_half_the_area_follows_its_geometry(study: whatif_rows.WhatifStudy) -> None:
     paper, half = study.of("fixed")
     d = geo.derive(geo.scaled(geo.PAPER_GEOMETRY, 0.5))
     assert half["capacitance_F"] == pytest.approx(d.capacitance_F, rel=1e-12)
@@ -62,7 +62,7 @@ def test_half_the_area_follows_its_geometry(study: whatif.WhatifStudy) -> None:
     assert half["flyback_energy_per_cycle_J"] < paper["flyback_energy_per_cycle_J"]
 
 
-def test_spot_check_agrees_with_the_device_models(study: whatif.WhatifStudy) -> None:
+def test_spot_check_agrees_with_the_device_models(study: whatif_rows.WhatifStudy) -> None:
     assert {c["area_fraction"] for c in study.checks} == {1.0, 0.5}
     for c in study.checks:
         assert c["error"] == "", c["error"]
@@ -75,7 +75,7 @@ def test_spot_check_agrees_with_the_device_models(study: whatif.WhatifStudy) -> 
         assert c["err_cell_energy_rel"] < 0.05
 
 
-def test_the_report_is_written(study: whatif.WhatifStudy, tmp_path: Path) -> None:
+def test_the_report_is_written(study: whatif_rows.WhatifStudy, tmp_path: Path) -> None:
     out = whatif_report.write(tmp_path / "whatif", study)
     text = (out / "summary.md").read_text()
     assert "## The answer" in text

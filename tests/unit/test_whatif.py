@@ -19,7 +19,7 @@ from drive.errors import InputError
 from drive.report import whatif as whatif_report
 from drive.report import whatif_plots
 from drive.scene.model import Scene
-from drive.studies import whatif
+from drive.studies import whatif, whatif_check, whatif_plan, whatif_rows
 
 C0 = 1.69e-9
 
@@ -163,7 +163,7 @@ def test_unknown_set_name_lists_the_geometry_fields() -> None:
 # Plan -------------------------------------------------------------------------------------------
 def test_plan_runs_fixed_points_first_with_the_geometry_in_each_scene() -> None:
     spec = whatif.make_spec(areas=[0.5, 0.25])
-    points = whatif.plan(spec)
+    points = whatif_plan.plan(spec)
     assert [p.label for p in points] == [
         "fixed 1",
         "fixed 0.5",
@@ -184,7 +184,7 @@ def test_plan_runs_fixed_points_first_with_the_geometry_in_each_scene() -> None:
 
 
 def test_plan_by_layers_changes_the_layer_count() -> None:
-    points = whatif.plan(whatif.make_spec(by="layers", policy="fixed"))
+    points = whatif_plan.plan(whatif.make_spec(by="layers", policy="fixed"))
     assert [p.geometry.layer_count for p in points] == [4, 3, 2, 1]
     assert points[-1].scene.load.capacitance_F == pytest.approx(
         geo.derive(geo.scaled(geo.PAPER_GEOMETRY, 0.25, "layers")).capacitance_F, rel=1e-12
@@ -311,16 +311,16 @@ def test_benchmarked_error_is_the_ladders() -> None:
 
     data = json.loads((resources.files("drive") / "data" / "ladder.json").read_text())
     rung = next(r for r in data["rungs"] if r["fidelity"] == "reduced")
-    err = whatif.benchmarked_error("reduced", "accurate")
+    err = whatif_check.benchmarked_error("reduced", "accurate")
     assert err is not None
     assert err["charge_deficit_pp"] == rung["errors"]["err_charge_deficit_pp"] > 0
     assert err["stroke_rel"] == rung["errors"]["err_stroke_floored"] > 0
     assert err["commit"] == data["machine"]["commit"]
-    assert whatif.benchmarked_error("switch", "reference") is None
+    assert whatif_check.benchmarked_error("switch", "reference") is None
 
 
 # The report ------------------------------------------------------------------------------------
-def _study() -> whatif.WhatifStudy:
+def _study() -> whatif_rows.WhatifStudy:
     return whatif.run(whatif.make_spec(min_fraction=0.4, points=4), runner=Fake(_peaked))
 
 
@@ -341,7 +341,7 @@ def test_report_is_written_whole(tmp_path: Path) -> None:
         if name.endswith(".png"):
             assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = (out / "summary.md").read_text()
-    err = whatif.benchmarked_error("averaged", "fast")
+    err = whatif_check.benchmarked_error("averaged", "fast")
     assert err is not None
     quoted = f"charge deficit **{err['charge_deficit_pp']:.3g} pp**"
     for needed in ("## The answer", "Fidelity of the sweep: **averaged/fast**", quoted):
@@ -407,7 +407,7 @@ def test_cli_runs_the_study_and_writes_the_report(
 
 def test_scaled_tensioner_spec_narrows_the_frame_at_each_area() -> None:
     spec = whatif.make_spec(areas=[0.5], policy="resonance", tensioner="scaled")
-    points = whatif.plan(spec)
+    points = whatif_plan.plan(spec)
     assert [p.geometry.linkage_sets for p in points] == [1.0, 0.5]
     # a smaller copy: the same resonance at every area
     assert points[1].scene.actuation_frequency_Hz == pytest.approx(
