@@ -194,8 +194,7 @@ RETRY_RUNG = "preset reference"
 
 
 # The fidelity block's corners ----------------------------------------------------------------
-FIGURES = (
-    "preset_used",
+POINT_FIGURES = (
     "v_c_peak_V",
     "charge_deficit",
     "discharge_residual",
@@ -207,6 +206,13 @@ FIGURES = (
     "primary_peak_A",
     "cycle_change",
     "flags",
+)
+"""The figures of a point's run, as its row in results.csv holds them (SI units, deficit and
+residual as fractions of the target)."""
+
+FIGURES = (
+    "preset_used",
+    *POINT_FIGURES,
     "out_of_rating",
     "ngspice_s",
     "accepted_points",
