@@ -21,7 +21,6 @@ from drive.cli.app import (
     parse_overrides,
 )
 from drive.errors import DriveError, InputError
-from drive.studies import cache as study_cache
 
 
 # sweep and montecarlo -------------------------------------------------------------
@@ -167,7 +166,9 @@ def _run_study(kind: str, out: Path | None, make: Callable[[Any], Any], cache: A
 
 
 def _cache_choice(cache_dir: Path | None, no_cache: bool) -> Any:
-    # heavy: numpy, scipy and PySpice load with these; --help needs none of them
+    """The study cache a command asked for: None with ``--no-cache``, else its folder."""
+    # heavy: the cache module loads the scene model and numpy; --help needs neither
+    from drive.studies import cache as study_cache
 
     if no_cache and cache_dir is not None:
         raise InputError("--no-cache", True, "either --no-cache or --cache-dir, not both")
