@@ -98,6 +98,7 @@ PRESETS: dict[str, AccuracyPreset] = {
     "reference": AccuracyPreset(
         "reference", reltol=5e-5, max_step_per_pwm=1 / 800, method="trap", xmu=0.5
     ),
+    "stress": AccuracyPreset("stress", reltol=1e-4, max_step_per_pwm=None, method="trap", xmu=0.5),
     "accurate": AccuracyPreset(
         "accurate", reltol=1e-3, max_step_per_pwm=None, method="trap", xmu=ACCURATE_XMU
     ),
@@ -113,6 +114,15 @@ to the primary, about 2 MHz, lightly damped) the next turn-on falls, many ring p
 after the last. Gear damps that ring numerically and shifts its phase, so at a loose
 reltol it turns pulses on at the wrong phase; the damped trapezoidal rule keeps the phase
 and takes fewer points, and undamped it rings on the switching edges.
+
+Why ``stress``: the part-stress peaks are edges a few ns wide (Q1's drain overshoot at
+turn-off, the primary current's peak), and the damping that makes ``accurate`` cheap flattens
+them: on the quick bench's scenes ``accurate`` gives Q1's peak drain voltage 14 % and its peak
+current 7 % below the reference's, while the plain trapezoidal rule at reltol 1e-4 is within
+2.1 % of both, and of the energy per cycle, at 4.6-5x accurate's wall time (a step cap does
+not do it: at 1/800 of the PWM period with ``accurate``'s damping the peak current is still
+3.5 % low). ``drive-sim bench`` scores every preset on these figures
+(:mod:`drive.studies.bench_score`).
 
 Why no step cap tied to the PWM period below ``reference``: the PULSE sources put
 breakpoints on every edge and the truncation-error control resolves the switching, while
@@ -137,20 +147,24 @@ def preset_of(scene: Scene) -> AccuracyPreset:
     return PRESETS[scene.preset]
 
 
+_AVERAGED_ACCURATE = AccuracyPreset(
+    "accurate", reltol=1e-3, max_step_per_pwm=None, method="gear", max_step_per_period=1 / 500
+)
+
 AVERAGED_PRESETS: dict[str, AccuracyPreset] = {
     "reference": AccuracyPreset(
         "reference", reltol=1e-4, max_step_per_pwm=None, method="gear", max_step_per_period=1 / 2000
     ),
-    "accurate": AccuracyPreset(
-        "accurate", reltol=1e-3, max_step_per_pwm=None, method="gear", max_step_per_period=1 / 500
-    ),
+    "stress": _AVERAGED_ACCURATE,
+    "accurate": _AVERAGED_ACCURATE,
     "fast": AccuracyPreset(
         "fast", reltol=3e-3, max_step_per_pwm=None, method="gear", max_step_per_period=1 / 200
     ),
 }
 """The presets of the ``averaged`` level (:mod:`drive.levels.averaged`): no PWM edge is left to
 resolve, so the step is capped at a fraction of the actuation period instead, and the
-tolerances are the device level's."""
+tolerances are the device level's. The level has no node a stress line reads, so ``stress``
+runs as ``accurate`` here."""
 
 NAIVE = AccuracyPreset("naive", reltol=1e-3, max_step_per_pwm=None, method="trap", defaults=True)
 """What a user would run by hand: ngspice defaults (trapezoidal, reltol 1e-3, TMAX = TSTEP
@@ -219,11 +233,19 @@ def stop_time(scene: Scene, cycles: int) -> float:
     return latest + cycles * scene.period_s
 
 
-POINTS_PER_PWM_SLOT = {"reference": 2000.0, "accurate": 400.0, "fast": 200.0, "naive": 400.0}
+POINTS_PER_PWM_SLOT = {
+    "reference": 2000.0,
+    "stress": 2000.0,
+    "accurate": 400.0,
+    "fast": 200.0,
+    "naive": 400.0,
+}
 """Accepted time points per PWM slot of the charge windows, by preset (an upper estimate
 from the bench's device-level runs at 86 Hz and 250 kHz, reports/bench/results.csv: the
 reference takes about 1,900 a slot, accurate 82 on a regulated scene and 380 on the 3.0 V
-cell that fires every slot, fast 61-190). The averaged level has no slots."""
+cell that fires every slot, fast 61-190; stress took 4.1-4.6x accurate's points on the quick
+bench's scenes, so it is given the reference's figure, an upper bound, until a full bench
+measures it). The averaged level has no slots."""
 
 
 def estimated_size(

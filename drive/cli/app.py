@@ -21,6 +21,10 @@ from drive.errors import DriveError, InputError, Terminated
 
 F = TypeVar("F", bound=Callable[..., Any])
 
+PRESET_CHOICES = ("reference", "stress", "accurate", "fast")
+"""The ``--preset`` choices: :data:`drive.scene.model.PRESET_NAMES`, written out so that
+``--help`` loads no scene model (a test checks the two agree)."""
+
 try:
     VERSION = metadata.version("drive-sim")
 except metadata.PackageNotFoundError:  # a source tree that is not installed

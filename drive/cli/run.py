@@ -15,6 +15,7 @@ import click
 from drive import io as dio
 from drive.cli.app import (
     OUT_FOLDER,
+    PRESET_CHOICES,
     fail,
     interrupted,
     main,
@@ -193,7 +194,7 @@ def dea(
 @click.option("--no-report", is_flag=True, help="Print only; write no report folder.")
 @click.option(
     "--preset",
-    type=click.Choice(["reference", "accurate", "fast"]),
+    type=click.Choice(PRESET_CHOICES),
     default=None,
     help="Accuracy preset of the ngspice levels (overrides the scene's; with --fidelity "
     "auto, auto keeps it).",

@@ -13,6 +13,7 @@ import click
 from drive import io as dio
 from drive.cli.app import (
     OUT_FOLDER,
+    PRESET_CHOICES,
     F,
     fail,
     interrupted,
@@ -36,7 +37,7 @@ def _study_options(f: F) -> F:
         ),
         click.option(
             "--preset",
-            type=click.Choice(["reference", "accurate", "fast"]),
+            type=click.Choice(PRESET_CHOICES),
             default=None,
             help="Accuracy preset of every point (default: the scene's).",
         ),
@@ -395,7 +396,7 @@ def whatif() -> None:
 )
 @click.option(
     "--preset",
-    type=click.Choice(["reference", "accurate", "fast"]),
+    type=click.Choice(PRESET_CHOICES),
     default="fast",
     show_default=True,
     help="Accuracy preset of the ngspice levels.",

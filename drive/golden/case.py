@@ -61,6 +61,7 @@ from numpy.typing import NDArray
 from drive.deckguard import check_label
 from drive.errors import InputError, unknown_name_error
 from drive.io import read_input_toml
+from drive.scene.model import PRESET_NAMES
 
 Array = NDArray[np.float64]
 Progress = Callable[[str], None]
@@ -414,7 +415,7 @@ def _case_of(path: Path, data: dict[str, Any]) -> GoldenCase:
         raise InputError("grid_points", grid, "16 to 200000")
     for key, choices in (
         ("fidelity", ("auto", "device", "switch", "averaged", "reduced")),
-        ("preset", ("reference", "accurate", "fast")),
+        ("preset", PRESET_NAMES),
     ):
         if key in top and top[key] not in choices:
             raise InputError(key, top[key], "one of " + ", ".join(choices))
@@ -458,9 +459,9 @@ def _case_of(path: Path, data: dict[str, Any]) -> GoldenCase:
         for k, p in enumerate(
             _entries(derive["perturbations"], "derive.perturbations", _PERTURBATION_KEYS)
         ):
-            if "preset" in p and p["preset"] not in ("reference", "accurate", "fast"):
+            if "preset" in p and p["preset"] not in PRESET_NAMES:
                 raise InputError(
-                    f"derive.perturbations[{k}].preset", p["preset"], "reference, accurate, fast"
+                    f"derive.perturbations[{k}].preset", p["preset"], ", ".join(PRESET_NAMES)
                 )
             # the name labels the run's settings, which its deck's comment carries
             check_label(f"derive.perturbations[{k}].name", p.get("name"))

@@ -29,7 +29,9 @@ ChargeMode = Literal["regulate", "burst"]
 McuSupply = Literal["regulator", "cell"]
 GateTopology = Literal["pulldown", "series"]
 DurationMode = Literal["fixed", "steady_state"]
-Preset = Literal["reference", "accurate", "fast"]
+Preset = Literal["reference", "stress", "accurate", "fast"]
+PRESET_NAMES: tuple[str, ...] = get_args(Preset)
+"""The accuracy presets a scene may name (:data:`drive.circuit.deck.PRESETS`)."""
 Fidelity = Literal["auto", "device", "switch", "averaged", "reduced"]
 
 INF = math.inf

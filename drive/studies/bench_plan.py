@@ -218,6 +218,8 @@ def grid_cases(scenes: dict[str, Scene], *, quick: bool = False) -> list[BenchCa
         cases.append(
             BenchCase("grid", _naive(sc), "device", "naive", "defaults, save all, 5 periods")
         )
+        # the part-stress preset: device models only (the other levels have no stress node)
+        cases.append(BenchCase("grid", s, "device", "stress"))
         for preset in ("accurate", "fast"):
             cases.append(BenchCase("grid", s, "device", preset))
             cases.append(BenchCase("grid", s, "switch", preset))

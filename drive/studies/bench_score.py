@@ -21,6 +21,11 @@ BUDGETS: dict[str, dict[str, float]] = {
         "err_v_c_peak_rel": 3e-3,
         "err_stroke_floored": 5e-3,
     },
+    "stress": {
+        "err_charge_deficit_pp": 0.2,
+        "err_v_c_peak_rel": 3e-3,
+        "err_stroke_floored": 5e-3,
+    },
     "fastest ngspice": {
         "err_charge_deficit_pp": 1.0,
         "err_v_c_peak_rel": 1e-2,
@@ -36,10 +41,12 @@ BUDGETS: dict[str, dict[str, float]] = {
 
 SPEED_TARGETS = {
     "accurate": ("naive", 5.0),
+    "stress": ("naive", 1.0),
     "fastest ngspice": ("accurate", 20.0),
     "reduced": ("accurate", 500.0),
 }
-"""Speed targets: (what the wall time is compared with, the least ratio)."""
+"""Speed targets: (what the wall time is compared with, the least ratio). ``stress`` pays for
+its peaks: it is to be no slower than ngspice's defaults run by hand."""
 
 STROKE_FULL_SCALE_FRACTION = 0.01
 """Floor of the stroke a stroke error is taken relative to, as a fraction of the scene's
@@ -70,15 +77,17 @@ the ngspice levels with device or switch models have the nodes; the table levels
 stay empty and are not scored."""
 
 STRESS_BUDGETS: dict[str, dict[str, float]] = {
-    "accurate": {
+    target: {
         "err_energy_per_cycle_rel": 2e-2,
         "err_primary_peak_rel": 3e-2,
         "err_d1_reverse_peak_rel": 3e-2,
         "err_q1_vds_peak_rel": 3e-2,
-    },
+    }
+    for target in ("stress", "accurate")
 }
 """Budgets of :data:`STRESS_COLUMNS` in the targets table, by target (relative): 2 % on
-energy, 3 % on peak currents and voltages, for the preset a stress answer runs at."""
+energy, 3 % on peak currents and voltages: the preset a stress answer runs at (``stress``)
+and ``accurate``, whose verdict says whether it could serve instead."""
 
 STRESS_METRICS = {
     "err_energy_per_cycle_rel": "energy_per_cycle_J",
@@ -234,6 +243,9 @@ def targets(rows: list[dict[str, Any]], rung_list: list[dict[str, Any]]) -> list
     ngspice = [r for r in rung_list if r["fidelity"] != "reduced" and r["scenes"]]
     fastest = max(ngspice, key=lambda r: r["speedup_vs_accurate"], default=None)
     chosen = {
+        "stress": next(
+            (r for r in rung_list if (r["fidelity"], r["preset"]) == ("device", "stress")), None
+        ),
         "accurate": next(
             (r for r in rung_list if (r["fidelity"], r["preset"]) == ("device", "accurate")), None
         ),

@@ -9,6 +9,7 @@ import pytest
 
 from drive import parts
 from drive.circuit import deck as circuit
+from drive.cli.app import PRESET_CHOICES
 from drive.scene import model as scene
 
 
@@ -178,3 +179,17 @@ def test_accurate_keeps_gear_for_a_scene_that_asks_for_the_energy_books() -> Non
     # other presets are the table's whatever the outputs
     ref = dataclasses.replace(books, preset="reference")
     assert circuit.preset_of(ref) is circuit.PRESETS["reference"]
+
+
+def test_stress_preset_is_the_plain_trapezoidal_rule_at_a_tight_reltol() -> None:
+    demo = dataclasses.replace(scene.resolve("paper-demo"), preset="stress")
+    assert circuit.preset_of(demo) is circuit.PRESETS["stress"]
+    options = circuit.control(demo, 1).lines()[0]
+    assert "method=trap" in options and "xmu=0.5" in options and "reltol=0.0001" in options
+    assert len(circuit.control(demo, 1).lines()[-1].split()) == 3  # no TMAX of its own
+
+
+def test_every_preset_name_is_known_to_the_scene_the_cli_and_both_deck_kinds() -> None:
+    assert tuple(circuit.PRESETS) == scene.PRESET_NAMES == PRESET_CHOICES
+    assert set(circuit.AVERAGED_PRESETS) == set(scene.PRESET_NAMES)
+    assert set(circuit.POINTS_PER_PWM_SLOT) == {*scene.PRESET_NAMES, "naive"}
