@@ -223,6 +223,16 @@ class Result:
         return sum(a.cycles for a in self.attempts if a.warm_up)
 
     @property
+    def last_cycle_change(self) -> float | None:
+        """How far the last cycle is from periodic [1]: the last run's largest change of
+        V_C over its last cycle (end against start, relative to the target) and, with two
+        cycles or more, of its last two cycles' metrics; the scene's ``[duration]
+        tolerance`` is what steady state is judged against. None without a run at the
+        scene's settings."""
+        runs = [a for a in self.attempts if not a.warm_up]
+        return runs[-1].max_change if runs else None
+
+    @property
     def system_efficiency(self) -> float | None:
         """Energy into all DEA capacitances over the cell's energy, per cycle [1]."""
         delivered = sum(ch.delivered_per_cycle_J for ch in self.channels)
@@ -245,6 +255,7 @@ class Result:
                 "cycles_simulated": self.cycles_simulated,
                 "warm_up_cycles": self.warm_up_cycles,
                 "steady_state": self.steady_state,
+                "last_cycle_change": self.last_cycle_change,
                 "recovered": self.recovered,
                 "recovery_rungs": self.recovery_rungs,
                 "flags": [f.as_dict() for f in self.flags],

@@ -115,6 +115,24 @@ lag of the target (219 V for 220 V on the paper's scene); a flyback that stops w
 of it (125 V on a 3.0 V cell) has a periodic cycle of its own, far from the guess."""
 
 
+def _change(
+    scene: Scene,
+    metrics: dict[int, list[CycleMetrics]],
+    states: dict[int, network.State],
+) -> float:
+    """How far the run is from periodic [1], as the ngspice levels measure it
+    (:meth:`drive.simulation.Simulation._max_change`): the largest change of V_C over the
+    last cycle (end against start) relative to the target, and with two cycles or more the
+    last two cycles' change (:func:`drive.analysis.metrics.cycle_change`)."""
+    target = scene.target_voltage_V
+    changes = []
+    for k, m in metrics.items():
+        changes.append(abs(states[k].v_c - m[-1].v_c_start_V) / target)
+        if len(m) >= 2:
+            changes.append(analysis.cycle_change(m[-1], m[-2], target))
+    return max(changes)
+
+
 def _floor_state(model: pulse_map.ChannelModel, target_V: float) -> network.State:
     """A guess of the periodic cycle's start of a regulated channel: V_C where the
     tabulated quasi-static discharge leaves it after the discharge window when it starts at
@@ -239,12 +257,16 @@ def _run(
             if guess and j == 0 and _guess_failed(scene, models, metrics, states):
                 retry = True
                 break
-            if j >= 1:
-                change = max(
+            change = _change(scene, metrics, states)
+            if j >= 1 and duration.mode == "steady_state" and j + 1 >= duration.cycles:
+                # periodic once the last two cycles agree (a steady-state scene's first
+                # attempt is `cycles` long, as at the ngspice levels); the change reported
+                # also counts the last cycle's own drift, as the ngspice levels do
+                settled = max(
                     analysis.cycle_change(m[-1], m[-2], scene.target_voltage_V)
                     for m in metrics.values()
                 )
-                if duration.mode == "steady_state" and change <= duration.tolerance:
+                if settled <= duration.tolerance:
                     steady = True
                     break
         if not retry:

@@ -76,6 +76,15 @@ def channel_lines(result: Result) -> list[str]:
     return lines
 
 
+def _periodic_text(result: Result) -> str:
+    """How far the last cycle is from periodic, beside the steady-state test's tolerance."""
+    change = result.last_cycle_change
+    if change is None:
+        return ""
+    tolerance = result.scene.duration.tolerance
+    return f" (last cycle {change * 100:.2g} % from periodic; tolerance {tolerance * 100:g} %)"
+
+
 def header_lines(result: Result) -> list[str]:
     """Run-level figures."""
     scene = result.scene
@@ -109,6 +118,7 @@ def header_lines(result: Result) -> list[str]:
             f"wall {result.wall_s:.2f} s, {result.cycles_simulated} cycle(s) simulated"
             + start
             + f", steady state: {'yes' if result.steady_state else 'NO'}"
+            + _periodic_text(result)
             + (f", {pts:,} accepted points" if scene.fidelity != "reduced" else "")
         ),
         (

@@ -479,7 +479,7 @@ def test_a_run_from_the_floor_reaches_the_same_periodic_cycle_sooner(
     """The synthetic flyback's 2.2 V pulses dither V_C peak by ~1 % from cycle to cycle:
     periodicity is asked to 1 % here (the scenes' 0.2 % would take either run to its cycle
     limit on dither alone)."""
-    sc = _steady(tolerance=0.01)
+    sc = _steady(tolerance=0.01, cycles=1)  # the first attempt no longer than a cycle
     _fake(monkeypatch, sc, q2_A=20e-6)
     warm = reduced._run(sc, None)
     cold = reduced._run(sc, None, from_floor=False)
@@ -499,6 +499,37 @@ def test_a_run_from_the_floor_reaches_the_same_periodic_cycle_sooner(
     result = reduced.simulate(sc)
     assert result.attempts[-1].start == "floor"
     assert result.as_dict()["runs"][-1]["start"] == "floor"
+
+
+def test_a_steady_state_run_is_at_least_its_first_attempt_long(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``[duration] cycles`` is a steady-state scene's first attempt at every level: the
+    reduced level runs that many before it tests for periodicity (two at least: the test
+    compares the last two), and reports how far its last cycle is from periodic."""
+    for cycles in (1, 4, 6):
+        sc = _steady(tolerance=0.01, cycles=cycles)
+        _fake(monkeypatch, sc, q2_A=20e-6)
+        run = reduced._run(sc, None)
+        assert run.steady and len(run.metrics[1]) == max(2, cycles)
+        assert run.change is not None and 0.0 <= run.change <= 0.01
+
+
+def test_one_fixed_cycle_still_says_how_far_it_is_from_periodic(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    sc = scene.from_dict({**SHORT, "name": "one-cycle", "duration": {"mode": "fixed", "cycles": 1}})
+    _fake(monkeypatch, sc, q2_A=20e-6)
+    result = reduced.simulate(sc)
+    assert result.cycles_simulated == 1
+    change = result.last_cycle_change
+    # from rest (0 V) the cycle ends where the weak discharge leaves V_C: its end against
+    # its start, relative to the target
+    assert result.waveforms is not None
+    v_c = result.waveforms["v(vc1)"]
+    assert change is not None and change > 0.01  # far from periodic: the first cycle
+    assert change == pytest.approx((v_c[-1] - v_c[0]) / 220.0, rel=1e-3)
+    assert result.as_dict()["last_cycle_change"] == pytest.approx(change)
 
 
 def test_fixed_runs_and_cold_scenes_start_from_rest(monkeypatch: pytest.MonkeyPatch) -> None:
