@@ -49,8 +49,8 @@ def test_energy_balance_within_2_percent(short_run) -> None:  # type: ignore[no-
 def test_charge_conservation_on_the_output_node(short_run, reference_run) -> None:  # type: ignore[no-untyped-def]
     # accurate: within 2 % (gear's steps against the audit's trapezoidal sums: 1.8 % seen)
     assert abs(short_run.channels[0].audit.charge_error) <= 0.02
-    # reference: the trapezoidal rule, as the audit's sums (0.34 % seen with the Gear
-    # reference before 40de903)
+    # reference: the trapezoidal rule, as the audit's sums are (a Gear reference left
+    # 0.34 % open)
     assert abs(reference_run.channels[0].audit.charge_error) <= 5e-3
     assert abs(reference_run.channels[0].audit.energy_error) <= 0.005
 
