@@ -31,7 +31,7 @@ def _jobs(unit: str) -> Callable[[F], F]:
 @click.option(
     "--quick",
     is_flag=True,
-    help="A small grid (two short scenes, a few skips, two scaling points): under 3 minutes (2.5 min on 2 cores).",
+    help="A small grid (two short scenes, a few skips, two scaling points): about 4 minutes on 2 cores.",
 )
 @click.option(
     "--out",
