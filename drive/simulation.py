@@ -25,7 +25,7 @@ from drive.analysis import guards, stroke
 from drive.analysis import metrics as analysis
 from drive.analysis import verdict as verdict_mod
 from drive.analysis.metrics import CycleMetrics, StressCheck, Waveforms
-from drive.analysis.result import Attempt, ChannelResult, Result
+from drive.analysis.result import Attempt, ChannelResult, Flag, Result
 from drive.circuit import deck as circuit
 from drive.dea import dynamics
 from drive.engine import ngspice as engine
@@ -210,6 +210,9 @@ class Simulation:
             result = self._run_ngspice()
         result.fidelity_reason = choice.reason
         result.flags = guards.flags_of(result)
+        outside = ladder.outside_envelope(self.scene)
+        if outside:
+            result.flags.append(Flag("outside-envelope", outside))
         for ch in result.channels:
             ch.verdict = verdict_mod.judge(result, ch)
         for flag in result.flags:

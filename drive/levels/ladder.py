@@ -291,3 +291,41 @@ def _unlike_the_bench(scene: Scene) -> str:
             if not low * (1 - 1e-9) <= value <= high * (1 + 1e-9):
                 return f"a {name} of {value:.4g} (benchmarked near {low:.4g} to {high:.4g})"
     return ""
+
+
+LOWER_LEVELS = ("switch", "averaged", "reduced")
+"""The levels below device models, whose errors the bench measured only on its scenes."""
+
+
+def outside_envelope(scene: Scene, rungs: list[Rung] | None = None) -> str:
+    """A warning for a lower level asked for explicitly where the bench measured it on no
+    scene like this one ("" inside the envelope, for device models or under ``auto``, which
+    runs device models there itself): what is outside, the level's own worst benchmarked
+    error inside the envelope, and the level that is validated here, device models, with
+    its worst benchmarked error. Runs from rest are not counted: every level is checked
+    from rest against device models by the tests, and the bench's warm start is its choice."""
+    if scene.fidelity not in LOWER_LEVELS:
+        return ""
+    unlike = _unlike_the_bench(scene)
+    if not unlike or unlike == "runs from rest":
+        return ""
+    rungs = load_rungs() if rungs is None else rungs
+    wanted = asked_metrics(scene)
+
+    def worst(fidelity: str, preset: str) -> str:
+        rung = next(
+            (r for r in rungs if r.fidelity == fidelity and r.preset in (preset, "-")), None
+        )
+        if rung is None:
+            return "not benchmarked"
+        return ", ".join(_shown(m, rung.errors[METRICS[m][0]]) for m in wanted)
+
+    label = scene.fidelity if scene.fidelity == "reduced" else f"{scene.fidelity}/{scene.preset}"
+    device_preset = "accurate" if scene.preset not in ("accurate", "fast") else scene.preset
+    return (
+        f"{label} runs outside the bench's envelope: the bench measured no level on {unlike}. "
+        f"On the bench's scenes {label}'s worst error was {worst(scene.fidelity, scene.preset)}. "
+        "Device models are the level validated here (the bench's reference is made of them; "
+        f"device/{device_preset}'s worst error on the bench's scenes was "
+        f"{worst('device', device_preset)}): run --fidelity device to rely on these figures"
+    )

@@ -108,10 +108,12 @@ def skipped_pulses(result: Any) -> str:
 
 def physics_problems(result: Any) -> list[str]:
     """The physics checks a result fails, in words (empty when it passes): the guards'
-    flags but ``not-periodic`` (no point seeks a steady state), pulses skipped by the solver
+    flags but ``not-periodic`` (no point seeks a steady state) and ``outside-envelope`` (the
+    stress study runs lower levels off the bench's scenes on purpose), pulses skipped by the solver
     (:func:`skipped_pulses`), and, where the level has the energy audit, the energy balance
     and the charge books."""
-    problems = [f"{f.check}: {f.message}" for f in result.flags if f.check != "not-periodic"]
+    unchecked = ("not-periodic", "outside-envelope")  # a duration and a warning, not physics
+    problems = [f"{f.check}: {f.message}" for f in result.flags if f.check not in unchecked]
     skipped = skipped_pulses(result)
     if skipped:
         problems.append(skipped)

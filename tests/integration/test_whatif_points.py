@@ -1,4 +1,4 @@
-"""``drive-sim whatif capacitance`` on two areas with the real ngspice (issue 6, point 2).
+"""``drive-sim whatif capacitance`` on two areas with the real ngspice.
 
 The paper's design and half its area, at 86 Hz, at the study's default level (averaged,
 preset fast; the half area needs one characterisation of the reduced-model tables, ~35 s
@@ -34,7 +34,10 @@ def test_both_points_ran_at_periodic_steady_state(study: whatif_rows.WhatifStudy
         assert r["error"] == "", r["error"]
         assert r["steady_state"] is True
         assert (r["fidelity"], r["preset"]) == ("averaged", "fast")
-        assert r["flags"] == ""
+    # the paper's design is a bench scene; half its area doubles the electrode resistance
+    # past what the bench varied, which the run says (the spot check is the study's answer)
+    assert study.rows[0]["flags"] == ""
+    assert study.rows[1]["flags"] in ("", "outside-envelope")
 
 
 def test_the_papers_point_is_paper_demo(study: whatif_rows.WhatifStudy) -> None:

@@ -202,3 +202,32 @@ def test_scenes_outside_the_benchs_envelope_get_device_models_and_say_why() -> N
         loose, cell=dataclasses.replace(loose.cell, open_circuit_voltage_V=2.9)
     )
     assert "cell open-circuit voltage" in ladder.choose(flat, RUNGS).reason
+
+
+def test_an_explicit_lower_level_outside_the_envelope_is_warned_with_the_measured_errors() -> None:
+    base = scene.resolve("paper-demo")
+    weak_cell = dataclasses.replace(
+        base.cell, open_circuit_voltage_V=2.8, internal_resistance_ohm=20.0
+    )
+    for fidelity in ("reduced", "averaged", "switch"):
+        sc = dataclasses.replace(base, fidelity=fidelity, cell=weak_cell)
+        text = ladder.outside_envelope(sc, RUNGS)
+        assert "cell internal resistance [ohm] of 20" in text, fidelity
+        assert "run --fidelity device" in text
+    reduced = ladder.outside_envelope(
+        dataclasses.replace(base, fidelity="reduced", cell=weak_cell), RUNGS
+    )
+    # the level's own measured error and device/accurate's, from the rungs given
+    assert "reduced's worst error was charge_deficit 0.5 pp" in reduced
+    assert (
+        "device/accurate's worst error on the bench's scenes was charge_deficit 0.05 pp" in reduced
+    )
+    # inside the envelope, device models, auto and a run from rest alone: no warning
+    assert ladder.outside_envelope(dataclasses.replace(base, fidelity="reduced"), RUNGS) == ""
+    for fidelity in ("device", "auto"):
+        sc = dataclasses.replace(base, fidelity=fidelity, cell=weak_cell)
+        assert ladder.outside_envelope(sc, RUNGS) == ""
+    cold = dataclasses.replace(
+        base, fidelity="reduced", duration=dataclasses.replace(base.duration, mode="fixed")
+    )
+    assert ladder.outside_envelope(cold, RUNGS) == ""
