@@ -313,6 +313,8 @@ def outside_envelope(scene: Scene, rungs: list[Rung] | None = None) -> str:
     wanted = asked_metrics(scene)
 
     def worst(fidelity: str, preset: str) -> str:
+        if fidelity == "averaged" and preset == "stress":
+            preset = "accurate"  # the averaged level runs stress as accurate
         rung = next(
             (r for r in rungs if r.fidelity == fidelity and r.preset in (preset, "-")), None
         )

@@ -120,17 +120,16 @@ def _change(
     metrics: dict[int, list[CycleMetrics]],
     states: dict[int, network.State],
 ) -> float:
-    """How far the run is from periodic [1], as the ngspice levels measure it
-    (:meth:`drive.simulation.Simulation._max_change`): the largest change of V_C over the
-    last cycle (end against start) relative to the target, and with two cycles or more the
-    last two cycles' change (:func:`drive.analysis.metrics.cycle_change`)."""
+    """How far the run is from periodic [1]: with two cycles or more, the last two cycles'
+    largest change (:func:`drive.analysis.metrics.cycle_change`), which the steady-state test
+    reads; after one cycle, the change of V_C over it (end against start) relative to the
+    target. (The ngspice levels take the larger of the two,
+    :meth:`drive.simulation.Simulation._max_change`; here the second would stop no run
+    the first lets through on the built-in scenes.)"""
     target = scene.target_voltage_V
-    changes = []
-    for k, m in metrics.items():
-        changes.append(abs(states[k].v_c - m[-1].v_c_start_V) / target)
-        if len(m) >= 2:
-            changes.append(analysis.cycle_change(m[-1], m[-2], target))
-    return max(changes)
+    if all(len(m) >= 2 for m in metrics.values()):
+        return max(analysis.cycle_change(m[-1], m[-2], target) for m in metrics.values())
+    return max(abs(states[k].v_c - m[-1].v_c_start_V) / target for k, m in metrics.items())
 
 
 def _floor_state(model: pulse_map.ChannelModel, target_V: float) -> network.State:
@@ -257,18 +256,14 @@ def _run(
             if guess and j == 0 and _guess_failed(scene, models, metrics, states):
                 retry = True
                 break
+            # one cycle: its end against its start; two or more: the last two cycles'
+            # change, which the steady-state test reads (a steady-state scene's first attempt
+            # is `cycles` long, as at the ngspice levels)
             change = _change(scene, metrics, states)
-            if j >= 1 and duration.mode == "steady_state" and j + 1 >= duration.cycles:
-                # periodic once the last two cycles agree (a steady-state scene's first
-                # attempt is `cycles` long, as at the ngspice levels); the change reported
-                # also counts the last cycle's own drift, as the ngspice levels do
-                settled = max(
-                    analysis.cycle_change(m[-1], m[-2], scene.target_voltage_V)
-                    for m in metrics.values()
-                )
-                if settled <= duration.tolerance:
-                    steady = True
-                    break
+            enough = j >= 1 and j + 1 >= duration.cycles
+            if duration.mode == "steady_state" and enough and change <= duration.tolerance:
+                steady = True
+                break
         if not retry:
             break
         # start again from rest; the thrown-away cycle's time and PWM slots stay counted

@@ -35,6 +35,7 @@ from drive.studies.bench_plan import ENSEMBLE, TWIN_GROUP, BenchCase, plan, stea
 from drive.studies.bench_score import (
     ERROR_COLUMNS,
     STRESS_COLUMNS,
+    STRESS_LEVELS,
     convergence,
     fill_errors,
     rungs,
@@ -155,10 +156,6 @@ def run_case(case: BenchCase) -> dict[str, Any]:
     )
     return row
 
-
-STRESS_LEVELS = ("device", "switch")
-"""The levels whose runs carry the stress lines in the bench: the others have no drain or
-diode node to read them from."""
 
 STRESS_PEAKS = {
     "primary_peak_A": parts.Q1_ID_PULSED,

@@ -76,6 +76,10 @@ the 2N7002K's 800 mA pulsed drain current and 60 V, and the CMSD2004S's 300 V VR
 the ngspice levels with device or switch models have the nodes; the table levels' cells
 stay empty and are not scored."""
 
+STRESS_LEVELS = ("device", "switch")
+"""The levels whose runs carry the stress lines in the bench: the others have no drain or
+diode node to read them from."""
+
 STRESS_BUDGETS: dict[str, dict[str, float]] = {
     target: {
         "err_energy_per_cycle_rel": 2e-2,
@@ -217,7 +221,7 @@ def rungs(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         stress: dict[str, float | None] = {}
         for col in STRESS_COLUMNS:
             values = [r.get(col) for r in ok]
-            if ok and all(v is None for v in values):
+            if fidelity not in STRESS_LEVELS:
                 stress[col] = None  # a level without the nodes: not scored
             elif ok and all(v is not None for v in values) and len(ok) == len(scenes):
                 stress[col] = max(v for v in values if v is not None)

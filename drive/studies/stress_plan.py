@@ -38,6 +38,8 @@ LEVELS = ("device", "switch", "averaged", "reduced")
 
 
 PRESETS = ("reference", "accurate", "fast")
+"""The presets on the grid's axis; ``stress`` is not on it yet (it joins once a full bench
+has measured it, with the regenerated grid)."""
 
 
 @dataclass(frozen=True)

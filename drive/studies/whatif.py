@@ -57,7 +57,7 @@ from drive.dea import dynamics
 from drive.dea import geometry as geo
 from drive.dea.geometry import Geometry, ScaleBy
 from drive.errors import DriveError, InputError
-from drive.scene.model import Scene
+from drive.scene.model import PRESET_NAMES, Scene
 from drive.studies import cache as study_cache
 from drive.studies import study_run, whatif_check, whatif_plan, whatif_rows
 
@@ -69,7 +69,7 @@ PointRunner = Callable[[Sequence[Scene], str], list[dict[str, Any]]]
 
 FIDELITIES = ("reduced", "averaged", "switch", "device")
 
-PRESETS = ("reference", "accurate", "fast")
+PRESETS = PRESET_NAMES
 
 DEFAULT_MIN_FRACTION = 0.1
 """Smallest area of the default sweep, as a fraction of the paper's [1]."""

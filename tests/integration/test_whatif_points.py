@@ -37,7 +37,7 @@ def test_both_points_ran_at_periodic_steady_state(study: whatif_rows.WhatifStudy
     # the paper's design is a bench scene; half its area doubles the electrode resistance
     # past what the bench varied, which the run says (the spot check is the study's answer)
     assert study.rows[0]["flags"] == ""
-    assert study.rows[1]["flags"] in ("", "outside-envelope")
+    assert study.rows[1]["flags"] == "outside-envelope"
 
 
 def test_the_papers_point_is_paper_demo(study: whatif_rows.WhatifStudy) -> None:

@@ -9,6 +9,7 @@ import pytest
 from drive.levels import ladder
 from drive.levels.ladder import Rung
 from drive.scene import model as scene
+from drive.simulation import Simulation
 
 RUNGS = [
     Rung(
@@ -231,3 +232,20 @@ def test_an_explicit_lower_level_outside_the_envelope_is_warned_with_the_measure
         base, fidelity="reduced", duration=dataclasses.replace(base.duration, mode="fixed")
     )
     assert ladder.outside_envelope(cold, RUNGS) == ""
+
+
+def test_the_warning_reaches_the_result_and_its_output() -> None:
+    """The three-channel scene at the reduced level (its tables ship with the package: no
+    ngspice): several channels at once are outside what the bench measured."""
+    lines: list[str] = []
+    sc = dataclasses.replace(scene.resolve("three-channel"), fidelity="reduced")
+    result = Simulation(sc, progress=lines.append).run()
+    (flag,) = [f for f in result.flags if f.check == "outside-envelope"]
+    assert "several channels at once" in flag.message
+    assert any(ln.startswith("WARNING (outside-envelope)") for ln in lines)
+    assert {"check": "outside-envelope", "message": flag.message} in result.as_dict()["flags"]
+    # steady state is judged on the change the result reports
+    assert result.steady_state and result.last_cycle_change is not None
+    assert result.last_cycle_change <= sc.duration.tolerance
+    inside = Simulation(dataclasses.replace(scene.resolve("paper-demo"), fidelity="reduced"))
+    assert not [f for f in inside.run().flags if f.check == "outside-envelope"]
