@@ -244,14 +244,7 @@ def build_deck(
         deck.add_timing(c, scene, ch)
         nets = ("vbus", c.gnd, "vdd", f"chg{k}", f"dis{k}", f"out{k}", f"vc{k}")
         c.X(str(k), f"{DECK_SUBCKT}{k}", *nets)
-    comments = [
-        deckguard.comment_line(f"scene {scene.name}: {scene.description}"),
-        deckguard.comment_line(
-            f"{cycles} cycles at {scene.actuation_frequency_Hz:g} Hz, averaged level, "
-            f"preset {preset.name}"
-        ),
-        deck.RUNS_AS_IT_IS,
-    ]
+    comments = deck.header_comments(scene, cycles, f"averaged level, preset {preset.name}")
     libraries = netlist.library_block(deck.LIBRARIES[key] for key in ("cell", "mcu", "dea"))
     cards = control(scene, cycles, preset, initial_V)
     return netlist.render(c, cards, comments=comments, libraries=libraries)
