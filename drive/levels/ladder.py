@@ -273,16 +273,17 @@ def bench_envelope() -> dict[str, tuple[float, float]]:
     return out
 
 
-def _unlike_the_bench(scene: Scene) -> str:
+def _unlike_the_bench(scene: Scene, *, from_rest: bool = False) -> str:
     """What puts a scene outside what the bench measured ("" when nothing does): its scenes
     are single regulated channels run to periodic steady state from a warm start, without a
     parallel leakage, inside :func:`bench_envelope`. Part overrides are not checked: the
-    table-based levels are rebuilt from device-level runs of the scene's own parts."""
+    table-based levels are rebuilt from device-level runs of the scene's own parts.
+    ``from_rest``: a run from rest is not counted (the stress grid's points all are)."""
     if any(c.charge.mode != "regulate" for c in scene.active_channels):
         return "open-loop bursts"
     if len(scene.active_channels) > 1:
         return "several channels at once"
-    if scene.duration.mode != "steady_state" or not scene.duration.warm_start:
+    if not from_rest and (scene.duration.mode != "steady_state" or not scene.duration.warm_start):
         return "runs from rest"
     if scene.load.leakage_ohm is not None:
         return "a DEA with a parallel leakage"
@@ -331,3 +332,12 @@ def outside_envelope(scene: Scene, rungs: list[Rung] | None = None) -> str:
         f"device/{device_preset}'s worst error on the bench's scenes was "
         f"{worst('device', device_preset)}): run --fidelity device to rely on these figures"
     )
+
+
+def outside_inputs(scene: Scene) -> str:
+    """What puts a lower level's run outside the bench's envelope, runs from rest aside
+    ("" for device models, or inside it): for ``drive-sim stress``, which refuses such
+    points before they run (every point runs from rest, as the tests check every level)."""
+    if scene.fidelity not in LOWER_LEVELS:
+        return ""
+    return _unlike_the_bench(scene, from_rest=True)

@@ -21,18 +21,21 @@ from drive.report import stress_figures
 from drive.report.stress_rows import _axis_text, failure_kind, results_csv, trusted_envelope
 from drive.studies.stress_plan import (
     AXES,
-    CORNERS,
     MAPS,
     MIN_SIMULATED_S,
     POINT_BUDGET_S,
     RETRY_BUDGET_S,
+    SLOW_BUDGET_S,
+    STRESS_RETRY_BUDGET_S,
 )
-from drive.studies.stress_point import REFERENCE_COST_FACTOR
+from drive.studies.stress_point import REFERENCE_COST_FACTOR, STRESS_COST_FACTOR
 from drive.studies.stress_verdict import (
     AGREEMENT_TOLERANCE,
     CHARGE_TOLERANCE,
     ENERGY_TOLERANCE,
     RETRY_RUNG,
+    RETRY_RUNGS,
+    STRESS_RETRY_RUNG,
     TRUSTED,
     VERDICTS,
     _groups,
@@ -135,7 +138,11 @@ def readme_text(study: StressStudy) -> str:
         "ok": "converged; physics checks pass; parts within their ratings",
         "recovered": "needed a retry (which one: below); then as ok",
         "out-of-rating": "a trustworthy answer whose parts exceed their ratings (named)",
-        "refused": "outside what the models are valid for (the reason: below)",
+        "refused": (
+            "outside what the models are valid for (found before or after the run), or not "
+            "run: a lower level outside the bench's envelope, or a run its step cap alone "
+            "puts over its time budget (the reason: below)"
+        ),
         "failed": "no trustworthy answer (ngspice's message, the time budget or the check that failed)",
     }
     for v in VERDICTS:
@@ -175,14 +182,17 @@ def readme_text(study: StressStudy) -> str:
         "",
         (
             "Time budgets: each ngspice run of a point has "
-            f"{POINT_BUDGET_S:g} s (the 1 Hz fidelity corner {CORNERS[-1].budget_s:g} s). A "
+            f"{POINT_BUDGET_S:g} s (a sweep point below 1 Hz {SLOW_BUDGET_S:g} s). A "
             "device-level point whose physics checks fail at `accurate` or `fast` is rerun at "
             "`reference` when that is estimated to fit in "
             f"{RETRY_BUDGET_S:g} s ({REFERENCE_COST_FACTOR:g} × its first run, or the time points "
-            "the reference's step cap forces, whichever is more); if the rerun passes, the point "
-            "is `recovered` by the rung `preset reference` and its figures are the rerun's. In "
-            "the fidelity block that rerun is the corner's own device/reference point (the same "
-            "deck), so it is not run twice."
+            "the reference's step cap forces, whichever is more), else at `stress` (the "
+            "undamped trapezoidal rule at reltol 1e-4, no step cap: the audit's trapezoidal "
+            "sums follow its integration) when that is estimated to fit in "
+            f"{STRESS_RETRY_BUDGET_S:g} s ({STRESS_COST_FACTOR:g} × its first run); if the rerun "
+            "passes, the point is `recovered` by the rung `preset reference` or `preset stress` "
+            "and its figures are the rerun's. In the fidelity block the retry is the corner's "
+            "own device/reference point (the same deck), so it is not run twice."
         ),
         "",
     ]
@@ -231,7 +241,7 @@ def _summary(rows: list[dict[str, Any]]) -> list[str]:
     rungs: Counter[str] = Counter(
         x.strip() for r in rows for x in str(r.get("recovery_rungs") or "").split(";") if x.strip()
     )
-    ladder = {k: v for k, v in rungs.items() if k != RETRY_RUNG}
+    ladder = {k: v for k, v in rungs.items() if k not in RETRY_RUNGS}
     ladder_text = (
         "the convergence ladder was needed by no run"
         if not ladder
@@ -256,7 +266,8 @@ def _summary(rows: list[dict[str, Any]]) -> list[str]:
             f"{len(rows)} points: "
             + ", ".join(f"{counts.get(v, 0)} {v}" for v in VERDICTS)
             + f". Recovery: {ladder_text}; the retry at preset `reference` recovered "
-            f"{rungs.get(RETRY_RUNG, 0)} point(s)."
+            f"{rungs.get(RETRY_RUNG, 0)} point(s), the one at `stress` "
+            f"{rungs.get(STRESS_RETRY_RUNG, 0)}."
         ),
     ]
     if ranges:
@@ -292,7 +303,7 @@ def _rungs_section(rows: list[dict[str, Any]]) -> list[str]:
             if rung.strip():
                 used[rung.strip()] += 1
     lines = ["## Recovery: rungs used and how often", ""]
-    ladder = {k: v for k, v in used.items() if k != RETRY_RUNG}
+    ladder = {k: v for k, v in used.items() if k not in RETRY_RUNGS}
     if ladder:
         lines.append("ngspice's convergence ladder (`drive/engine/recovery.py`) was needed:")
         lines.append("")
@@ -305,11 +316,12 @@ def _rungs_section(rows: list[dict[str, Any]]) -> list[str]:
     lines.append("")
     considered = [r for r in rows if r.get("retry")]
     ran = [r for r in considered if str(r["retry"]).startswith("run")]
-    passed = used.get(RETRY_RUNG, 0)
+    passed = used.get(RETRY_RUNG, 0) + used.get(STRESS_RETRY_RUNG, 0)
     lines.append(
-        f"The physics retry at `reference` (rung `{RETRY_RUNG}`) was considered for "
-        f"{len(considered)} point(s), ran on {len(ran)} (the others' estimate was over its "
-        f"budget) and passed on {passed}:"
+        f"The physics retry (rung `{RETRY_RUNG}`, or `{STRESS_RETRY_RUNG}` where the "
+        f"reference's would not fit its budget) was considered for {len(considered)} "
+        f"point(s), ran on {len(ran)} (the others' estimate was over its budget) and passed "
+        f"on {passed}:"
     )
     lines.append("")
     for r in considered:

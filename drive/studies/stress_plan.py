@@ -28,10 +28,22 @@ POINT_BUDGET_S = 600.0
 run over it is ``failed`` with the reason "time budget"."""
 
 
+SLOW_BUDGET_S = 2400.0
+"""Wall-time budget of a sweep point below 1 Hz [s]: one cycle at 0.1 Hz is a 5 s charge
+window of 1.25 M PWM slots, some 47 M time points at device models (38 a slot, measured at
+3 Hz) and about 21 min at the 38 k points/s of that run."""
+
+
 RETRY_BUDGET_S = 300.0
 """Budget of the retry at preset ``reference`` when a device-level point fails its physics
 checks at a coarser preset [s]; the retry runs only when
 :func:`drive.studies.stress_point.retry_estimate_s` fits."""
+
+
+STRESS_RETRY_BUDGET_S = 600.0
+"""Budget of the retry at preset ``stress``, taken where the reference's estimate is over
+:data:`RETRY_BUDGET_S` [s]: a point's own budget, as that rung has no step-cap floor (about
+5x its first run, :data:`drive.studies.stress_point.STRESS_COST_FACTOR`)."""
 
 
 LEVELS = ("device", "switch", "averaged", "reduced")
@@ -133,12 +145,16 @@ AXES: dict[str, Axis] = {
             "actuation frequency",
             "Hz",
             1.0,
-            (1.0, 3.0, 10.0, 30.0, 86.0, 300.0, 1000.0),
+            (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 86.0, 300.0, 1000.0),
             (1.0, 10.0, 86.0, 300.0, 1000.0),
         ),
     )
 }
-"""The envelope's axes. The on-time sweep runs at the baseline's 250 kHz (4 µs period, so
+"""The envelope's axes. The actuation sweep reaches 0.1 Hz, the maps 1 Hz: device models take
+some 38 time points per PWM slot of a hold (the carrier's edges are breakpoints whether the
+comparator lets the pulse through or not; 1.57 M points at 3 Hz), so one 0.1 Hz cycle is
+about 47 M points and 20 min, too many for the maps' 30 points (:data:`SLOW_BUDGET_S`). The
+on-time sweep runs at the baseline's 250 kHz (4 µs period, so
 it stops at 3.9 µs); the maps' PWM × on-time pair reaches 8 µs at 20-50 kHz and refuses
 on-times at or past the PWM period. At a 3.7 V cell the ATB322515 reaches its 0.6 A knee
 after 3.7 V·µs (1 µs) and 1 A after 5.5 V·µs (1.5 µs), if Q1 lets the current through."""
@@ -210,11 +226,13 @@ CORNERS: tuple[Corner, ...] = (
         (("load.capacitance_F", 20e-9), ("actuation_frequency_Hz", 1000.0)),
         cycles=2,
     ),
-    Corner("1 Hz", (("actuation_frequency_Hz", 1.0),), budget_s=60.0),
+    Corner("1 Hz", (("actuation_frequency_Hz", 1.0),)),
 )
 """Corners of the fidelity block. The 1 kHz ones run two cycles (the reference's cost); at
-1 Hz the ``reference`` preset's step cap (1/200 of the PWM period, 20 ns) makes one cycle
-some 50 M time points, so its budget is short: those runs show the time-budget path."""
+1 Hz the ``reference`` preset's step cap (1/800 of the PWM period, 5 ns) makes one cycle
+some 400 M time points, so that point is refused before it runs
+(:func:`drive.studies.stress_point.over_budget`), and the lower levels, outside the bench's
+envelope there, are refused too (:func:`drive.levels.ladder.outside_inputs`)."""
 
 
 @dataclass(frozen=True)
@@ -232,6 +250,7 @@ class StressPoint:
     ``fidelity:<corner>``, ``quick:<what>``."""
     budget_s: float = POINT_BUDGET_S
     retry_budget_s: float = RETRY_BUDGET_S
+    stress_retry_budget_s: float = STRESS_RETRY_BUDGET_S
     defer_retry: bool = False
     """A fidelity-block point at ``accurate`` or ``fast`` leaves its physics retry to its
     corner's device/reference point, the same scene at ``reference`` (the same deck: ngspice
@@ -248,6 +267,7 @@ class StressPoint:
             self.cycles,
             self.budget_s,
             self.retry_budget_s,
+            self.stress_retry_budget_s,
         )
 
     @property
@@ -337,7 +357,9 @@ def full_plan() -> list[StressPoint]:
         base = _baseline_value(axis)
         for value in axis.sweep:
             changes: tuple[tuple[str, Any], ...] = () if value == base else ((axis.path, value),)
-            points.append(StressPoint(changes, groups=(f"sweep:{axis.key}",)))
+            slow = axis.key == "actuation_frequency_Hz" and value is not None and value < 1.0
+            budget = SLOW_BUDGET_S if slow else POINT_BUDGET_S
+            points.append(StressPoint(changes, groups=(f"sweep:{axis.key}",), budget_s=budget))
     for x, y in MAPS:
         ax, ay = AXES[x], AXES[y]
         bx, by = _baseline_value(ax), _baseline_value(ay)
@@ -402,6 +424,7 @@ def quick_plan() -> list[StressPoint]:
             (("load.capacitance_F", 0.1e-9),),
             preset="fast",
             retry_budget_s=0.0,
+            stress_retry_budget_s=0.0,
             groups=("quick:failed (physics)",),
         ),
     ]

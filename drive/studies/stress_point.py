@@ -21,6 +21,7 @@ from drive.analysis import validity
 from drive.circuit import deck as circuit
 from drive.engine import ngspice as engine
 from drive.errors import DriveError, InputError
+from drive.levels import ladder
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
 from drive.simulation import Simulation
@@ -29,6 +30,12 @@ from drive.studies import stress_plan, stress_verdict
 REFERENCE_COST_FACTOR = 6.0
 """Wall time of a device-level run at ``reference`` over the same run at ``accurate`` [1]:
 measured 3.2-5.6 on five stress corners (5.5 on paper-demo in the bench), rounded up."""
+
+STRESS_COST_FACTOR = 5.0
+"""Wall time of a device-level run at ``stress`` over the same run at ``accurate`` [1]:
+measured 4.1 on the 1 MHz PWM, 0.1 us point with the energy audit (257 against 62 s, the
+other core busy) and 4.6-5 on the quick bench's scenes; no step cap, so no floor from the
+simulated span."""
 
 REFERENCE_POINTS_PER_S = 45e3
 """Time points per second of a device-level run at ``reference`` [1/s] (measured 45-46 k on
@@ -42,19 +49,64 @@ DEFERRED = "deferred to the corner's device/reference run"
 """The ``retry`` of a fidelity-block point that leaves it to its corner's reference run."""
 
 
+def step_cap_points(scene: Scene, preset_name: str = "reference") -> float:
+    """Time points a device-level run's step cap forces [1]: :data:`REFERENCE_POINTS_PER_STEP`
+    per cap of simulated time (0 for a preset with no cap tied to the PWM period)."""
+    preset = circuit.PRESETS[preset_name]
+    if preset.max_step_per_pwm is None:
+        return 0.0
+    pwm = min(1.0 / c.charge.pwm_frequency_Hz for c in scene.active_channels)
+    cap = pwm * preset.max_step_per_pwm
+    steps = circuit.stop_time(scene, scene.duration.cycles) / cap
+    return REFERENCE_POINTS_PER_STEP * steps
+
+
 def retry_estimate_s(scene: Scene, first_wall_s: float) -> float:
     """Estimated wall time of a device-level point rerun at ``reference`` [s]: the larger of
     :data:`REFERENCE_COST_FACTOR` times its first run and the time points its step cap
-    forces (:data:`REFERENCE_POINTS_PER_STEP` per cap of simulated time, at
-    :data:`REFERENCE_POINTS_PER_S`)."""
-    ref = circuit.PRESETS["reference"]
-    assert ref.max_step_per_pwm is not None
-    pwm = min(1.0 / c.charge.pwm_frequency_Hz for c in scene.active_channels)
-    cap = pwm * ref.max_step_per_pwm
-    steps = circuit.stop_time(scene, scene.duration.cycles) / cap
+    forces (:func:`step_cap_points`, at :data:`REFERENCE_POINTS_PER_S`)."""
     return max(
         REFERENCE_COST_FACTOR * first_wall_s,
-        REFERENCE_POINTS_PER_STEP * steps / REFERENCE_POINTS_PER_S,
+        step_cap_points(scene) / REFERENCE_POINTS_PER_S,
+    )
+
+
+def retry_plan(
+    scene: Scene, first_wall_s: float, point: stress_plan.StressPoint
+) -> tuple[str, float]:
+    """The preset a device-level point whose physics checks failed is rerun at, and its
+    estimated wall time [s]: ``reference`` where :func:`retry_estimate_s` fits the point's
+    ``retry_budget_s``; else ``stress`` (the undamped trapezoidal rule at reltol 1e-4 with no
+    step cap: the energy audit's trapezoidal sums follow its integration, and it resolves
+    the part-stress edges) where :data:`STRESS_COST_FACTOR` times the first run fits its
+    ``stress_retry_budget_s``; else ("", the reference's estimate)."""
+    reference = retry_estimate_s(scene, first_wall_s)
+    if reference <= point.retry_budget_s:
+        return "reference", reference
+    stress = STRESS_COST_FACTOR * first_wall_s
+    if scene.preset != "stress" and stress <= point.stress_retry_budget_s:
+        return "stress", stress
+    return "", reference
+
+
+def over_budget(scene: Scene, budget_s: float) -> str:
+    """Why a device-level point cannot finish within its budget, known before it runs (""
+    when that is not known): the time points its preset's step cap forces, at the
+    reference's measured speed (:data:`REFERENCE_POINTS_PER_S`), take longer than the budget.
+    Only presets with a step cap tied to the PWM period have such a floor."""
+    if scene.fidelity != "device":
+        return ""
+    points = step_cap_points(scene, scene.preset)
+    estimate = points / REFERENCE_POINTS_PER_S
+    if estimate <= budget_s:
+        return ""
+    cap = circuit.PRESETS[scene.preset].max_step_per_pwm
+    span = circuit.stop_time(scene, scene.duration.cycles)
+    return (
+        f"about {estimate:.0f} s at preset {scene.preset}, over the point's budget of "
+        f"{budget_s:g} s: its step cap (1/{1 / cap:.0f} of the PWM period) forces some "
+        f"{points / 1e6:.3g} M time points over the {span:.4g} s simulated; run at preset "
+        "stress or accurate, which have no such cap, or fewer cycles"
     )
 
 
@@ -133,6 +185,17 @@ def run_point(point: stress_plan.StressPoint) -> dict[str, Any]:
     why = validity.before_run(sc)
     if why:
         return done("refused", f"outside the models' validity: {why}")
+    unlike = ladder.outside_inputs(sc)
+    if unlike:
+        label = sc.fidelity if sc.fidelity == "reduced" else f"{sc.fidelity}/{sc.preset}"
+        return done(
+            "refused",
+            f"outside the bench's envelope for {label}: the bench measured no level on "
+            f"{unlike}; run device models (--fidelity device), the level validated there",
+        )
+    slow = over_budget(sc, point.budget_s)
+    if slow:
+        return done("refused", f"before the run: {slow}")
 
     def attempt(scene: Scene, budget: float) -> tuple[Any, str, str]:
         try:
@@ -153,40 +216,44 @@ def run_point(point: stress_plan.StressPoint) -> dict[str, Any]:
     retry = ""
     if problems and sc.fidelity == "device" and sc.preset != "reference":
         first = "; ".join(problems)
-        estimate = retry_estimate_s(sc, result.wall_s)
+        again_at, estimate = retry_plan(sc, result.wall_s, point)
         if point.defer_retry:
             retry = f"{DEFERRED} after, at {sc.preset}: {first}"
             row["_first"] = first
             problems = [f"at preset {sc.preset}: {first} (its retry is the corner's reference run)"]
-        elif estimate > point.retry_budget_s:
-            retry = (
-                f"not run (about {estimate:.0f} s, over the retry budget of "
-                f"{point.retry_budget_s:g} s) after, at {sc.preset}: {first}"
+        elif not again_at:
+            why = (
+                f"about {estimate:.0f} s, over the retry budget of {point.retry_budget_s:g} s, "
+                f"and at stress about {STRESS_COST_FACTOR * result.wall_s:.0f} s, over its "
+                f"{point.stress_retry_budget_s:g} s"
             )
-            problems = [
-                (
-                    f"at preset {sc.preset}: {first} (no retry at reference: about {estimate:.0f} s, "
-                    f"over the retry budget of {point.retry_budget_s:g} s)"
-                )
-            ]
+            retry = f"not run ({why}) after, at {sc.preset}: {first}"
+            problems = [f"at preset {sc.preset}: {first} (no retry at reference: {why})"]
         else:
-            retry = f"run after, at {sc.preset}: {first}"
-            strict = dataclasses.replace(sc, preset="reference")
+            retry = f"run at {again_at} after, at {sc.preset}: {first}"
+            strict = dataclasses.replace(sc, preset=again_at)
             second, error, message = attempt(strict, point.retry_budget_s)
             if second is None:
                 _fill_figures(row, result)
                 row["retry"] = retry
                 return done(
                     "failed",
-                    f"at preset {sc.preset}: {first}; the retry at reference failed: {error}",
+                    f"at preset {sc.preset}: {first}; the retry at {again_at} failed: {error}",
                     message,
                 )
             result = second
-            rungs += [*second.recovery_rungs, stress_verdict.RETRY_RUNG]
+            rung = (
+                stress_verdict.RETRY_RUNG
+                if again_at == "reference"
+                else (stress_verdict.STRESS_RETRY_RUNG)
+            )
+            rungs += [*second.recovery_rungs, rung]
             left = validity.after_run(result)
             again = [] if left else stress_verdict.physics_problems(result)
             if again:
-                problems = [f"at preset {sc.preset}: {first}; at reference too: {'; '.join(again)}"]
+                problems = [
+                    f"at preset {sc.preset}: {first}; at {again_at} too: {'; '.join(again)}"
+                ]
             else:
                 problems = []
     _fill_figures(row, result)

@@ -192,7 +192,14 @@ def verdict(
 
 
 RETRY_RUNG = "preset reference"
-"""How a physics retry is named among the recovery rungs."""
+"""How a physics retry at ``reference`` is named among the recovery rungs."""
+
+STRESS_RETRY_RUNG = "preset stress"
+"""How a physics retry at ``stress`` is named among the recovery rungs: the retry taken where
+the reference's would not fit its budget (:func:`drive.studies.stress_point.retry_plan`)."""
+
+RETRY_RUNGS = (RETRY_RUNG, STRESS_RETRY_RUNG)
+"""The physics retries' rungs, as distinct from the convergence ladder's."""
 
 
 # The fidelity block's corners ----------------------------------------------------------------

@@ -22,6 +22,7 @@ from drive.circuit import deck as circuit
 from drive.cli import main
 from drive.engine import ngspice as engine
 from drive.errors import InputError
+from drive.levels import ladder
 from drive.levels import tables as char_tables
 from drive.report import stress as stress_report
 from drive.report import stress_figures, stress_rows
@@ -221,7 +222,7 @@ ISSUE_RANGES = {
     "cell_voltage_V": (2.8, 4.3),
     "cell_resistance_ohm": (0.1, 20.0),
     "pwm_frequency_Hz": (20e3, 1e6),
-    "actuation_frequency_Hz": (1.0, 1e3),
+    "actuation_frequency_Hz": (0.1, 1e3),
 }
 """The issue's envelope: every axis must reach both ends."""
 
@@ -383,10 +384,36 @@ def test_a_retry_that_fails_too_leaves_the_point_failed(monkeypatch: pytest.Monk
 
 def test_no_retry_when_it_would_not_fit_its_budget(monkeypatch: pytest.MonkeyPatch) -> None:
     script = {"fast": made(audit(0.0, -0.055))}
-    row = play(monkeypatch, script, stress_plan.StressPoint((), preset="fast", retry_budget_s=0.0))
+    no_retry = stress_plan.StressPoint(
+        (), preset="fast", retry_budget_s=0.0, stress_retry_budget_s=0.0
+    )
+    row = play(monkeypatch, script, no_retry)
     assert FakeSimulation.runs == ["fast"]
     assert row["verdict"] == "failed" and "no retry at reference" in row["reason"]
     assert row["retry"].startswith("not run")
+
+
+def test_where_the_reference_would_not_fit_the_retry_runs_at_stress(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # a 1 MHz PWM point: the reference's 1.25 ns cap is some 18.6 M points, about 410 s, over
+    # the 300 s budget; stress, about 5x the first run, fits its 600 s
+    fast_pwm = (
+        ("channels.0.charge.pwm_frequency_Hz", 1e6),
+        ("channels.0.charge.on_time_s", 0.1e-6),
+    )
+    sc = stress_plan.scene_for(stress_plan.StressPoint(fast_pwm))
+    assert stress_point.retry_estimate_s(sc, 1.0) > stress_plan.RETRY_BUDGET_S
+    script = {"accurate": made(audit(0.0, 0.1436)), "stress": made(audit(0.0004, 0.0005))}
+    row = play(monkeypatch, script, stress_plan.StressPoint(fast_pwm))
+    assert FakeSimulation.runs == ["accurate", "stress"]
+    assert row["verdict"] == "recovered"
+    assert row["recovery_rungs"] == stress_verdict.STRESS_RETRY_RUNG
+    assert row["preset_used"] == "stress" and row["retry"].startswith("run at stress after")
+    # the stress rung failing too leaves the point failed, naming both
+    script["stress"] = made(audit(0.0, 0.03))
+    row = play(monkeypatch, script, stress_plan.StressPoint(fast_pwm))
+    assert row["verdict"] == "failed" and "at stress too" in row["reason"]
 
 
 def test_refused_points_never_start_ngspice(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -398,6 +425,44 @@ def test_refused_points_never_start_ngspice(monkeypatch: pytest.MonkeyPatch) -> 
     row = play(monkeypatch, {}, stress_plan.StressPoint((("channels.0.charge.on_time_s", 15e-9),)))
     assert row["verdict"] == "refused" and "validity" in row["reason"]
     assert FakeSimulation.runs == []
+
+
+def test_a_lower_level_outside_the_bench_envelope_is_refused_before_the_run(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    flat = (("cell.open_circuit_voltage_V", 2.8),)
+    for level, preset in (("reduced", "-"), ("averaged", "accurate"), ("switch", "fast")):
+        row = play(monkeypatch, {}, stress_plan.StressPoint(flat, level, preset))
+        assert row["verdict"] == "refused", level
+        # what is outside, the bench's span, and the level to run instead
+        assert "cell open-circuit voltage [V] of 2.8" in row["reason"]
+        assert "--fidelity device" in row["reason"]
+    assert FakeSimulation.runs == []
+    # device models are never refused for the envelope; a lower level inside it runs
+    assert ladder.outside_inputs(stress_plan.scene_for(stress_plan.StressPoint(flat))) == ""
+    inside = stress_plan.scene_for(stress_plan.StressPoint((), "reduced", "-"))
+    assert ladder.outside_inputs(inside) == ""
+
+
+def test_a_reference_run_its_step_cap_cannot_finish_in_budget_is_refused_before_the_run(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    slow = (("actuation_frequency_Hz", 1.0),)
+    row = play(monkeypatch, {}, stress_plan.StressPoint(slow, preset="reference"))
+    # one 1 s cycle under a 5 ns cap: 2 x 200 M points at 45 k/s, some 8900 s against 600 s
+    assert row["verdict"] == "refused" and row["reason"].startswith("before the run: about 8889 s")
+    assert "preset stress or accurate" in row["reason"]
+    assert FakeSimulation.runs == []
+    # the baseline's 11.6 ms fits: 103 s of the cap's points
+    assert (
+        stress_point.over_budget(
+            stress_plan.scene_for(stress_plan.StressPoint((), preset="reference")), 600.0
+        )
+        == ""
+    )
+    # presets with no cap have no such floor
+    accurate = stress_plan.scene_for(stress_plan.StressPoint(slow))
+    assert stress_point.over_budget(accurate, 1.0) == ""
 
 
 def test_out_of_rating_row_names_the_parts(monkeypatch: pytest.MonkeyPatch) -> None:
