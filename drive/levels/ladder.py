@@ -290,7 +290,8 @@ def _unlike_the_bench(scene: Scene, *, from_rest: bool = False) -> str:
     for name, (low, high) in bench_envelope().items():
         for value in (_SCALED | _EXACT)[name](scene):
             if not low * (1 - 1e-9) <= value <= high * (1 + 1e-9):
-                return f"a {name} of {value:.4g} (benchmarked near {low:.4g} to {high:.4g})"
+                article = "an" if name[0] in "aeiou" else "a"
+                return f"{article} {name} of {value:.4g} (benchmarked near {low:.4g} to {high:.4g})"
     return ""
 
 
