@@ -20,6 +20,7 @@ does not know.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 from collections.abc import Callable
@@ -41,6 +42,24 @@ METRICS = {
     "stroke": ("err_stroke_floored", "stroke_rel", "%"),
 }
 """metric → (column of the bench's error table, field of the scene's Tolerance, unit shown)."""
+
+
+STRESS_BUDGETS: dict[str, float] = {
+    "err_energy_per_cycle_rel": 2e-2,
+    "err_primary_peak_rel": 3e-2,
+    "err_d1_reverse_peak_rel": 3e-2,
+    "err_q1_vds_peak_rel": 3e-2,
+}
+"""What a part-stress answer must meet against the bench's reference, worst over its scenes
+(relative): 2 % on the energy per cycle, 3 % on Q1's peak current, D1's peak reverse voltage
+and Q1's peak drain voltage, the figures the stress lines judge against the 2N7002K's and
+the CMSD2004S's ratings. ``auto`` runs a scene that asks for part stress at the fastest
+device-level preset within them (:func:`stress_preset`)."""
+
+STRESS_DEFAULT_PRESET = "stress"
+"""The preset a part-stress scene runs at when the shipped bench data has no stress scores:
+the one made for them (on the quick bench ``accurate`` missed them, Q1's peak drain voltage
+14 % low, and ``stress`` met them; docs/fidelity-and-bench.md)."""
 
 
 def _shown(metric: str, value: float) -> str:
@@ -68,6 +87,9 @@ class Rung:
     speedup_vs_accurate: float
     """Median over the bench scenes of the device/accurate wall time over this one's [1]."""
     scenes: int
+    stress_errors: dict[str, float | None] = dataclasses.field(default_factory=dict)
+    """Stress column (:data:`STRESS_BUDGETS`) → worst value over the bench scenes (None: the
+    level has no such node; inf: a scene missed it); empty in data from before the scores."""
 
 
 def load_rungs(data: dict[str, Any] | None = None) -> list[Rung]:
@@ -86,6 +108,9 @@ def load_rungs(data: dict[str, Any] | None = None) -> list[Rung]:
             errors={k: float(v) for k, v in r["errors"].items()},
             speedup_vs_accurate=float(r["speedup_vs_accurate"]),
             scenes=int(r["scenes"]),
+            stress_errors={
+                k: None if v is None else float(v) for k, v in r.get("stress_errors", {}).items()
+            },
         )
         for r in data.get("rungs", [])
         if r.get("fidelity") in LEVELS
@@ -109,6 +134,13 @@ def choose(scene: Scene, rungs: list[Rung] | None = None, *, keep_preset: bool =
     ngspice levels at ``scene.preset`` are weighed."""
     if scene.fidelity != "auto":
         return Choice(scene.fidelity, scene.preset, f"{scene.fidelity} models, as the scene asks")
+    if scene.outputs.stress and not keep_preset:
+        preset, why = stress_preset(load_rungs() if rungs is None else rungs)
+        return Choice(
+            "device",
+            preset,
+            f"the scene asks for part stress: device models at preset {preset}, {why}",
+        )
     if scene.outputs.stress or scene.outputs.energy_audit:
         asked = "part stress" if scene.outputs.stress else "an energy audit"
         return Choice(
@@ -166,6 +198,32 @@ def choose(scene: Scene, rungs: list[Rung] | None = None, *, keep_preset: bool =
         "no cheaper level is benchmarked within the scene's tolerance: device models at "
         f"preset {scene.preset} (their own benchmarked error is in reports/bench/README.md)",
     )
+
+
+def stress_preset(rungs: list[Rung]) -> tuple[str, str]:
+    """The device-level preset a part-stress scene runs at under ``auto``, and why: the
+    fastest benchmarked one whose stress errors all meet :data:`STRESS_BUDGETS`; the
+    reference where none does; :data:`STRESS_DEFAULT_PRESET` where the data has no stress
+    scores."""
+    device = [r for r in rungs if r.fidelity == "device" and r.stress_errors]
+    if not device:
+        return STRESS_DEFAULT_PRESET, (
+            "made for them (the shipped bench data has no stress scores; on the quick bench "
+            "it met 2 % on energy and 3 % on the peaks, and accurate did not)"
+        )
+    for rung in device:  # fastest first
+        values = [rung.stress_errors.get(c) for c in STRESS_BUDGETS]
+        if all(v is not None and v <= STRESS_BUDGETS[c] for c, v in zip(STRESS_BUDGETS, values)):
+            shown = ", ".join(
+                f"{c.removeprefix('err_').removesuffix('_rel')} {v * 100:.2g} %"
+                for c, v in zip(STRESS_BUDGETS, values)
+                if v is not None
+            )
+            return rung.preset, (
+                f"the fastest whose worst benchmarked stress error over {rung.scenes} scenes "
+                f"({shown}) meets 2 % on energy and 3 % on the peaks"
+            )
+    return "reference", "as no faster preset's benchmarked stress errors meet 2 % and 3 %"
 
 
 # The bench's scenes: what ladder.json measured, so where auto trusts it -------------

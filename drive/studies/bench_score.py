@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from drive.levels import ladder
 from drive.studies.bench_plan import ENSEMBLE, TWIN_GROUP
 
 BUDGETS: dict[str, dict[str, float]] = {
@@ -81,13 +82,7 @@ STRESS_LEVELS = ("device", "switch")
 diode node to read them from."""
 
 STRESS_BUDGETS: dict[str, dict[str, float]] = {
-    target: {
-        "err_energy_per_cycle_rel": 2e-2,
-        "err_primary_peak_rel": 3e-2,
-        "err_d1_reverse_peak_rel": 3e-2,
-        "err_q1_vds_peak_rel": 3e-2,
-    }
-    for target in ("stress", "accurate")
+    target: dict(ladder.STRESS_BUDGETS) for target in ("stress", "accurate")
 }
 """Budgets of :data:`STRESS_COLUMNS` in the targets table, by target (relative): 2 % on
 energy, 3 % on peak currents and voltages: the preset a stress answer runs at (``stress``)

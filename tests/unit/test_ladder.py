@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import pytest
 
@@ -44,9 +45,42 @@ def quiet(**tolerance: float) -> scene.Scene:
 
 
 def test_stress_always_gets_device_models() -> None:
+    # data with no stress scores: the preset made for them
     choice = ladder.choose(scene.resolve("paper-demo"), RUNGS)
-    assert (choice.fidelity, choice.preset) == ("device", "accurate")
-    assert "stress" in choice.reason
+    assert (choice.fidelity, choice.preset) == ("device", "stress")
+    assert "part stress" in choice.reason and "no stress scores" in choice.reason
+    # a preset named by the user is kept
+    kept = ladder.choose(scene.resolve("paper-demo"), RUNGS, keep_preset=True)
+    assert (kept.fidelity, kept.preset) == ("device", "accurate")
+
+
+def scored(preset: str, speedup: float, energy: float, peak: float) -> Rung:
+    errors = {"err_charge_deficit_pp": 0.05, "err_v_c_peak_rel": 0.001, "err_stroke_floored": 0.004}
+    stress = {
+        "err_energy_per_cycle_rel": energy,
+        "err_primary_peak_rel": peak,
+        "err_d1_reverse_peak_rel": 0.0,
+        "err_q1_vds_peak_rel": peak,
+    }
+    return Rung("device", preset, errors, speedup, 7, stress)
+
+
+def test_stress_runs_at_the_fastest_preset_within_the_stress_budgets() -> None:
+    # quick-bench-like figures: accurate 2.39 % energy and 14.5 % drain peak, stress 1.12 % / 2.07 %
+    rungs = [
+        scored("fast", 1.5, 0.05, 0.2),
+        scored("accurate", 1.0, 0.0239, 0.1447),
+        scored("stress", 0.2, 0.0112, 0.0207),
+    ]
+    choice = ladder.choose(scene.resolve("paper-demo"), rungs)
+    assert (choice.fidelity, choice.preset) == ("device", "stress")
+    assert "energy_per_cycle 1.1 %" in choice.reason and "7 scenes" in choice.reason
+    # accurate within them: accurate, the faster
+    rungs[1] = scored("accurate", 1.0, 0.019, 0.029)
+    assert ladder.choose(scene.resolve("paper-demo"), rungs).preset == "accurate"
+    # just over a budget, or a scene that missed the figure (inf), does not qualify
+    assert ladder.stress_preset([scored("accurate", 1.0, 0.0201, 0.0)])[0] == "reference"
+    assert ladder.stress_preset([scored("accurate", 1.0, 0.01, math.inf)])[0] == "reference"
 
 
 def test_the_cheapest_rung_within_tolerance_wins() -> None:
