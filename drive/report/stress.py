@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from drive import io as dio
 from drive.analysis import validity
+from drive.analysis.guards import CHARGE_TOLERANCE, ENERGY_TOLERANCE
 from drive.report import stress_figures
 from drive.report.stress_rows import _axis_text, failure_kind, results_csv, trusted_envelope
 from drive.studies.stress_plan import (
@@ -31,8 +32,6 @@ from drive.studies.stress_plan import (
 from drive.studies.stress_point import REFERENCE_COST_FACTOR, STRESS_COST_FACTOR
 from drive.studies.stress_verdict import (
     AGREEMENT_TOLERANCE,
-    CHARGE_TOLERANCE,
-    ENERGY_TOLERANCE,
     RETRY_RUNG,
     RETRY_RUNGS,
     STRESS_RETRY_RUNG,
@@ -171,7 +170,7 @@ def readme_text(study: StressStudy) -> str:
             "guards must pass (energy gained by the DEA at most what the flyback drew, no negative "
             "DEA charge, no numerical ringing, no NaN), and no PWM pulse may be skipped by the "
             "solver (the output below the comparator's lower threshold for more than three PWM "
-            "periods with no pulse: `drive.studies.stress_verdict.skipped_pulses`). The `switch` level has the "
+            "periods with no pulse: `drive.analysis.guards.skipped_pulses`). The `switch` level has the "
             "guards and the skipped-pulse check, the `averaged` and `reduced` levels the guards "
             "only (no device branches to audit, no carrier); in the fidelity block each level's "
             "V_C peak is also compared with the most accurate trusted device-level run on the "

@@ -19,8 +19,8 @@ point needs the reduced model's tables (35 s of ngspice for each new set of part
 and cell) except those of the ``averaged`` and ``reduced`` levels, which are built before
 the points run (:func:`build_tables`). Device-level points ask for the part stress and the
 energy audit (one active channel): the physics checks are the audit's energy balance and
-charge conservation within 2 % (:data:`stress_verdict.ENERGY_TOLERANCE`,
-:data:`stress_verdict.CHARGE_TOLERANCE`) and the guards of :mod:`drive.analysis.guards`
+charge conservation within 2 % (:data:`drive.analysis.guards.ENERGY_TOLERANCE`,
+:data:`drive.analysis.guards.CHARGE_TOLERANCE`) and the guards of :mod:`drive.analysis.guards`
 (energy gained above drawn, negative DEA charge, ringing, NaN). The other levels have the
 guards only (no device branches to audit).
 

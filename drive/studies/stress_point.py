@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from drive.analysis import validity
+from drive.analysis import guards, validity
 from drive.circuit import deck as circuit
 from drive.engine import ngspice as engine
 from drive.errors import DriveError, InputError
@@ -291,8 +291,8 @@ def _fill_figures(row: dict[str, Any], result: Any) -> None:
         stroke_pp_m=ch.stroke_pp_m,
         energy_per_cycle_J=ch.energy_per_cycle_J,
         cell_energy_per_cycle_J=result.cell_energy_per_cycle_J,
-        energy_error=None if audit is None else stress_verdict._ratio(lambda: audit.energy_error),
-        charge_error=None if audit is None else stress_verdict._ratio(lambda: audit.charge_error),
+        energy_error=None if audit is None else guards.fraction(lambda: audit.energy_error),
+        charge_error=None if audit is None else guards.fraction(lambda: audit.charge_error),
         primary_peak_A=validity.primary_peak_A(result),
         cycle_change=runs[-1].max_change if runs else None,
         flags="; ".join(fl.check for fl in result.flags),

@@ -2,8 +2,8 @@
 may exceed, and the rules that turn what happened to a point into its verdict and reason.
 
 The checks of one result are the guards' flags, the pulses the solver skipped
-(:func:`skipped_pulses`), and the energy audit's books within :data:`ENERGY_TOLERANCE` and
-:data:`CHARGE_TOLERANCE` (:func:`physics_problems`); the ratings are those a device-level result
+and the energy audit's books within :data:`~drive.analysis.guards.ENERGY_TOLERANCE` and
+:data:`~drive.analysis.guards.CHARGE_TOLERANCE` (:func:`physics_problems`); the ratings are those a device-level result
 exceeds (:func:`over_rating`); :func:`verdict` orders them. Across the fidelity block,
 :func:`resolve_corners` settles the retries left to each corner's device/reference run and
 fails a level whose V_C peak is more than :data:`AGREEMENT_TOLERANCE` from the corner's
@@ -13,25 +13,10 @@ tests judge hand-made results with them.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
-from drive.analysis import validity
-from drive.circuit import deck as circuit
+from drive.analysis import guards, validity
 from drive.studies import stress_plan
-
-ENERGY_TOLERANCE = 0.02
-"""Energy balance of a device-level point: the cell's energy less every element's stored and
-dissipated energy, over the last cycle, within 2 % of the cell's energy [1] (the issue's
-figure; a 400 Hz scene closes to 0.8-1.2 % at ``accurate``)."""
-
-CHARGE_TOLERANCE = 0.02
-"""Charge conservation on the output node: charge in through D1 against C1, Q2 and the DEA,
-within 2 % of the charge in [1] (the issue's figure; 1.8 % seen at ``accurate`` on a 400 Hz
-scene, 0.34 % at ``reference``: tests/integration/test_flyback_physics.py)."""
 
 AGREEMENT_TOLERANCE = 0.05
 """How far a level's V_C peak may sit from the device models' at ``reference`` on the same
@@ -47,98 +32,25 @@ VERDICTS = ("ok", "recovered", "out-of-rating", "refused", "failed")
 
 
 # One result ----------------------------------------------------------------------------------
-SKIP_SPAN_PWM_PERIODS = 3
-"""A stretch of the charge window with the output below the comparator's lower threshold and
-no PWM pulse fired counts as skipped pulses when it lasts more than this many PWM periods [1]
-(plus five sense lags): the latch enables Q1 within one sense lag of the sensed output
-crossing the threshold, and the carrier fires once per period."""
-
-SKIP_MARGIN_V = 0.5
-"""How far below the lower threshold (target − hysteresis) the output must be for the
-regulation to be certainly enabled [V]: clear of the comparator's 0.02 V step and of the
-sense lag's smoothing of a pulse's sawtooth."""
-
-PULSE_CURRENT_A = 0.01
-"""Primary current that marks a fired pulse [A]: the shortest on-time of the grid, 0.1 µs,
-raises it to about 40-55 mA at 2.8-3.7 V (V·t/L_p with 7 µH)."""
-
-
-def skipped_pulses(result: Any) -> str:
-    """Where the solver stepped over the PWM carrier ("" when it did not): in a charge
-    window of a regulated channel, the output below the lower threshold for longer than
-    :data:`SKIP_SPAN_PWM_PERIODS` PWM periods with no primary pulse. The circuit fires a
-    pulse every period then; a time step longer than the carrier's period passes over them,
-    so V_C sags where the driver would hold it (device and switch levels, whose decks have
-    the carrier)."""
-    sc = result.scene
-    wave = result.waveforms
-    if sc.fidelity not in ("device", "switch") or wave is None:
-        return ""
-    channel = sc.active_channels[0]
-    if channel.charge.mode != "regulate":
-        return ""
-    k = channel.id
-    if not (wave.has(f"v(out{k})") and wave.has(f"i(v.x{k}.vip)")):
-        return ""
-    timing = circuit.channel_timing(sc, channel)
-    low = sc.target_voltage_V - channel.charge.hysteresis_V - SKIP_MARGIN_V
-    longest = (0.0, 0.0, 0.0)  # duration, start, lowest V(out)
-    for cycle in result.channels[0].cycles:
-        w = wave.window(cycle.start_s, cycle.start_s + timing.charge_window_s)
-        below = w[f"v(out{k})"] < low
-        fired = w[f"i(v.x{k}.vip)"] > PULSE_CURRENT_A
-        edges = np.flatnonzero(np.diff(np.concatenate(([0], below.astype(np.int8), [0]))))
-        for a, b in zip(edges[::2], edges[1::2], strict=True):
-            if fired[a:b].any():
-                continue
-            span = float(w.time_s[b - 1] - w.time_s[a])
-            if span > longest[0]:
-                longest = (span, float(w.time_s[a]), float(w[f"v(out{k})"][a:b].min()))
-    allowed = SKIP_SPAN_PWM_PERIODS * timing.pwm_period_s + 5 * channel.charge.sense_delay_s
-    span, at, lowest = longest
-    if span <= allowed:
-        return ""
-    return (
-        f"regulation: V(out) stayed below the comparator's lower threshold "
-        f"({low + SKIP_MARGIN_V:g} V) for {span * 1e3:.3g} ms from t = {at * 1e3:.4g} ms, down "
-        f"to {lowest:.1f} V, with no PWM pulse fired: the solver's time steps passed over the "
-        f"carrier's pulses (allowed: {allowed * 1e6:.3g} us)"
-    )
-
-
 def physics_problems(result: Any) -> list[str]:
     """The physics checks a result fails, in words (empty when it passes): the guards'
     flags but ``not-periodic`` (no point seeks a steady state) and ``outside-envelope`` (the
-    stress study runs lower levels off the bench's scenes on purpose), pulses skipped by the solver
-    (:func:`skipped_pulses`), and, where the level has the energy audit, the energy balance
-    and the charge books."""
+    stress study runs lower levels off the bench's scenes on purpose), with the pulses skipped
+    by the solver and the energy audit's books (:func:`drive.analysis.guards.skipped_pulses`,
+    :func:`drive.analysis.guards.books`) judged here from the result itself, so a hand-made
+    result is judged as a run's."""
     unchecked = ("not-periodic", "outside-envelope")  # a duration and a warning, not physics
-    problems = [f"{f.check}: {f.message}" for f in result.flags if f.check not in unchecked]
-    skipped = skipped_pulses(result)
-    if skipped:
-        problems.append(skipped)
+    judged_here = ("skipped-pulses", "books")
+    problems = [
+        f"{f.check}: {f.message}"
+        for f in result.flags
+        if f.check not in unchecked and f.check not in judged_here
+    ]
+    problems += guards.skipped_pulses(result)
     ch = result.channels[0]
     if ch.audit is not None:
-        energy = _ratio(lambda: ch.audit.energy_error)
-        charge = _ratio(lambda: ch.audit.charge_error)
-        if not abs(energy) <= ENERGY_TOLERANCE:
-            problems.append(
-                f"energy balance: {energy * 100:+.2f} % of the cell's energy is not accounted "
-                f"for (limit {ENERGY_TOLERANCE * 100:g} %)"
-            )
-        if not abs(charge) <= CHARGE_TOLERANCE:
-            problems.append(
-                f"charge conservation: {charge * 100:+.2f} % of the charge through D1 is not "
-                f"accounted for on the output node (limit {CHARGE_TOLERANCE * 100:g} %)"
-            )
+        problems += guards.books(ch.audit)
     return problems
-
-
-def _ratio(get: Callable[[], float]) -> float:
-    try:
-        return float(get())
-    except ZeroDivisionError:
-        return math.nan
 
 
 def over_rating(result: Any) -> list[str]:

@@ -105,9 +105,15 @@ def test_verdict_precedence() -> None:
 def test_physics_checks_name_the_audit_error_and_the_guards() -> None:
     clean = result(audit_=audit(0.015, -0.019))
     assert stress_verdict.physics_problems(clean) == []  # 1.5 % and 1.9 % are within 2 %
-    off = stress_verdict.physics_problems(result(audit_=audit(0.031, -0.027)))
+    open_books = result(audit_=audit(0.031, -0.027))
+    off = stress_verdict.physics_problems(open_books)
     assert any("energy balance: +3.10 %" in p for p in off)
     assert any("charge conservation: -2.70 %" in p for p in off)
+    # every run with the audit carries the same as flags; the verdict does not count them twice
+    flags = guards.flags_of(open_books)
+    assert [f.check for f in flags] == ["books", "books"]
+    assert stress_verdict.physics_problems(dataclasses.replace(open_books, flags=flags)) == off
+    assert guards.flags_of(clean) == []
     flagged = result(flags=[guards.Flag("negative-charge", "V_C falls to -3 V")])
     assert stress_verdict.physics_problems(flagged) == ["negative-charge: V_C falls to -3 V"]
     # no steady state is sought: not-periodic is not a physics failure
@@ -165,12 +171,19 @@ def hold_wave(pulse_every_s: float | None, sag_V: float = 5.0) -> Waveforms:
 
 def test_a_hold_with_no_pulse_below_the_threshold_is_skipped_pulses() -> None:
     at_1_hz = stress_plan.StressPoint((("actuation_frequency_Hz", 1.0),))
-    why = stress_verdict.skipped_pulses(result(at_1_hz, wave=hold_wave(None)))
+    skipped = result(at_1_hz, wave=hold_wave(None))
+    (why,) = guards.skipped_pulses(skipped)
     assert why.startswith("regulation: V(out) stayed below the comparator's lower threshold")
+    # every run carries it as a flag, and the stress verdict names it once
+    assert [f.check for f in guards.flags_of(skipped)] == ["skipped-pulses"]
+    assert stress_verdict.physics_problems(skipped) == [why]
+    assert stress_verdict.physics_problems(
+        dataclasses.replace(skipped, flags=guards.flags_of(skipped))
+    ) == [why]
     # pulses keep firing while the output is low: the regulation works, however coarse
-    assert stress_verdict.skipped_pulses(result(at_1_hz, wave=hold_wave(1e-3))) == ""
+    assert guards.skipped_pulses(result(at_1_hz, wave=hold_wave(1e-3))) == []
     # an output held within the hysteresis band needs no pulse at all
-    assert stress_verdict.skipped_pulses(result(at_1_hz, wave=hold_wave(None, sag_V=0.8))) == ""
+    assert guards.skipped_pulses(result(at_1_hz, wave=hold_wave(None, sag_V=0.8))) == []
 
 
 # Validity limits --------------------------------------------------------------------------------
