@@ -29,7 +29,7 @@ from drive.analysis.result import Attempt, ChannelResult, Flag, Result
 from drive.circuit import deck as circuit
 from drive.dea import dynamics
 from drive.engine import ngspice as engine
-from drive.engine import recovery
+from drive.engine import recovery, relaxation
 from drive.errors import InputError
 from drive.levels import averaged, ladder, reduced, tables
 from drive.scene.model import Scene
@@ -69,6 +69,11 @@ class Simulation:
     max_raw_bytes : float
         Largest raw file of one ngspice run [bytes], as
         :func:`drive.circuit.deck.estimated_size` estimates it; a larger one is refused so.
+    multichannel : str
+        How a scene of two or more active channels is solved at the device and switch
+        levels (:data:`drive.engine.relaxation.METHODS`): ``split`` (the default), one deck
+        per channel with the shared rail iterated to a fixed point
+        (:mod:`drive.engine.relaxation`), or ``monolithic``, one deck of all of them.
     """
 
     def __init__(
@@ -84,7 +89,11 @@ class Simulation:
         nudge_V: float = 0.0,
         max_span_s: float = MAX_SPAN_S,
         max_raw_bytes: float = MAX_RAW_BYTES,
+        multichannel: str = "split",
     ) -> None:
+        if multichannel not in relaxation.METHODS:
+            raise InputError("--multichannel", multichannel, " or ".join(relaxation.METHODS))
+        self.multichannel = multichannel
         self.scene = scene
         self.max_span_s = max_span_s
         self.max_raw_bytes = max_raw_bytes
@@ -116,7 +125,10 @@ class Simulation:
         scene = scene or self.scene
         preset = self.preset if main and self.preset is not None else None
         options = self.deck_options if main else {}
-        self._check_size(scene, cycles, preset)
+        split = self._splits(scene) and not options
+        self._check_size(scene, cycles, preset, split=split)
+        if split:
+            return self._run_split(scene, cycles, preset, initial_V, what)
         if scene.fidelity == "averaged":
             if options:
                 raise ValueError("the averaged level has no skips to undo")
@@ -154,9 +166,81 @@ class Simulation:
         )
         return deck, out
 
-    def _check_size(self, scene: Scene, cycles: int, preset: circuit.AccuracyPreset | None) -> None:
-        """Refuse a run whose span or raw file would pass the limits, before it starts."""
+    def _splits(self, scene: Scene) -> bool:
+        """True when ``scene`` runs as the split solution: two or more active channels at
+        the device or switch level, and :attr:`multichannel` ``split``."""
+        return (
+            self.multichannel == "split"
+            and scene.fidelity in ("device", "switch")
+            and len(scene.active_channels) >= 2
+        )
+
+    def _run_split(
+        self,
+        scene: Scene,
+        cycles: int,
+        preset: circuit.AccuracyPreset | None,
+        initial_V: dict[str, float] | None,
+        what: str,
+    ) -> tuple[str, engine.RunOutput]:
+        """:meth:`_run_once` as the split solution (:func:`drive.engine.relaxation.solve`),
+        the first estimate of each channel's draw from the reduced level (milliseconds);
+        the decks' statistics are summed into one run's (the raw size is the largest
+        deck's: one is on disk at a time)."""
+        shown = preset.name if preset is not None else scene.preset
+        self.progress(
+            f"ngspice{what}: {len(scene.active_channels)} channel(s) split, one deck each, "
+            f"{cycles} cycle(s), {scene.fidelity} models, preset {shown}"
+        )
+        estimate = None
+        try:
+            first = reduced.simulate(scene, initial_V=initial_V)
+        except Exception as why:  # noqa: BLE001 (only a first estimate: start from none)
+            self.progress(f"  split: no first estimate from the reduced model ({why!r})")
+        else:
+            assert first.waveforms is not None
+            estimate = relaxation.estimate_from(
+                scene, first.waveforms.time_s, first.waveforms.signals
+            )
+        recovered: list[recovery.Recovered] = []
+
+        def run(deck: str) -> tuple[str, engine.RunOutput]:
+            out, how = recovery.run(deck, timeout_s=self.timeout_s, progress=self.progress)
+            recovered.append(how)
+            st = out.stats
+            self.progress(
+                f"  done in {st.wall_s:.1f} s: {st.accepted_points or 0:,} accepted and "
+                f"{st.rejected_points or 0:,} rejected time points, raw {st.raw_bytes / 1e6:.1f} MB"
+            )
+            return (how.deck if how.recovered else deck), out
+
+        solution = relaxation.solve(
+            scene,
+            cycles,
+            run,
+            preset=preset,
+            initial_V=initial_V,
+            estimate=estimate,
+            progress=self.progress,
+        )
+        worse = [h for h in recovered if h.recovered]
+        self._recovery = worse[-1] if worse else recovered[-1]
+        deck = "\n".join(solution.decks[k] for k in sorted(solution.decks))
+        return deck, solution.output
+
+    def _check_size(
+        self,
+        scene: Scene,
+        cycles: int,
+        preset: circuit.AccuracyPreset | None,
+        *,
+        split: bool = False,
+    ) -> None:
+        """Refuse a run whose span or raw file would pass the limits, before it starts
+        (``split``: the largest one-channel deck of the split solution's)."""
         span, raw = circuit.estimated_size(scene, cycles, preset)
+        if split:
+            raw = circuit.split_estimated_size(scene, cycles, preset)[1]
         if span > self.max_span_s:
             raise InputError(
                 "--max-span",

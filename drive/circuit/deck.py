@@ -16,12 +16,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from PySpice.Spice.Netlist import Circuit
 
 from drive import deckguard
 from drive.circuit import netlist
+from drive.circuit.rail import BUS_ESR_OHM
 from drive.scene.model import DEAD_TIME_S, Channel, Scene
 
 EDGE_TIME_S = 10e-9
@@ -404,7 +406,7 @@ def add_supply(c: Circuit, scene: Scene) -> None:
     )
     c.V("cs", "cellp", "vbus", 0)
     c.C("bus", "vbus", "vbesr", cell.bus_capacitance_F)
-    c.R("besr", "vbesr", c.gnd, 0.01)  # ESR of the 10 uF ceramic [ohm], estimate
+    c.R("besr", "vbesr", c.gnd, BUS_ESR_OHM)
     mcu = scene.mcu
     if mcu.supply == "regulator":
         c.X(
@@ -577,3 +579,60 @@ def build_deck(
     cards = control(scene, cycles, preset, initial_V, save_all=save_all)
     libraries = netlist.library_block(library_files(scene))
     return netlist.render(circuit, cards, comments=comments, libraries=libraries)
+
+
+SPLIT_VECTORS = ("i(v.xsup.vdd)",)
+"""What a one-channel deck of the split solution saves besides :func:`saved_vectors`: the
+MCU supply's current, whose excess over the MCU's own draw is the channel's gate pins',
+part of what the channel draws from the rail."""
+
+
+def channel_alone(scene: Scene, channel: Channel) -> Scene:
+    """``scene`` with ``channel`` the only active one and its cycle starting at t = 0: the
+    scene of that channel's deck in the split solution (:mod:`drive.engine.relaxation`)."""
+    channels = tuple(
+        dataclasses.replace(c, phase_deg=0.0) if c.id == channel.id else dataclasses.replace(c, active=False)
+        for c in scene.channels
+    )
+    return dataclasses.replace(scene, channels=channels)
+
+
+def split_channel_deck(
+    scene: Scene,
+    channel: Channel,
+    cycles: int,
+    others_s: Sequence[float],
+    others_A: Sequence[float],
+    preset: AccuracyPreset | None = None,
+    initial_V: dict[str, float] | None = None,
+) -> str:
+    """The deck of one channel of a multi-channel scene in the split solution: the deck of
+    :func:`channel_alone` (its own time axis: t = 0 at the channel's cycle start) with the
+    other channels' draw from the rail as the PWL current sink ``Iothers`` on ``vbus``
+    (``others_s``, ``others_A``: its points [s], [A]), saving :data:`SPLIT_VECTORS` too."""
+    alone = channel_alone(scene, channel)
+    circuit = build_circuit(alone, cycles)
+    circuit.I("others", "vbus", circuit.gnd, netlist.pwl(others_s, others_A))
+    preset = preset or preset_of(alone)
+    comments = header_comments(
+        alone, cycles, f"preset {preset.name}; channel {channel.id} of a split solution"
+    )
+    cards = control(alone, cycles, preset, initial_V)
+    cards = dataclasses.replace(cards, save=[*(cards.save or []), *SPLIT_VECTORS])
+    libraries = netlist.library_block(library_files(alone))
+    return netlist.render(circuit, cards, comments=comments, libraries=libraries)
+
+
+def split_estimated_size(
+    scene: Scene, cycles: int, preset: AccuracyPreset | None = None
+) -> tuple[float, float]:
+    """:func:`estimated_size` of the largest one-channel deck of the split solution (one at
+    a time is on disk): the span of ``cycles`` cycles and the raw bytes, with
+    :data:`SPLIT_VECTORS` counted."""
+    sizes = []
+    for ch in scene.active_channels:
+        alone = channel_alone(scene, ch)
+        span, raw = estimated_size(alone, cycles, preset)
+        vectors = len(saved_vectors(alone)) + 1
+        sizes.append((span, raw * (vectors + len(SPLIT_VECTORS)) / vectors))
+    return max(sizes, key=lambda x: x[1])

@@ -68,6 +68,18 @@ def pulse(
     return f"PULSE({text})"
 
 
+def pwl(times_s: Sequence[float], values: Sequence[float]) -> str:
+    """The waveform ``PWL(T1 V1 T2 V2 ...)`` of a source (the ngspice manual,
+    "Piece-Wise Linear"), to be the value of a PySpice ``V`` or ``I`` element; times with
+    12 significant digits (a cycle of ms in ps), values with 9."""
+    if len(times_s) != len(values) or len(times_s) < 1:
+        raise ValueError("a PWL needs as many times as values, at least one")
+    if any(b < a for a, b in zip(times_s, times_s[1:], strict=False)):
+        raise ValueError("PWL times must not decrease")
+    pairs = " ".join(f"{t:.12g} {v:.9g}" for t, v in zip(times_s, values, strict=True))
+    return f"PWL({pairs})"
+
+
 def continued(head: str, expression: str, width: int = 100) -> str:
     """``expression`` broken after its commas into SPICE continuation lines (``+``) so that
     no line, counting the element's ``head`` before it, runs much past ``width``
