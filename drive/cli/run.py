@@ -239,6 +239,15 @@ def dea(
     help="Largest raw file of one ngspice run, as estimated from the step cap and the PWM "
     "slots (an upper estimate) [MB]; a larger run is refused before it starts (exit 2).",
 )
+@click.option(
+    "--multichannel",
+    type=click.Choice(["split", "monolithic"]),
+    default="split",
+    show_default=True,
+    help="How a scene of two or more active channels runs at the device and switch levels: "
+    "one deck per channel with the shared rail iterated to a fixed point (split), or one "
+    "deck of all of them (monolithic).",
+)
 def run(
     scene: str | None,
     as_json: bool,
@@ -250,6 +259,7 @@ def run(
     time_budget: float,
     max_span: float,
     max_raw_mb: float,
+    multichannel: str,
 ) -> None:
     """Simulate a scene (default: the paper's demonstration) and report per channel.
 
@@ -287,6 +297,7 @@ def run(
             timeout_s=time_budget,
             max_span_s=max_span,
             max_raw_bytes=max_raw_mb * 1e6,
+            multichannel=multichannel,
         )
         folder = None
         # --no-report writes nothing, so no report folder is looked at either
