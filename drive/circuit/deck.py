@@ -19,6 +19,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import NDArray
 from PySpice.Spice.Netlist import Circuit
 
 from drive import deckguard
@@ -591,7 +593,9 @@ def channel_alone(scene: Scene, channel: Channel) -> Scene:
     """``scene`` with ``channel`` the only active one and its cycle starting at t = 0: the
     scene of that channel's deck in the split solution (:mod:`drive.engine.relaxation`)."""
     channels = tuple(
-        dataclasses.replace(c, phase_deg=0.0) if c.id == channel.id else dataclasses.replace(c, active=False)
+        dataclasses.replace(c, phase_deg=0.0)
+        if c.id == channel.id
+        else dataclasses.replace(c, active=False)
         for c in scene.channels
     )
     return dataclasses.replace(scene, channels=channels)
@@ -601,8 +605,8 @@ def split_channel_deck(
     scene: Scene,
     channel: Channel,
     cycles: int,
-    others_s: Sequence[float],
-    others_A: Sequence[float],
+    others_s: Sequence[float] | NDArray[np.float64],
+    others_A: Sequence[float] | NDArray[np.float64],
     preset: AccuracyPreset | None = None,
     initial_V: dict[str, float] | None = None,
 ) -> str:

@@ -29,6 +29,7 @@ Values reach this module as numbers, checked scene fields or names the package m
 
 from __future__ import annotations
 
+import itertools
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -68,13 +69,14 @@ def pulse(
     return f"PULSE({text})"
 
 
-def pwl(times_s: Sequence[float], values: Sequence[float]) -> str:
+def pwl(times_s: Iterable[float], values: Iterable[float]) -> str:
     """The waveform ``PWL(T1 V1 T2 V2 ...)`` of a source (the ngspice manual,
     "Piece-Wise Linear"), to be the value of a PySpice ``V`` or ``I`` element; times with
     12 significant digits (a cycle of ms in ps), values with 9."""
+    times_s, values = [float(t) for t in times_s], [float(v) for v in values]
     if len(times_s) != len(values) or len(times_s) < 1:
         raise ValueError("a PWL needs as many times as values, at least one")
-    if any(b < a for a, b in zip(times_s, times_s[1:], strict=False)):
+    if any(b < a for a, b in itertools.pairwise(times_s)):
         raise ValueError("PWL times must not decrease")
     pairs = " ".join(f"{t:.12g} {v:.9g}" for t, v in zip(times_s, values, strict=True))
     return f"PWL({pairs})"

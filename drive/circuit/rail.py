@@ -84,9 +84,7 @@ def vdd_V(scene: Scene, vbus_V: Array) -> Array:
     return vbus.copy()
 
 
-def binned_pwl(
-    edges_s: Array, charge_C: Array, tolerance_A: float = 2e-4
-) -> tuple[Array, Array]:
+def binned_pwl(edges_s: Array, charge_C: Array, tolerance_A: float = 2e-4) -> tuple[Array, Array]:
     """A draw as few PWL points [s], [A]: its mean over each bin between ``edges_s`` (the
     change of its integral ``charge_C`` at the edges over the bin, so the charge is kept), at
     the bins' centres and held to the first and last edge, with the points dropped where the

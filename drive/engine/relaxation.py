@@ -174,7 +174,12 @@ def _rail_change_V(
     edges = np.linspace(0.0, span_s, max(1, math.ceil(span_s / bin_s)) + 1)
     fine = np.union1d(edges, assumed[0])
     charge = np.concatenate(
-        [[0.0], np.cumsum(np.diff(fine) * 0.5 * np.convolve(np.interp(fine, *assumed), [1, 1], "valid"))]
+        [
+            [0.0],
+            np.cumsum(
+                np.diff(fine) * 0.5 * np.convolve(np.interp(fine, *assumed), [1, 1], "valid")
+            ),
+        ]
     )
     assumed_t, assumed_i = rail.binned_pwl(edges, np.interp(edges, fine, charge), 0.0)
     t = np.union1d(actual_t, assumed_t)
@@ -182,7 +187,9 @@ def _rail_change_V(
     return float(np.max(np.abs(rail.rail_voltage_V(scene, t, diff, emf_V=0.0))))
 
 
-def estimate_from(scene: Scene, time_s: Array, signals: dict[str, Array]) -> dict[int, tuple[Array, Array]]:
+def estimate_from(
+    scene: Scene, time_s: Array, signals: dict[str, Array]
+) -> dict[int, tuple[Array, Array]]:
     """Each channel's draw over its last whole cycle in ``time_s`` from waveforms with
     ``i(v.xK.vip)`` (a reduced run's), on the channel's own time axis: a first estimate."""
     starts = _starts(scene)
@@ -251,7 +258,9 @@ def solve(
             k: _rail_change_V(scene, k, assumed[k], draws, span, starts) for k in starts
         }
         worst = max(solution.rail_change_V.values())
-        say(f"split pass {p + 1}: rail off by at most {worst * 1e3:.2f} mV (tolerance {tolerance_V * 1e3:g} mV)")
+        say(
+            f"split pass {p + 1}: rail off by at most {worst * 1e3:.2f} mV (tolerance {tolerance_V * 1e3:g} mV)"
+        )
         stale = [k for k, v in solution.rail_change_V.items() if v > tolerance_V]
         if not stale:
             break

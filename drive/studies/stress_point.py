@@ -101,6 +101,7 @@ def over_budget(scene: Scene, budget_s: float) -> str:
     if estimate <= budget_s:
         return ""
     cap = circuit.PRESETS[scene.preset].max_step_per_pwm
+    assert cap is not None  # a preset without a cap forces no points
     span = circuit.stop_time(scene, scene.duration.cycles)
     return (
         f"about {estimate:.0f} s at preset {scene.preset}, over the point's budget of "
@@ -231,8 +232,11 @@ def run_point(point: stress_plan.StressPoint) -> dict[str, Any]:
             problems = [f"at preset {sc.preset}: {first} (no retry at reference: {why})"]
         else:
             retry = f"run at {again_at} after, at {sc.preset}: {first}"
-            strict = dataclasses.replace(sc, preset=again_at)
-            second, error, message = attempt(strict, point.retry_budget_s)
+            strict = dataclasses.replace(sc, preset=again_at)  # type: ignore[arg-type]
+            budget = (
+                point.retry_budget_s if again_at == "reference" else point.stress_retry_budget_s
+            )
+            second, error, message = attempt(strict, budget)
             if second is None:
                 _fill_figures(row, result)
                 row["retry"] = retry

@@ -24,7 +24,13 @@ def test_step_follows_the_time_constant() -> None:
     the ESR's share at the step; femtosecond steps do not accumulate error."""
     scene = resolve("three-channel")
     tau = (2.5 + rail.BUS_ESR_OHM) * 10e-6
-    t = np.concatenate([[0.0, 1e-6 - 1e-12, 1e-6], 1e-6 + np.cumsum(np.full(20000, 1e-15)), np.linspace(2e-6, 200e-6, 2000)])
+    t = np.concatenate(
+        [
+            [0.0, 1e-6 - 1e-12, 1e-6],
+            1e-6 + np.cumsum(np.full(20000, 1e-15)),
+            np.linspace(2e-6, 200e-6, 2000),
+        ]
+    )
     t = np.unique(t)
     draw = np.where(t < 1e-6, 0.0, 0.04)
     v = rail.rail_voltage_V(scene, t, draw, emf_V=0.0)
