@@ -322,9 +322,7 @@ class Simulation:
         done_cycles = 0
         while True:
             deck, out = self._run_once(cycles, initial_V=initial)
-            wave = Waveforms(
-                out.raw.data["time"], {k: v for k, v in out.raw.data.items() if k != "time"}
-            )
+            wave = Waveforms(out.raw.data["time"], self._signals(scene, out.raw.data))
             per_channel = {ch.id: self._cycles(wave, ch, cycles) for ch in scene.active_channels}
             change = self._max_change(wave, per_channel, cycles)
             preset = self.preset.name if self.preset is not None else scene.preset
@@ -377,6 +375,15 @@ class Simulation:
         )
 
     # helpers -------------------------------------------------------------------
+    @staticmethod
+    def _signals(scene: Scene, data: dict[str, Any]) -> dict[str, Any]:
+        """A run's vectors but time, with those computed from the rail where a device or
+        switch deck does not save them (:func:`drive.circuit.deck.with_derived`)."""
+        signals = {k: v for k, v in data.items() if k != "time"}
+        if scene.fidelity in ("device", "switch"):
+            signals = circuit.with_derived(scene, signals)
+        return signals
+
     def _warm_up(self, attempts: list[Attempt]) -> dict[str, float]:
         """The state a warm start begins from: the reduced model's periodic state, or (where
         the reduced model cannot run the scene) the end of one ``fast`` cycle from rest."""

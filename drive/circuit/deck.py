@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from PySpice.Spice.Netlist import Circuit
 
 from drive import deckguard
-from drive.circuit import netlist
+from drive.circuit import netlist, rail
 from drive.circuit.rail import BUS_ESR_OHM
 from drive.scene.model import DEAD_TIME_S, Channel, Scene
 
@@ -295,9 +295,33 @@ def audit_vectors(channel_id: int) -> list[str]:
     ]
 
 
+DERIVED_VECTORS = ("i(vcs)", "v(vdd)")
+"""Vectors no device or switch deck saves, as they follow exactly from ``v(vbus)``
+(:func:`with_derived`): the cell's current, its EMF less the rail over its internal
+resistance (``spice/lp311013.lib``: an EMF behind ``rint``, and ``Vcs`` is 0 V), and the
+MCU's supply, the rail itself or the regulator's ``min(vreg, max(vbus - dropout, 0))``
+(``spice/lpc1102.lib``). Two columns fewer in every raw file (of 13 with part stress and
+plots)."""
+
+
+def with_derived(
+    scene: Scene, data: dict[str, NDArray[np.float64]]
+) -> dict[str, NDArray[np.float64]]:
+    """``data`` (a device or switch run's vectors by name) with :data:`DERIVED_VECTORS`
+    added from its ``v(vbus)`` where it lacks them."""
+    if "v(vbus)" not in data:
+        return data
+    vbus = data["v(vbus)"]
+    out = dict(data)
+    out.setdefault("i(vcs)", rail.cell_current_A(scene, vbus))
+    out.setdefault("v(vdd)", rail.vdd_V(scene, vbus))
+    return out
+
+
 def saved_vectors(scene: Scene) -> list[str]:
-    """The vectors the scene's outputs need, and no others."""
-    vectors = ["v(vbus)", "i(vcs)"]
+    """The vectors the scene's outputs need, and no others (:data:`DERIVED_VECTORS` are
+    computed from ``v(vbus)`` instead)."""
+    vectors = ["v(vbus)"]
     for ch in scene.active_channels:
         k = ch.id
         vectors += [f"v(vc{k})", f"v(out{k})", f"i(v.x{k}.vip)"]
@@ -305,8 +329,6 @@ def saved_vectors(scene: Scene) -> list[str]:
             vectors += [f"v(x{k}.drain)", f"v(x{k}.s2)", f"i(v.x{k}.vq2)", f"i(v.x{k}.vid)"]
         if scene.outputs.plots:
             vectors += [f"v(x{k}.g1)", f"v(x{k}.g2)"]
-    if scene.outputs.stress:
-        vectors.append("v(vdd)")
     if scene.outputs.energy_audit:
         for ch in scene.active_channels:
             vectors += audit_vectors(ch.id)

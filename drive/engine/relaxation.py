@@ -302,8 +302,7 @@ def _merged(
     vbus = rail.rail_voltage_V(scene, grid, total)
     signals["v(vbus)"] = vbus
     signals["i(vcs)"] = rail.cell_current_A(scene, vbus)
-    if any("v(vdd)" in d for d in data.values()):
-        signals["v(vdd)"] = rail.vdd_V(scene, vbus)
+    signals["v(vdd)"] = rail.vdd_V(scene, vbus)
     stats = [s for _, s in runs]
     summed = RunStats(
         wall_s=sum(s.wall_s for s in stats),

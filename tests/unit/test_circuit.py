@@ -34,8 +34,23 @@ def test_only_needed_vectors_are_saved() -> None:
         demo, outputs=scene.Outputs(stroke=True, stress=False, plots=False, waveforms=False)
     )
     saved = circuit.saved_vectors(lean)
-    assert saved == ["v(vbus)", "i(vcs)", "v(vc1)", "v(out1)", "i(v.x1.vip)"]
+    assert saved == ["v(vbus)", "v(vc1)", "v(out1)", "i(v.x1.vip)"]
     assert len(circuit.saved_vectors(demo)) > len(saved)
+
+
+@pytest.mark.parametrize("supply", ["cell", "regulator"])
+def test_the_rail_vectors_not_saved_follow_from_vbus(supply: str) -> None:
+    demo = scene.resolve("paper-demo")
+    demo = dataclasses.replace(demo, mcu=dataclasses.replace(demo.mcu, supply=supply))
+    assert not set(circuit.DERIVED_VECTORS) & set(circuit.saved_vectors(demo))
+    vbus = np.array([3.7, 3.6, 3.3, 3.0])
+    got = circuit.with_derived(demo, {"v(vbus)": vbus})
+    # the LP311013 as its EMF behind 2.5 ohm: 0, 40, 160 and 280 mA
+    assert got["i(vcs)"] == pytest.approx([0.0, 0.04, 0.16, 0.28])
+    want = vbus if supply == "cell" else np.minimum(3.3, vbus - 0.1)
+    assert got["v(vdd)"] == pytest.approx(want)
+    # a vector ngspice did save is kept as it is
+    assert circuit.with_derived(demo, {"v(vbus)": vbus, "i(vcs)": vbus})["i(vcs)"] is vbus
 
 
 def test_timing_of_phase_offsets() -> None:
