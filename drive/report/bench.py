@@ -20,6 +20,7 @@ from drive.studies.bench_score import (
     ERROR_COLUMNS,
     STRESS_COLUMNS,
     STROKE_FULL_SCALE_FRACTION,
+    channel_split,
     find_row,
 )
 
@@ -376,6 +377,7 @@ def readme_text(
         [r for r in rows if r["group"] == "scaling"],
         ["scene", "variant", "wall_s", "cycles", "accepted_points", "raw_bytes"],
     )
+    lines += _channels_section(rows)
     failed = [r for r in rows if r.get("error")]
     if failed:
         lines += ["", "## Runs that failed", ""]
@@ -405,6 +407,68 @@ def readme_text(
         "",
     ]
     return "\n".join(lines)
+
+
+SPLIT_HEADS = {
+    "err_charge_deficit_pp": "deficit [pp]",
+    "err_v_c_peak_rel": "V_C peak [%]",
+    "err_stroke_floored": "stroke [%]",
+    "err_energy_per_cycle_rel": "energy [%]",
+    "err_primary_peak_rel": "Q1 peak current [%]",
+    "err_d1_reverse_peak_rel": "D1 peak reverse [%]",
+    "err_q1_vds_peak_rel": "Q1 peak drain V [%]",
+}
+"""Column heads of the channels table, by error column."""
+
+
+def _channels_section(rows: list[dict[str, Any]]) -> list[str]:
+    """The split solution against the monolithic deck (:func:`channel_split`)."""
+    scored = channel_split(rows)
+    if scored is None:
+        return []
+    budget = scored["budget"]
+    lines = [
+        "",
+        f"## Channels: the split solution against the monolithic deck ({scored['scene']})",
+        "",
+        (
+            "Device models at `accurate`, warm start, one cycle: one deck of every channel "
+            "(`--multichannel monolithic`) and one deck per channel with the shared rail "
+            "iterated (`split`, the default; `drive/engine/relaxation.py`). Each cell is the "
+            "split run's error against the monolithic deck's, with the `accurate` budget "
+            "(a cell over it is marked **over**)."
+        ),
+        "",
+        "| channel | " + " | ".join(SPLIT_HEADS.values()) + " |",
+        "|---|" + "---|" * len(SPLIT_HEADS),
+    ]
+    budget_row = []
+    for col in SPLIT_HEADS:
+        scale = 1.0 if col.endswith("_pp") else 100.0
+        budget_row.append(f"{budget[col] * scale:g}")
+    for ch in scored["channels"]:
+        cells = []
+        for col in SPLIT_HEADS:
+            scale = 1.0 if col.endswith("_pp") else 100.0
+            value = ch["errors"].get(col)
+            text = _pct(value, scale, ".3f")
+            cells.append(text if ch["within"].get(col) else f"{text} **over**")
+        lines.append(f"| {ch['channel']} | " + " | ".join(cells) + " |")
+    lines.append("| budget | " + " | ".join(budget_row) + " |")
+    mono, split = scored["cost_monolithic"], scored["cost_split"]
+    lines += [
+        "",
+        "Cost over the first channel alone (the same scene, one channel active):",
+        "",
+        "| run | time points | ngspice's time | largest raw file |",
+        "|---|---|---|---|",
+    ]
+    for name, c in (("monolithic", mono), ("split", split)):
+        lines.append(
+            f"| {name} | {c['accepted_points']:.2f}x | {c['ngspice_s']:.2f}x | "
+            f"{c['raw_bytes']:.2f}x ({scored['raw_bytes'][name] / 1e6:.1f} MB) |"
+        )
+    return lines
 
 
 def _row_table(rows: list[dict[str, Any]], cols: list[str]) -> list[str]:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import dataclasses
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -31,7 +32,15 @@ from drive.levels import tables
 from drive.scene.model import Scene
 from drive.simulation import Simulation
 from drive.studies import pool as workers
-from drive.studies.bench_plan import ENSEMBLE, TWIN_GROUP, BenchCase, plan, steady, twin_cases
+from drive.studies.bench_plan import (
+    CHANNELS_GROUP,
+    ENSEMBLE,
+    TWIN_GROUP,
+    BenchCase,
+    plan,
+    steady,
+    twin_cases,
+)
 from drive.studies.bench_score import (
     ERROR_COLUMNS,
     STRESS_COLUMNS,
@@ -79,6 +88,7 @@ COLUMNS = [
     *STRESS_COLUMNS,
     "speedup_vs_accurate",
     "speedup_vs_naive",
+    "per_channel",
     "error",
 ]
 
@@ -124,7 +134,12 @@ def run_case(case: BenchCase) -> dict[str, Any]:
             first = Simulation(sc, timeout_s=RUN_TIMEOUT_S).run().wall_s
         start = time.perf_counter()
         sim = Simulation(
-            sc, preset=preset, deck_options=options, timeout_s=RUN_TIMEOUT_S, nudge_V=nudge
+            sc,
+            preset=preset,
+            deck_options=options,
+            timeout_s=RUN_TIMEOUT_S,
+            nudge_V=nudge,
+            multichannel=case.multichannel,
         )
         result = sim.run()
     except DriveError as err:
@@ -154,7 +169,26 @@ def run_case(case: BenchCase) -> dict[str, Any]:
         **stress_peaks(ch),
         error="",
     )
+    if case.group == CHANNELS_GROUP:
+        row["per_channel"] = json.dumps([channel_figures(c) for c in result.channels])
     return row
+
+
+def channel_figures(ch: ChannelResult) -> dict[str, float | None]:
+    """One channel's scored figures, as a bench row holds the first channel's (SI units but
+    the deficit [pp] and the stroke [µm], as in results.csv)."""
+    final = ch.final
+    return {
+        "channel": ch.channel_id,
+        "v_c_peak_V": final.v_c_peak_V,
+        "charge_deficit_pp": 100.0 * final.charge_deficit(ch.target_V),
+        "stroke_um": None if ch.stroke_pp_m is None else ch.stroke_pp_m * 1e6,
+        "reference_stroke_um": (
+            None if ch.reference_stroke_pp_m is None else ch.reference_stroke_pp_m * 1e6
+        ),
+        "energy_per_cycle_J": ch.energy_per_cycle_J,
+        **stress_peaks(ch),
+    }
 
 
 STRESS_PEAKS = {

@@ -10,6 +10,10 @@ What runs (full grid; ``--quick`` runs a small one, see :func:`plan`):
 * **skip**: each skip of the pipeline undone, one at a time, on the default scene, with
   its time and raw-file size beside the normal run.
 * **scaling**: wall time against simulated periods, active channels and PWM frequency.
+* **channels**: a multi-channel scene solved both ways, one deck of every channel
+  (``monolithic``) and one deck per channel with the rail iterated (``split``,
+  :mod:`drive.engine.relaxation`), beside one channel of it alone: the split run's error
+  against the monolithic deck's, channel by channel, and each run's cost over one channel's.
 
 Beside these, the full bench runs the reference and the halved reference on each scene's
 open-loop twin (:func:`twin_cases`), where no comparator decides a pulse; they are planned
@@ -75,6 +79,8 @@ class BenchCase:
     options: dict[str, bool] = field(default_factory=dict)
     label: str = ""
     """The scene's name in the table (defaults to the scene's own)."""
+    multichannel: str = "split"
+    """How a multi-channel scene is solved (:data:`drive.engine.relaxation.METHODS`)."""
 
     @property
     def scene_label(self) -> str:
@@ -285,9 +291,51 @@ def scaling_cases(base: Scene, quick: bool) -> list[BenchCase]:
     return cases
 
 
+CHANNELS_GROUP = "channels"
+"""``group`` of the split-against-monolithic rows (:func:`channel_cases`)."""
+
+
+def channel_cases(base: Scene, quick: bool) -> list[BenchCase]:
+    """The multi-channel scene solved monolithic and split, and its first channel alone
+    (device models at ``accurate``, warm start, one cycle). Full: ``three-channel`` (three
+    channels 120 degrees apart, the paper's DEA at 86 Hz). Quick: two channels of the quick
+    scene half a period apart, whose reduced tables ship with the package."""
+    if quick:
+        data = scenepath.scene_table(base)
+        first = dict(data["channels"][0], phase_deg=0.0)
+        data["channels"] = [first, dict(first, id=2, phase_deg=180.0)]
+        data["name"] = "two-channel-250Hz"
+        data["description"] = "the quick scene's channel twice, half a period apart"
+        many = scene_mod.from_dict(data)
+    else:
+        three = scene_mod.resolve("three-channel")
+        many = dataclasses.replace(
+            three, outputs=dataclasses.replace(three.outputs, **ladder.BENCH_OUTPUTS)
+        )
+    many = steady(many, 1)
+    alone = dataclasses.replace(
+        many,
+        channels=tuple(dataclasses.replace(c, active=c.id == 1) for c in many.channels),
+    )
+    label = many.name
+    return [
+        BenchCase(CHANNELS_GROUP, alone, "device", "accurate", "channel 1 alone", label=label),
+        BenchCase(
+            CHANNELS_GROUP,
+            many,
+            "device",
+            "accurate",
+            "monolithic",
+            label=label,
+            multichannel="monolithic",
+        ),
+        BenchCase(CHANNELS_GROUP, many, "device", "accurate", "split", label=label),
+    ]
+
+
 def plan(quick: bool) -> tuple[dict[str, Scene], list[BenchCase]]:
     """The bench's scenes and cases."""
     scenes = ladder.bench_scenes(quick)
     base = next(iter(scenes.values()))
     cases = grid_cases(scenes, quick=quick) + skip_cases(base, quick) + scaling_cases(base, quick)
-    return scenes, cases
+    return scenes, cases + channel_cases(base, quick)

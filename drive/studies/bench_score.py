@@ -10,6 +10,7 @@ on any one run, which the convergence verdicts are read against.
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -365,3 +366,46 @@ def twin_convergence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             entry["ok"] = all(v is not None and v <= tenth[c] for c, v in entry["values"].items())
         out.append(entry)
     return out
+
+
+SPLIT_BUDGET = "accurate"
+"""The budgets (:data:`BUDGETS`, :data:`STRESS_BUDGETS`) the split solution's figures are
+held to against the monolithic deck's: it stands in for that deck at the same preset."""
+
+
+def channel_split(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The channels group scored: per channel, the split run's errors against the monolithic
+    deck's (the grid's error columns, :func:`_errors`), each against the ``accurate``
+    budgets; and the time points, ngspice's time and the largest raw file of each run over
+    those of the first channel alone. None when the group did not run whole."""
+    group = [r for r in rows if r["group"] == "channels" and not r.get("error")]
+    by = {r["variant"]: r for r in group}
+    alone, mono, split = (by.get(v) for v in ("channel 1 alone", "monolithic", "split"))
+    if alone is None or mono is None or split is None:
+        return None
+    budget = {**BUDGETS[SPLIT_BUDGET], **STRESS_BUDGETS[SPLIT_BUDGET]}
+    channels = []
+    for m, s in zip(json.loads(mono["per_channel"]), json.loads(split["per_channel"]), strict=True):
+        errors = _errors(s, m)
+        channels.append(
+            {
+                "channel": m["channel"],
+                "errors": errors,
+                "within": {c: errors.get(c, math.inf) <= limit for c, limit in budget.items()},
+            }
+        )
+
+    def cost(r: dict[str, Any]) -> dict[str, float]:
+        return {
+            k: (r[k] / alone[k]) if alone.get(k) else math.nan
+            for k in ("accepted_points", "ngspice_s", "raw_bytes")
+        }
+
+    return {
+        "scene": mono["scene"],
+        "budget": budget,
+        "channels": channels,
+        "cost_monolithic": cost(mono),
+        "cost_split": cost(split),
+        "raw_bytes": {"monolithic": mono["raw_bytes"], "split": split["raw_bytes"]},
+    }

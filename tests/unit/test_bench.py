@@ -449,3 +449,82 @@ def test_stress_errors_are_relative_and_absent_where_a_level_has_no_nodes() -> N
     missing.pop("err_primary_peak_rel", None)
     again = {(r["fidelity"], r["preset"]): r for r in bench_score.rungs(rows)}
     assert math.isinf(again[("device", "accurate")]["stress_errors"]["err_primary_peak_rel"])
+
+
+def _channel_row(variant: str, per_channel: list[dict[str, float]], **stats: float) -> dict:
+    return {
+        "group": bench_plan.CHANNELS_GROUP,
+        "scene": "three-channel",
+        "fidelity": "device",
+        "preset": "accurate",
+        "variant": variant,
+        "per_channel": json.dumps(per_channel),
+        "error": "",
+        **stats,
+    }
+
+
+def _figures(k: int, v_c: float, vds: float) -> dict[str, float]:
+    return {
+        "channel": k,
+        "v_c_peak_V": v_c,
+        "charge_deficit_pp": 100.0 * (1 - v_c / 220.0),
+        "stroke_um": 300.0,
+        "reference_stroke_um": 490.0,
+        "energy_per_cycle_J": 40e-6,
+        "primary_peak_A": 0.36,
+        "d1_reverse_peak_V": 299.0,
+        "q1_vds_peak_V": vds,
+    }
+
+
+def test_the_split_run_is_scored_against_the_monolithic_deck_channel_by_channel() -> None:
+    rows = [
+        _channel_row(
+            "channel 1 alone",
+            [_figures(1, 219.0, 32.0)],
+            accepted_points=2e5,
+            ngspice_s=10.0,
+            raw_bytes=20e6,
+        ),
+        _channel_row(
+            "monolithic",
+            [_figures(1, 219.0, 33.6), _figures(2, 219.2, 33.2)],
+            accepted_points=1.3e6,
+            ngspice_s=106.0,
+            raw_bytes=300e6,
+        ),
+        _channel_row(
+            "split",
+            [_figures(1, 219.1, 31.8), _figures(2, 219.2, 33.0)],
+            accepted_points=7e5,
+            ngspice_s=30.0,
+            raw_bytes=25e6,
+        ),
+    ]
+    scored = bench_score.channel_split(rows)
+    assert scored is not None
+    one, two = scored["channels"]
+    assert one["errors"]["err_v_c_peak_rel"] == pytest.approx(0.1 / 219.0)
+    assert one["errors"]["err_charge_deficit_pp"] == pytest.approx(100 * 0.1 / 220.0)
+    # 31.8 against 33.6 V: 5.4 %, over the 3 % budget; channel 2's 0.6 % within it
+    assert one["errors"]["err_q1_vds_peak_rel"] == pytest.approx(1 - 31.8 / 33.6)
+    assert not one["within"]["err_q1_vds_peak_rel"] and two["within"]["err_q1_vds_peak_rel"]
+    assert all(one["within"][c] for c in bench_score.ERROR_COLUMNS)
+    assert scored["cost_split"]["ngspice_s"] == pytest.approx(3.0)
+    assert scored["cost_monolithic"]["accepted_points"] == pytest.approx(6.5)
+    text = "\n".join(bench_report._channels_section(rows))
+    assert "5.357 **over**" in text and "| split | 3.50x | 3.00x | 1.25x (25.0 MB) |" in text
+    # a group that did not run whole is not scored
+    assert bench_score.channel_split(rows[:2]) is None
+
+
+def test_both_benches_solve_a_multichannel_scene_both_ways_beside_one_channel() -> None:
+    for quick in (True, False):
+        _, cases = bench_plan.plan(quick)
+        group = [c for c in cases if c.group == bench_plan.CHANNELS_GROUP]
+        assert [c.variant for c in group] == ["channel 1 alone", "monolithic", "split"]
+        assert [c.multichannel for c in group] == ["split", "monolithic", "split"]
+        alone, many = group[0].scene, group[1].scene
+        assert len(alone.active_channels) == 1 and len(many.active_channels) >= 2
+        assert alone.active_channels[0] == many.active_channels[0]
