@@ -328,7 +328,7 @@ def saved_vectors(scene: Scene) -> list[str]:
         if scene.outputs.stress:
             vectors += [f"v(x{k}.drain)", f"v(x{k}.s2)", f"i(v.x{k}.vq2)", f"i(v.x{k}.vid)"]
         if scene.outputs.plots:
-            vectors += [f"v(x{k}.g1)", f"v(x{k}.g2)"]
+            vectors.append(f"v(x{k}.g1)")  # Q1's gate, in the switching plot
     if scene.outputs.energy_audit:
         for ch in scene.active_channels:
             vectors += audit_vectors(ch.id)
