@@ -149,6 +149,14 @@ DECKS: dict[str, Callable[[], str]] = {
         scene.resolve("paper-demo"), 1, circuit.NAIVE, save_all=True
     ),
     "three-channel-device": lambda: circuit.build_deck(scene.resolve("three-channel"), 1),
+    # channel 2's deck of the split solution: the other channels' draw as a PWL sink
+    "three-channel-split-channel2": lambda: circuit.split_channel_deck(
+        scene.resolve("three-channel"),
+        scene.resolve("three-channel").active_channels[1],
+        1,
+        [0.0, 1e-3, 2e-3, 0.0116279],
+        [0.0, 0.12, 0.05, 0.0],
+    ),
     "three-channel-unskipped": lambda: circuit.build_deck(
         scene.resolve("three-channel"), 1, idle_channels=True, mcu_clock=True
     ),
