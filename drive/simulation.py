@@ -126,7 +126,7 @@ class Simulation:
         preset = self.preset if main and self.preset is not None else None
         options = self.deck_options if main else {}
         split = self._splits(scene) and not options
-        self._check_size(scene, cycles, preset, split=split)
+        self.check_size(scene, cycles, preset, split=split)
         if split:
             return self._run_split(scene, cycles, preset, initial_V, what)
         if scene.fidelity == "averaged":
@@ -228,16 +228,17 @@ class Simulation:
         deck = "\n".join(solution.decks[k] for k in sorted(solution.decks))
         return deck, solution.output
 
-    def _check_size(
+    def check_size(
         self,
         scene: Scene,
         cycles: int,
-        preset: circuit.AccuracyPreset | None,
+        preset: circuit.AccuracyPreset | None = None,
         *,
         split: bool = False,
     ) -> None:
         """Refuse a run whose span or raw file would pass the limits, before it starts
-        (``split``: the largest one-channel deck of the split solution's)."""
+        (:class:`InputError` naming the option; ``split``: the largest one-channel deck of
+        the split solution's)."""
         span, raw = circuit.estimated_size(scene, cycles, preset)
         if split:
             raw = circuit.split_estimated_size(scene, cycles, preset)[1]

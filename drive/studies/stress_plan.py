@@ -28,6 +28,13 @@ POINT_BUDGET_S = 600.0
 run over it is ``failed`` with the reason "time budget"."""
 
 
+SLOW_RAW_BYTES = 80e9
+"""Raw-file limit of a sweep point below 1 Hz [bytes], against the estimate of
+:func:`drive.circuit.deck.estimated_size`, an upper bound that takes every PWM slot to fire
+(60 GB at 0.1 Hz; the 3 Hz and 1 Hz points took 33-38 points a slot, not 400, so about
+7 GB there): the run's own limit (:data:`drive.simulation.MAX_RAW_BYTES`, 16 GB) would
+refuse it."""
+
 SLOW_BUDGET_S = 2400.0
 """Wall-time budget of a sweep point below 1 Hz [s]: one cycle at 0.1 Hz is a 5 s charge
 window of 1.25 M PWM slots, some 47 M time points at device models (38 a slot, measured at
@@ -251,6 +258,8 @@ class StressPoint:
     budget_s: float = POINT_BUDGET_S
     retry_budget_s: float = RETRY_BUDGET_S
     stress_retry_budget_s: float = STRESS_RETRY_BUDGET_S
+    max_raw_bytes: float | None = None
+    """The run's raw-file limit [bytes]; None: :data:`drive.simulation.MAX_RAW_BYTES`."""
     defer_retry: bool = False
     """A fidelity-block point at ``accurate`` or ``fast`` leaves its physics retry to its
     corner's device/reference point, the same scene at ``reference`` (the same deck: ngspice
@@ -268,6 +277,7 @@ class StressPoint:
             self.budget_s,
             self.retry_budget_s,
             self.stress_retry_budget_s,
+            self.max_raw_bytes,
         )
 
     @property
@@ -359,7 +369,14 @@ def full_plan() -> list[StressPoint]:
             changes: tuple[tuple[str, Any], ...] = () if value == base else ((axis.path, value),)
             slow = axis.key == "actuation_frequency_Hz" and value is not None and value < 1.0
             budget = SLOW_BUDGET_S if slow else POINT_BUDGET_S
-            points.append(StressPoint(changes, groups=(f"sweep:{axis.key}",), budget_s=budget))
+            points.append(
+                StressPoint(
+                    changes,
+                    groups=(f"sweep:{axis.key}",),
+                    budget_s=budget,
+                    max_raw_bytes=SLOW_RAW_BYTES if slow else None,
+                )
+            )
     for x, y in MAPS:
         ax, ay = AXES[x], AXES[y]
         bx, by = _baseline_value(ax), _baseline_value(ay)

@@ -24,7 +24,7 @@ from drive.errors import DriveError, InputError
 from drive.levels import ladder
 from drive.scene import paths as scenepath
 from drive.scene.model import Scene
-from drive.simulation import Simulation
+from drive.simulation import MAX_RAW_BYTES, Simulation
 from drive.studies import stress_plan, stress_verdict
 
 REFERENCE_COST_FACTOR = 6.0
@@ -198,9 +198,15 @@ def run_point(point: stress_plan.StressPoint) -> dict[str, Any]:
     if slow:
         return done("refused", f"before the run: {slow}")
 
+    max_raw = MAX_RAW_BYTES if point.max_raw_bytes is None else point.max_raw_bytes
+    try:
+        Simulation(sc, max_raw_bytes=max_raw).check_size(sc, sc.duration.cycles)
+    except InputError as err:
+        return done("refused", f"before the run: {_first_line(str(err))}", str(err))
+
     def attempt(scene: Scene, budget: float) -> tuple[Any, str, str]:
         try:
-            return Simulation(scene, timeout_s=budget).run(), "", ""
+            return Simulation(scene, timeout_s=budget, max_raw_bytes=max_raw).run(), "", ""
         except engine.NgspiceTimeout as err:
             return None, f"time budget: {err}", str(err)
         except DriveError as err:

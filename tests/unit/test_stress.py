@@ -26,6 +26,7 @@ from drive.levels import ladder
 from drive.levels import tables as char_tables
 from drive.report import stress as stress_report
 from drive.report import stress_figures, stress_rows
+from drive.simulation import Simulation
 from drive.studies import stress, stress_plan, stress_point, stress_verdict
 
 
@@ -332,8 +333,13 @@ class FakeSimulation:
     script: ClassVar[dict[str, Any]] = {}
     runs: ClassVar[list[str]] = []
 
-    def __init__(self, scene: Any, *, timeout_s: float = 0.0, **_: Any) -> None:
+    def __init__(self, scene: Any, *, timeout_s: float = 0.0, **limits: Any) -> None:
         self.scene = scene
+        self.limits = limits
+
+    def check_size(self, scene: Any, cycles: int) -> None:
+        """The real limits (nothing runs)."""
+        Simulation(scene, **self.limits).check_size(scene, cycles)
 
     def run(self) -> result_mod.Result:
         FakeSimulation.runs.append(self.scene.preset)
@@ -427,6 +433,26 @@ def test_where_the_reference_would_not_fit_the_retry_runs_at_stress(
     script["stress"] = made(audit(0.0, 0.03))
     row = play(monkeypatch, script, stress_plan.StressPoint(fast_pwm))
     assert row["verdict"] == "failed" and "at stress too" in row["reason"]
+
+
+def test_a_run_over_the_raw_limit_is_refused_before_it_starts_unless_the_point_allows_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    slow = (("actuation_frequency_Hz", 0.1),)
+    # every PWM slot of the 5 s window taken to fire: some 60 GB against 16 GB
+    row = play(monkeypatch, {}, stress_plan.StressPoint(slow))
+    assert row["verdict"] == "refused" and row["reason"].startswith("before the run:")
+    assert "--max-raw-mb" in row["reason"] and FakeSimulation.runs == []
+    # the grid's own 0.1 Hz point carries a limit that lets it run
+    (point,) = [
+        p
+        for p in stress_plan.plan(quick=False)
+        if p.changes == slow and "sweep:actuation_frequency_Hz" in p.groups
+    ]
+    assert point.max_raw_bytes == stress_plan.SLOW_RAW_BYTES
+    assert point.budget_s == stress_plan.SLOW_BUDGET_S
+    script = {"accurate": made(audit(0.0))}
+    assert play(monkeypatch, script, point)["verdict"] == "ok"
 
 
 def test_refused_points_never_start_ngspice(monkeypatch: pytest.MonkeyPatch) -> None:
