@@ -56,7 +56,7 @@ from drive.analysis import validity
 from drive.circuit import deck as circuit
 from drive.engine import ngspice as engine
 from drive.errors import InputError
-from drive.levels import tables
+from drive.levels import ladder, tables
 from drive.studies import pool as workers
 from drive.studies import stress_plan, stress_point, stress_verdict
 
@@ -111,23 +111,33 @@ def build_tables(
     return out
 
 
+SECONDS_PER_HOLD_SLOT = 0.8e-3
+"""Wall time per PWM slot of a long charge window at device models, ``accurate`` [s]:
+measured 0.82 ms at 1 Hz (4.09 M points for 125 k slots) and 0.96 ms at 3 Hz."""
+
+
 def cost_guess_s(point: stress_plan.StressPoint) -> float:
     """A rough wall time of a point, to run the longest first and to tell the time left [s].
 
     Fitted by eye to device-level runs at ``accurate`` from rest (8-10 s for the baseline's
-    one cycle, 41 s at 20 nF, 79 s at 1 MHz, 13-24 s at 1-10 Hz): the cost follows the
-    pulses fired and the PWM rate far more than the simulated time."""
+    one cycle, 41 s at 20 nF, 79 s at 1 MHz): the cost follows the pulses fired and the PWM
+    rate far more than the simulated time; below about 10 Hz the PWM slots of the long
+    holds take over, at :data:`SECONDS_PER_HOLD_SLOT` each (1 Hz: 102 s, 3 Hz: 40 s)."""
     try:
         sc = stress_plan.scene_for(point)
     except InputError:
         return 0.0
-    if validity.before_run(sc):
+    if validity.before_run(sc) or ladder.outside_inputs(sc):
+        return 0.0
+    if stress_point.over_budget(sc, point.budget_s):
         return 0.0
     ch = sc.active_channels[0]
     simulated = circuit.stop_time(sc, sc.duration.cycles)
     base = 10.0 * max(0.1, simulated / stress_plan.MIN_SIMULATED_S) ** 0.2
     base *= (ch.charge.pwm_frequency_Hz / 250e3) ** 1.2
     base *= max(0.2, sc.load.capacitance_F / 1.69e-9) ** 0.5
+    slots = sc.charge_window_s(ch) * ch.charge.pwm_frequency_Hz * sc.duration.cycles
+    base = max(base, slots * SECONDS_PER_HOLD_SLOT)
     factor = {"reference": stress_point.REFERENCE_COST_FACTOR, "fast": 0.5}.get(sc.preset, 1.0)
     level = {"device": 1.0, "switch": 0.8, "averaged": 0.02, "reduced": 0.01}[sc.fidelity]
     return min(base * factor * level, point.budget_s) + 0.3
