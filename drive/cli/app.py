@@ -25,6 +25,10 @@ PRESET_CHOICES = ("reference", "stress", "accurate", "fast")
 """The ``--preset`` choices: :data:`drive.scene.model.PRESET_NAMES`, written out so that
 ``--help`` loads no scene model (a test checks the two agree)."""
 
+MULTICHANNEL_CHOICES = ("split", "monolithic")
+"""``--multichannel``'s choices: :data:`drive.engine.relaxation.METHODS`, written out so that
+``--help`` imports no solver (a test checks they agree)."""
+
 try:
     VERSION = metadata.version("drive-sim")
 except metadata.PackageNotFoundError:  # a source tree that is not installed

@@ -15,6 +15,7 @@ import click
 from drive import io as dio
 from drive.cli.app import (
     OUT_FOLDER,
+    MULTICHANNEL_CHOICES,
     PRESET_CHOICES,
     fail,
     interrupted,
@@ -241,7 +242,7 @@ def dea(
 )
 @click.option(
     "--multichannel",
-    type=click.Choice(["split", "monolithic"]),
+    type=click.Choice(MULTICHANNEL_CHOICES),
     default="split",
     show_default=True,
     help="How a scene of two or more active channels runs at the device and switch levels: "

@@ -9,7 +9,8 @@ import pytest
 
 from drive import parts
 from drive.circuit import deck as circuit
-from drive.cli.app import PRESET_CHOICES
+from drive.cli.app import MULTICHANNEL_CHOICES, PRESET_CHOICES
+from drive.engine import relaxation
 from drive.scene import model as scene
 
 
@@ -206,5 +207,6 @@ def test_stress_preset_is_the_plain_trapezoidal_rule_at_a_tight_reltol() -> None
 
 def test_every_preset_name_is_known_to_the_scene_the_cli_and_both_deck_kinds() -> None:
     assert tuple(circuit.PRESETS) == scene.PRESET_NAMES == PRESET_CHOICES
+    assert MULTICHANNEL_CHOICES == relaxation.METHODS
     assert set(circuit.AVERAGED_PRESETS) == set(scene.PRESET_NAMES)
     assert set(circuit.POINTS_PER_PWM_SLOT) == {*scene.PRESET_NAMES, "naive"}
