@@ -14,8 +14,8 @@ import click
 
 from drive import io as dio
 from drive.cli.app import (
-    OUT_FOLDER,
     MULTICHANNEL_CHOICES,
+    OUT_FOLDER,
     PRESET_CHOICES,
     fail,
     interrupted,
