@@ -382,7 +382,17 @@ def add_carrier(c: Circuit, scene: Scene, channel: Channel, cycles: int) -> None
     for j in range(windows):
         node = f"pwm{k}" if j == windows - 1 else f"pwm{k}_{j}"
         delay = tm.start_s + j * scene.period_s + PWM_OFFSET_S
-        wave = netlist.pulse(0, 1, delay, EDGE_TIME_S, EDGE_TIME_S, width, tm.pwm_period_s, count)
+        wave = netlist.pulse(
+            0,
+            1,
+            delay,
+            EDGE_TIME_S,
+            EDGE_TIME_S,
+            width,
+            tm.pwm_period_s,
+            count,
+            grid_s=netlist.BREAKPOINT_GRID_S,
+        )
         c.V(f"pwm{k}_{j}", node, below, wave)
         below = node
 

@@ -30,6 +30,7 @@ Values reach this module as numbers, checked scene fields or names the package m
 from __future__ import annotations
 
 import itertools
+import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -57,16 +58,40 @@ def pulse(
     width_s: float,
     period_s: float,
     count: int | None = None,
+    *,
+    grid_s: float | None = None,
 ) -> str:
     """The waveform ``PULSE(V1 V2 TD TR TF PW PER [NP])`` of a source, to be the value of a
     PySpice ``V`` element; ``count`` is ngspice's number of pulses (None: endless). Levels
     and times are written with 15 significant digits, which round-trip the edges of a
-    cycle-long train of µs pulses."""
-    fields = [low, high, delay_s, rise_s, fall_s, width_s, period_s]
-    text = " ".join(f"{v:.15g}" for v in fields)
+    cycle-long train of µs pulses.
+
+    ``grid_s`` (a power of two [s], :data:`BREAKPOINT_GRID_S`): each time rounded to a
+    multiple of it and written whole (17 digits), so that every edge ngspice computes from
+    them, ``TD + n·PER + TR``..., is exact in binary floating point."""
+    times = [delay_s, rise_s, fall_s, width_s, period_s]
+    if grid_s is None:
+        text = " ".join(f"{v:.15g}" for v in [low, high, *times])
+    else:
+        if grid_s <= 0 or math.frexp(grid_s)[0] != 0.5:
+            raise ValueError("grid_s must be a power of two")
+        exact = [round(t / grid_s) * grid_s for t in times]
+        text = " ".join([f"{low:.15g}", f"{high:.15g}", *(repr(t) for t in exact)])
     if count is not None:
         text += f" {count:d}"
     return f"PULSE({text})"
+
+
+BREAKPOINT_GRID_S = 2.0**-40
+"""The grid a PWM carrier's times are put on [s] (0.91 ps): a power of two, so that
+``TD + n·PER`` and each edge after it are exact in binary for every pulse of a train
+(n·PER/grid stays below 2^53 up to 8192 s), and ngspice's source, which sets each next edge
+as a breakpoint when a step lands on the one before, always finds it landed. With the times
+as written in decimal (4e-06, 3e-08) that chain broke 0.508 s into a 0.1 Hz charge window
+(measured; a step passed the next rise edge by 0.88 ns and no further edge was set, so no
+pulse fired for 4.4 s); on the grid it held through the 0.7 s run that checked it. Moving an
+edge by at most half of 0.91 ps, and the 4 µs period by 2.3e-7 of itself, changes nothing
+the models resolve."""
 
 
 def pwl(times_s: Iterable[float], values: Iterable[float]) -> str:

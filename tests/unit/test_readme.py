@@ -44,14 +44,20 @@ def test_the_run_block_is_the_reports_verdict_and_figures(tmp_path: Path) -> Non
 def test_the_committed_reports_are_the_models_of_this_commit() -> None:
     """The reference reports the README quotes are runs of the current models and scenes: the
     paper-demo report's figures lie within the golden case's tolerances of its gold (the
-    golden case, drive-sim check, runs the same scene at the same level and preset), and the
-    regulated report is the regulated scene's."""
+    golden case, drive-sim check, runs the same scene at device/accurate; the report is
+    what ``auto`` runs for a scene that asks for part stress, device/stress, whose figures
+    agree with accurate's within those tolerances), and the regulated report is the
+    regulated scene's."""
     import json
 
     root = readme.ROOT
     gold = json.loads((root / "drive" / "scenes" / "paper-demo.gold.json").read_text())
     report = json.loads((root / "reports" / "paper-demo" / "result.json").read_text())
-    assert (report["fidelity"], report["preset"]) == ("device", "accurate")
+    assert (report["fidelity"], report["preset"]) == ("device", "stress")
+    import tomllib
+
+    case = tomllib.loads((root / "drive" / "scenes" / "paper-demo.check.toml").read_text())
+    assert (case["fidelity"], case["preset"]) == ("device", "accurate")
     ch = report["channels"][0]
     for name in ("v_c_peak_V", "charge_deficit", "discharge_residual", "stroke_pp_m"):
         tol = gold["tolerances"][f"metric ch1.{name}"]["abstol"]
