@@ -31,14 +31,14 @@ run over it is ``failed`` with the reason "time budget"."""
 SLOW_RAW_BYTES = 80e9
 """Raw-file limit of a sweep point below 1 Hz [bytes], against the estimate of
 :func:`drive.circuit.deck.estimated_size`, an upper bound that takes every PWM slot to fire
-(60 GB at 0.1 Hz; the 3 Hz and 1 Hz points took 33-38 points a slot, not 400, so about
-7 GB there): the run's own limit (:data:`drive.simulation.MAX_RAW_BYTES`, 16 GB) would
-refuse it."""
+(60 GB at 0.1 Hz; the 0.1 Hz point took 30 points a slot, not 400: 38.1 M points, some
+4-5 GB): the run's own limit (:data:`drive.simulation.MAX_RAW_BYTES`, 16 GB) would refuse
+it."""
 
 SLOW_BUDGET_S = 2400.0
 """Wall-time budget of a sweep point below 1 Hz [s]: one cycle at 0.1 Hz is a 5 s charge
-window of 1.25 M PWM slots, some 47 M time points at device models (38 a slot, measured at
-3 Hz) and about 21 min at the 38 k points/s of that run."""
+window of 1.25 M PWM slots; measured at device/accurate with the audit, 38.1 M time points
+and 756 s (the other core busy)."""
 
 
 RETRY_BUDGET_S = 300.0
@@ -160,7 +160,7 @@ AXES: dict[str, Axis] = {
 """The envelope's axes. The actuation sweep reaches 0.1 Hz, the maps 1 Hz: device models take
 some 38 time points per PWM slot of a hold (the carrier's edges are breakpoints whether the
 comparator lets the pulse through or not; 1.57 M points at 3 Hz), so one 0.1 Hz cycle is
-about 47 M points and 20 min, too many for the maps' 30 points (:data:`SLOW_BUDGET_S`). The
+38.1 M points and 13 min (measured), too many for the maps' 30 points (:data:`SLOW_BUDGET_S`). The
 on-time sweep runs at the baseline's 250 kHz (4 µs period, so
 it stops at 3.9 µs); the maps' PWM × on-time pair reaches 8 µs at 20-50 kHz and refuses
 on-times at or past the PWM period. At a 3.7 V cell the ATB322515 reaches its 0.6 A knee
