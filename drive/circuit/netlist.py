@@ -66,26 +66,61 @@ def pulse(
     and times are written with 15 significant digits, which round-trip the edges of a
     cycle-long train of µs pulses.
 
-    ``grid_s`` (a power of two [s], :data:`BREAKPOINT_GRID_S`): each time rounded to a
-    multiple of it and written whole (17 digits), so that every edge ngspice computes from
-    them, ``TD + n·PER + TR``..., is exact in binary floating point."""
+    ``grid_s`` (a power of two [s], :data:`BREAKPOINT_GRID_S`): each time put on a multiple
+    of it, written so that ngspice reads that multiple exactly (:func:`grid_text`), so that
+    every edge ngspice computes from them, ``TD + n·PER + TR``..., is exact in binary."""
     times = [delay_s, rise_s, fall_s, width_s, period_s]
     if grid_s is None:
         text = " ".join(f"{v:.15g}" for v in [low, high, *times])
     else:
-        if grid_s <= 0 or math.frexp(grid_s)[0] != 0.5:
-            raise ValueError("grid_s must be a power of two")
-        exact = [round(t / grid_s) * grid_s for t in times]
-        text = " ".join([f"{low:.15g}", f"{high:.15g}", *(repr(t) for t in exact)])
+        text = " ".join([f"{low:.15g}", f"{high:.15g}", *(grid_text(t, grid_s) for t in times)])
     if count is not None:
         text += f" {count:d}"
     return f"PULSE({text})"
 
 
+def ngspice_reads(text: str) -> float:
+    """The double ngspice makes of a plain number ``[-]digits[.digits][e[-]digits]``: its
+    reader (``INPevaluate``) builds the digits up one at a time in a double, ``m = 10·m + d``
+    (with the character code added and ``'0'`` taken off, two roundings),
+    and scales the result by ``pow(10, exponent)``, which is not correctly rounded (a
+    decimal that Python reads as x may reach ngspice as the double next to x)."""
+    sign = -1.0 if text.startswith("-") else 1.0
+    body = text.lstrip("+-").lower()
+    mantissa_text, _, exponent_text = body.partition("e")
+    whole, _, fraction = mantissa_text.partition(".")
+    mantissa = 0.0
+    for digit in whole + fraction:
+        # as C evaluates ``10 * mantis + *here - '0'``: the character's code added, then
+        # '0''s taken off, each rounded (past 2^53 the two roundings differ from one)
+        mantissa = (10.0 * mantissa + ord(digit)) - ord("0")
+    exponent = (int(exponent_text) if exponent_text else 0) - len(fraction)
+    return sign * mantissa * math.pow(10.0, exponent)
+
+
+def grid_text(time_s: float, grid_s: float) -> str:
+    """``time_s`` put on a multiple of ``grid_s`` (a power of two) that ngspice reads back
+    exactly (:func:`ngspice_reads`), written as ngspice is to read it: the multiple nearest
+    ``time_s``, else the next nearest, each in 17, 16 or 15 significant digits, whichever
+    comes first (about a third of 17-digit texts reach ngspice a bit off)."""
+    if grid_s <= 0 or math.frexp(grid_s)[0] != 0.5:
+        raise ValueError("grid_s must be a power of two")
+    n = round(time_s / grid_s)
+    for step in range(64):
+        for k in (n + step, n - step) if step else (n,):
+            target = k * grid_s
+            for digits in (17, 16, 15):
+                text = f"{target:.{digits - 1}e}"
+                if ngspice_reads(text) == target:
+                    return text
+    raise ValueError(f"no text of {time_s!r} s near its grid that ngspice reads exactly")
+
+
 BREAKPOINT_GRID_S = 2.0**-40
 """The grid a PWM carrier's times are put on [s] (0.91 ps): a power of two, so that
 ``TD + n·PER`` and each edge after it are exact in binary for every pulse of a train
-(n·PER/grid stays below 2^53 up to 8192 s), and ngspice's source, which sets each next edge
+(n·PER/grid stays below 2^53 up to 8192 s; :func:`grid_text` writes each time as
+ngspice's reader turns it into that multiple), and ngspice's source, which sets each next edge
 as a breakpoint when a step lands on the one before, always finds it landed. With the times
 as written in decimal (4e-06, 3e-08) that chain broke 0.508 s into a 0.1 Hz charge window
 (measured; a step passed the next rise edge by 0.88 ns and no further edge was set, so no

@@ -222,3 +222,20 @@ def test_every_deck_ends_once_and_inlines_what_it_instantiates() -> None:
                 assert len(nets) == pins[name], (name, len(nets), pins[name], line[:80])
                 used += 1
         assert used, name
+
+
+def test_carrier_times_are_written_as_ngspices_reader_puts_them_on_the_grid() -> None:
+    grid = netlist.BREAKPOINT_GRID_S
+    # ngspice builds the digits up in a double and scales by pow(10, e): this decimal, which
+    # Python reads as the grid multiple, reaches ngspice as the double beside it
+    assert float("0.007751967984404473") / grid == round(float("0.007751967984404473") / grid)
+    assert netlist.ngspice_reads("0.007751967984404473") != float("0.007751967984404473")
+    for t in (3e-8, 7.9e-7, 4e-6, 0.007751967984404473, 5.000001):
+        text = netlist.grid_text(t, grid)
+        exact = netlist.ngspice_reads(text)
+        assert exact / grid == round(exact / grid) and abs(exact - t) <= 3 * grid
+    wave = netlist.pulse(0, 1, 3e-8, 1e-8, 1e-8, 7.9e-7, 4e-6, 5, grid_s=grid)
+    times = [netlist.ngspice_reads(x) for x in wave[6:-1].split()[2:7]]
+    assert all(t / grid == round(t / grid) for t in times)
+    with pytest.raises(ValueError):
+        netlist.grid_text(1e-6, 3e-12)  # not a power of two
