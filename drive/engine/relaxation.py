@@ -81,8 +81,11 @@ MAX_PASSES = 3
 """Passes over the channels at most [1]."""
 
 RAIL_VECTORS = ("v(vbus)", "i(vcs)", "v(vdd)", *circuit.SPLIT_VECTORS)
-"""Vectors of a channel's deck that stand for the shared rail; the result's come from
-:func:`drive.circuit.rail.rail_voltage_V` instead."""
+"""Vectors of a channel's deck that stand for the shared rail, left out of the merged
+result: ``v(vbus)``, ``i(vcs)`` and ``v(vdd)`` are solved again from all channels' draws
+(:func:`drive.circuit.rail.rail_voltage_V`); ``i(v.xsup.vdd)``, the MCU supply's current
+in one channel's deck, has no counterpart in the result (the energy audit, its one reader,
+runs on single-channel scenes only)."""
 
 RunDeck = Callable[[str], tuple[str, RunOutput]]
 """Runs a deck: returns the deck that ran (a recovery may amend it) and its output."""
